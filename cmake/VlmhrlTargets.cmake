@@ -1,0 +1,37 @@
+# Helpers that keep every module's CMakeLists short and uniform.
+
+set(VLMHRL_WARNINGS -Wall -Wextra -Wpedantic)
+
+# vlmhrl_library(NAME name SOURCES ... [DEPS ...] [PRIVATE_DEPS ...])
+# Static library whose public headers live in ${CMAKE_CURRENT_SOURCE_DIR}/include.
+function(vlmhrl_library)
+  cmake_parse_arguments(ARG "" "NAME" "SOURCES;DEPS;PRIVATE_DEPS" ${ARGN})
+  add_library(${ARG_NAME} STATIC ${ARG_SOURCES})
+  target_include_directories(${ARG_NAME} PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include
+                             PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/src)
+  target_link_libraries(${ARG_NAME} PUBLIC ${ARG_DEPS} PRIVATE ${ARG_PRIVATE_DEPS})
+  target_compile_options(${ARG_NAME} PRIVATE ${VLMHRL_WARNINGS})
+endfunction()
+
+# vlmhrl_executable(NAME name SOURCES ... [DEPS ...])
+function(vlmhrl_executable)
+  cmake_parse_arguments(ARG "" "NAME" "SOURCES;DEPS" ${ARGN})
+  add_executable(${ARG_NAME} ${ARG_SOURCES})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_DEPS})
+  target_compile_options(${ARG_NAME} PRIVATE ${VLMHRL_WARNINGS})
+endfunction()
+
+# vlmhrl_test(NAME name SOURCES ... [DEPS ...] [TIMEOUT seconds])
+# A GoogleTest binary; each TEST becomes one CTest test.
+function(vlmhrl_test)
+  cmake_parse_arguments(ARG "" "NAME;TIMEOUT" "SOURCES;DEPS" ${ARGN})
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 300)
+  endif()
+  add_executable(${ARG_NAME} ${ARG_SOURCES})
+  target_link_libraries(${ARG_NAME} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
+  target_compile_options(${ARG_NAME} PRIVATE ${VLMHRL_WARNINGS})
+  gtest_discover_tests(${ARG_NAME} DISCOVERY_TIMEOUT 120
+                       PROPERTIES TIMEOUT ${ARG_TIMEOUT}
+                       WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+endfunction()

@@ -1,0 +1,15 @@
+# model/: the tensor engine and the networks built on it. Knows nothing of env or gRPC.
+file(GLOB model_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/*/*.cc)
+if(NOT model_sources)
+  return()  # nothing built yet
+endif()
+vlmhrl_library(NAME vlmhrl_model SOURCES ${model_sources}
+               DEPS Eigen3::Eigen Threads::Threads nlohmann_json::nlohmann_json)
+target_compile_definitions(vlmhrl_model PUBLIC
+  VLMHRL_GPT2_ASSETS="${CMAKE_CURRENT_SOURCE_DIR}/assets/gpt2")
+
+file(GLOB model_tool_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*.cc)
+if(model_tool_sources)
+  vlmhrl_executable(NAME vlmhrl-model SOURCES ${model_tool_sources} DEPS vlmhrl_model CLI11::CLI11)
+endif()

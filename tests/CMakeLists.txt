@@ -1,0 +1,11 @@
+# One folder of tests per module, mirroring the source tree.
+foreach(module proto env model skills agent server client)
+  if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
+    add_subdirectory(${module})
+  endif()
+endforeach()
+
+# Fails when any of our sources is not clang-formatted (scripts/format.sh fixes them).
+add_test(NAME format.clang_format
+         COMMAND ${CMAKE_SOURCE_DIR}/scripts/format.sh --check
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
