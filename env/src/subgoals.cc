@@ -1,0 +1,116 @@
+#include "vlmhrl/env/subgoals.h"
+
+#include <array>
+#include <stdexcept>
+
+#include "vlmhrl/env/env.h"
+
+namespace vlmhrl::env {
+
+namespace {
+constexpr std::array<std::string_view, kNumSkills> kSkillNames = {
+    "OpenDoor", "PassDoor", "OpenBox", "Pickup", "GoTo", "DropNextTo", "DropNextNothing"};
+
+std::string object_text(Type t, Color c) {
+  std::string s("the ");
+  s.append(color_name(c)).append(" ").append(type_name(t));
+  return s;
+}
+
+std::vector<Subgoal> build_vocabulary(bool with_drop_nothing) {
+  std::vector<Subgoal> v;
+  auto add = [&](Skill sk, Type t, Color c, std::string_view verb) {
+    Subgoal s;
+    s.id = static_cast<int>(v.size());
+    s.skill = sk;
+    s.type = t;
+    s.color = c;
+    s.text = std::string(verb) + object_text(t, c);
+    v.push_back(std::move(s));
+  };
+  for (Color c : kColorNames) add(Skill::OpenDoor, Type::Door, c, "open ");
+  for (Color c : kColorNames) add(Skill::PassDoor, Type::Door, c, "pass ");
+  for (Color c : kColorNames) add(Skill::OpenBox, Type::Box, c, "open ");
+  for (Type t : {Type::Box, Type::Ball, Type::Key})
+    for (Color c : kColorNames) add(Skill::Pickup, t, c, "pick up ");
+  for (Type t : {Type::Box, Type::Ball, Type::Key, Type::Door})
+    for (Color c : kColorNames) add(Skill::GoTo, t, c, "go to ");
+  for (Type t : {Type::Box, Type::Ball, Type::Key, Type::Door})
+    for (Color c : kColorNames) add(Skill::DropNextTo, t, c, "drop next to ");
+  if (with_drop_nothing)
+    for (Type t : {Type::Box, Type::Ball, Type::Key})
+      for (Color c : kColorNames) add(Skill::DropNextNothing, t, c, "drop ");
+  return v;
+}
+}  // namespace
+
+std::string_view skill_name(Skill s) {
+  return kSkillNames[static_cast<size_t>(s)];
+}
+std::optional<Skill> parse_skill(std::string_view s) {
+  for (size_t i = 0; i < kSkillNames.size(); ++i)
+    if (kSkillNames[i] == s) return static_cast<Skill>(i);
+  return std::nullopt;
+}
+
+const std::vector<Subgoal>& six_skill_vocabulary() {
+  static const std::vector<Subgoal> v = build_vocabulary(false);
+  return v;
+}
+const std::vector<Subgoal>& seven_skill_vocabulary() {
+  static const std::vector<Subgoal> v = build_vocabulary(true);
+  return v;
+}
+
+Instr subgoal_instr(const Subgoal& sg) {
+  ObjDesc d(sg.type, sg.color);
+  switch (sg.skill) {
+    case Skill::OpenDoor:
+      return Instr::open(d);
+    case Skill::PassDoor:
+      return Instr::pass(d);
+    case Skill::OpenBox:
+      return Instr::open_box(d);
+    case Skill::Pickup:
+      return Instr::pickup(d);
+    case Skill::GoTo:
+      return Instr::go_to(d);
+    case Skill::DropNextTo:
+      return Instr::drop_next(std::nullopt, d);
+    case Skill::DropNextNothing:
+      return Instr::drop_nothing(d);
+  }
+  throw std::invalid_argument("subgoal_instr: unknown skill");
+}
+
+std::string subgoal_runtime_text(const Subgoal& sg, const Env& env) {
+  if (sg.skill != Skill::DropNextTo || env.carrying() == kNoObj) return sg.text;
+  const Object& c = env.object(env.carrying());
+  std::string s("drop ");
+  s.append(object_text(c.type, c.color)).append(" next to ").append(object_text(sg.type, sg.color));
+  return s;
+}
+
+void SubgoalOracle::select(const Subgoal& sg, const Env& env) {
+  sg_ = sg;
+  instr_ = subgoal_instr(sg);
+  instr_.reset(env);
+  // "drop the X" designates the carried object only when it is an X.
+  if (sg.skill == Skill::DropNextNothing && env.carrying() != kNoObj) {
+    const Object& c = env.object(env.carrying());
+    if (c.type != sg.type || c.color != sg.color) {
+      InstrNode& n = instr_.mutable_nodes()[instr_.root_index()];
+      n.carried_obj = kNoObj;
+      n.pre = kNoObj;
+    }
+  }
+  text_ = subgoal_runtime_text(sg, env);
+  active_ = true;
+}
+
+Status SubgoalOracle::status(const Env& env, Action a) {
+  if (!active_) return Status::Continue;
+  return instr_.verify(env, a);
+}
+
+}  // namespace vlmhrl::env
