@@ -1,0 +1,62 @@
+// The privileged expert: a planner that reads the true state (the full grid, box
+// contents, and the instruction's verifier state) and returns the next primitive action
+// toward an instruction. It re-plans from scratch on every call, so it can be asked at any
+// state, including states reached by a different acting agent (DAgger-style advice).
+//
+// Privileged means: it does not restrict itself to cells the agent has seen, it knows what
+// every box holds, and it reads the verifier's state (e.g. the pass-door state machine,
+// the object designated by a drop instruction). See docs/expert.md.
+#pragma once
+
+#include <memory>
+#include <vector>
+
+#include "vlmhrl/env/env.h"
+#include "vlmhrl/env/instr.h"
+#include "vlmhrl/env/types.h"
+
+namespace vlmhrl::env {
+
+class Expert {
+ public:
+  Expert();
+  ~Expert();
+  Expert(Expert&&) noexcept;
+  Expert& operator=(Expert&&) noexcept;
+
+  // Next action toward `instr`, an instruction reset against this episode (reset() then
+  // verify() after every step); its verifier state is read, never changed. Works for every
+  // leaf kind (go to, pick up, open door, open box, pass door, put next, drop next / not
+  // next, drop nothing) and for before/after/and compositions (the pending leaf first).
+  // Returns Action::Done when it finds no way to make progress (see solvable()).
+  Action act(const Env& env, const Instr& instr);
+  // Next action toward the env's own mission.
+  Action act(const Env& env) { return act(env, env.mission_instr()); }
+
+  // False when the last act() found the goal impossible from that state (e.g. "drop next to
+  // X" with nothing designated, or an unreachable target); it then returned Action::Done.
+  bool solvable() const { return solvable_; }
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+  bool solvable_ = true;
+};
+
+// Outcome of an expert rollout.
+struct ExpertRun {
+  bool success = false;
+  double episode_return = 0.0;
+  int steps = 0;
+  std::vector<Action> actions;
+};
+
+// Plays the env's mission with the expert until it terminates or truncates.
+ExpertRun run_expert_episode(Env& env, Expert& expert);
+
+// Plays `subgoal` (already reset against env) with the expert, verifying it after every
+// step, for at most `budget` steps or until the env's episode ends. The env's own mission
+// still steps along. success = the subgoal verified success.
+ExpertRun run_expert_subgoal(Env& env, Instr& subgoal, Expert& expert, int budget);
+
+}  // namespace vlmhrl::env

@@ -1,0 +1,93 @@
+// Shortest action sequences on the true grid for the expert planner. States are (cell,
+// direction); actions left/right/forward cost 1, a closed door on the way costs one more
+// (toggle, then forward), a locked door is passable only with its key in hand, and (when
+// asked) a key/ball/box on the way can be cleared at a higher cost (pick it up).
+// Searches reuse their buffers, so a query allocates nothing once warmed up.
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include "vlmhrl/env/env.h"
+
+namespace vlmhrl::env::expert_detail {
+
+// A set of grid cells, indexed y*W + x.
+class CellSet {
+ public:
+  void reset(int width, int height) {
+    w_ = width;
+    h_ = height;
+    bits_.assign(static_cast<std::size_t>(width) * height, 0);
+    count_ = 0;
+  }
+  void add(Vec2 p) {
+    if (p.x < 0 || p.y < 0 || p.x >= w_ || p.y >= h_) return;
+    std::uint8_t& b = bits_[static_cast<std::size_t>(p.y) * w_ + p.x];
+    count_ += b == 0;
+    b = 1;
+  }
+  bool has(Vec2 p) const {
+    return p.x >= 0 && p.y >= 0 && p.x < w_ && p.y < h_ &&
+           bits_[static_cast<std::size_t>(p.y) * w_ + p.x] != 0;
+  }
+  bool empty() const { return count_ == 0; }
+
+ private:
+  int w_ = 0, h_ = 0, count_ = 0;
+  std::vector<std::uint8_t> bits_;
+};
+
+// What a search found: the first action of a cheapest path, or that the start already
+// satisfies the goal, or nothing.
+struct PathStep {
+  enum Kind : std::uint8_t { kNone, kAtGoal, kMove } kind = kNone;
+  Action action = Action::Done;
+  int cost = 0;
+  // For kMove whose first action clears a blocker (Pickup): true.
+  bool clears_blocker = false;
+};
+
+class PathPlanner {
+ public:
+  // Cheapest way from the agent's state to a state whose front cell is in `targets`.
+  // `with_blockers` lets the path go through keys/balls/boxes (first action Pickup when
+  // the agent faces one; the caller must have empty hands to take it).
+  PathStep to_facing(const Env& env, const CellSet& targets, bool with_blockers);
+  // Cheapest way to any state (cell, dir) flagged in `goal`, indexed (y*W + x)*4 + dir.
+  PathStep to_states(const Env& env, const std::vector<std::uint8_t>& goal, bool with_blockers);
+
+  // For the pass-door verifier once it is "inside" with turn count `rot` (mod 4): the
+  // cheapest left/right/forward(/toggle) sequence ending in a forward taken with rot = 0
+  // after which the front cell is empty, never moving forward while rot = 2.
+  PathStep pass_exit(const Env& env, int rot);
+
+ private:
+  struct Heap {
+    std::vector<std::uint64_t> items;
+    void clear() { items.clear(); }
+    bool empty() const { return items.empty(); }
+    void push(int cost, int state);
+    // Returns (cost, state) of the cheapest entry.
+    std::uint64_t pop();
+  };
+  void prepare(std::size_t states);
+  template <class Goal>
+  PathStep search(const Env& env, Goal is_goal, bool with_blockers);
+
+  std::vector<int> dist_;
+  std::vector<std::uint8_t> first_;   // first action of the best path, per state
+  std::vector<std::uint8_t> clears_;  // first action clears a blocker
+  Heap heap_;
+};
+
+// Cell predicates on the true grid.
+bool cell_free(const Env& env, Vec2 p);      // in bounds and empty (no object at all)
+bool cell_walkable(const Env& env, Vec2 p);  // the agent may stand there now
+bool cell_pickable(const Env& env, Vec2 p);  // a key, ball or box lies there
+// A drop here keeps the surroundings connected: no door 4-adjacent, at most one
+// free/blocked run around the 8-neighbourhood, and every object next to it keeps another
+// free neighbour.
+bool safe_drop_cell(const Env& env, Vec2 p);
+
+}  // namespace vlmhrl::env::expert_detail
