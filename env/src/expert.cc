@@ -18,6 +18,10 @@ struct Expert::Impl {
   CellSet targets;
   CellSet fallback;
   std::vector<std::uint8_t> goal_states;
+  // Drop-spot search: what must stay reachable, candidate sets, flood-fill buffers.
+  CellSet keep, drop_best, drop_ok, drop_any;
+  std::vector<std::uint8_t> reach;
+  std::vector<Vec2> queue;
 
   Action give_up() {
     solvable = false;
@@ -63,26 +67,69 @@ struct Expert::Impl {
     if (s.kind != PathStep::kNone) return s;
     return planner.to_facing(*env, goal, true);
   }
-  // Resolves a step whose first action clears a blocker while the hands are full.
+  // Follows a step, first freeing the hands when its path must clear a blocker.
   Action take(const PathStep& s) {
-    if (s.clears_blocker && carrying() != kNoObj) return drop_somewhere(true);
+    if (s.uses_blocker && carrying() != kNoObj) return drop_somewhere(true);
     return s.action;
   }
 
-  // Drops the carried object: on a cell that keeps the room connected when `safe` (falling
-  // back to any free cell), preferring the nearest.
+  // Whether, with cell c blocked, the agent could still walk (opening doors) to a cell next
+  // to one of `keep` (always true when keep is empty).
+  bool keeps_reachable(Vec2 c) {
+    if (keep.empty()) return true;
+    const Vec2 a = env->agent_pos();
+    if (!(c == a)) return reachable_from(a, c);
+    // Dropping on the agent's own cell means standing on a neighbour first.
+    for (Dir d = 0; d < 4; ++d) {
+      const Vec2 n = a + dir_vec(d);
+      if (expert_detail::cell_walkable(*env, n) && reachable_from(n, c)) return true;
+    }
+    return false;
+  }
+  bool reachable_from(Vec2 a, Vec2 c) {
+    const int w = env->width(), h = env->height();
+    reach.assign(static_cast<std::size_t>(w) * h, 0);
+    queue.clear();
+    auto passable = [&](Vec2 p) {
+      if (p == c || !env->grid().in_bounds(p)) return false;
+      if (expert_detail::cell_walkable(*env, p)) return true;
+      const ObjId id = env->cell(p);
+      if (env->object(id).type != Type::Door) return false;
+      return !env->object(id).is_locked || holds_key_for(env->object(id));
+    };
+    reach[static_cast<std::size_t>(a.y) * w + a.x] = 1;
+    queue.push_back(a);
+    for (std::size_t i = 0; i < queue.size(); ++i) {
+      const Vec2 p = queue[i];
+      for (Dir d = 0; d < 4; ++d) {
+        const Vec2 q = p + dir_vec(d);
+        if (keep.has(q)) return true;
+        if (!passable(q) || reach[static_cast<std::size_t>(q.y) * w + q.x]) continue;
+        reach[static_cast<std::size_t>(q.y) * w + q.x] = 1;
+        queue.push_back(q);
+      }
+    }
+    return false;
+  }
+
+  // Drops the carried object on the nearest free cell, preferring (when `safe`) cells that
+  // keep `keep` reachable and the surroundings connected, then cells that keep `keep`
+  // reachable, then any free cell.
   Action drop_somewhere(bool safe) {
-    clear(targets);
-    clear(fallback);
+    clear(drop_best);
+    clear(drop_ok);
+    clear(drop_any);
     const Grid& g = env->grid();
     for (int y = 0; y < g.height(); ++y)
       for (int x = 0; x < g.width(); ++x) {
         const Vec2 p{x, y};
         if (!expert_detail::cell_free(*env, p)) continue;
-        fallback.add(p);
-        if (safe && expert_detail::safe_drop_cell(*env, p)) targets.add(p);
+        drop_any.add(p);
+        if (!safe || !keeps_reachable(p)) continue;
+        drop_ok.add(p);
+        if (expert_detail::safe_drop_cell(*env, p)) drop_best.add(p);
       }
-    for (const CellSet* set : {&targets, &fallback}) {
+    for (const CellSet* set : {&drop_best, &drop_ok, &drop_any}) {
       if (set->empty()) continue;
       const PathStep s = planner.to_facing(*env, *set, false);
       if (s.kind == PathStep::kAtGoal) return Action::Drop;
@@ -90,6 +137,8 @@ struct Expert::Impl {
     }
     return give_up();
   }
+  // Sets what later drops must keep reachable.
+  void keep_reachable(const CellSet& goal) { keep.merge(goal); }
 
   // Gets hold of one object among `ids` (picking it up, opening the box that hides it, or
   // freeing the hands first). Returns Done via give_up() when none can be reached.
@@ -105,6 +154,11 @@ struct Expert::Impl {
       if (locate(id, &p, &in_box)) targets.add(p);
     }
     if (targets.empty()) return give_up();
+    keep_reachable(targets);
+    // Free the hands first: deciding it only once in front of the object would make the
+    // walk to a drop spot and the walk back undo each other.
+    if (c != kNoObj) return drop_somewhere(true);
+    if (targets.empty()) return give_up();
     const PathStep s = approach(targets);
     if (s.kind == PathStep::kNone) return give_up();
     if (s.kind == PathStep::kMove) return take(s);
@@ -113,9 +167,7 @@ struct Expert::Impl {
     const ObjId f = front_obj();
     bool wanted = false;
     for (ObjId id : ids) wanted = wanted || id == f;
-    if (!wanted) return Action::Toggle;
-    if (c != kNoObj) return drop_somewhere(true);
-    return Action::Pickup;
+    return wanted ? Action::Pickup : Action::Toggle;
   }
   bool cell_free_front() const { return expert_detail::cell_free(*env, front()); }
 
@@ -142,6 +194,7 @@ struct Expert::Impl {
       }
       return give_up();
     }
+    keep_reachable(targets);
     const PathStep s = approach(targets);
     if (s.kind == PathStep::kMove) return take(s);
     if (s.kind == PathStep::kNone) return give_up();
@@ -172,6 +225,7 @@ struct Expert::Impl {
       if (o.is_locked && !o.is_open) locked = id;
     }
     if (targets.empty()) return give_up();
+    keep_reachable(targets);
     const PathStep s = planner.to_facing(*env, targets, false);
     if (s.kind == PathStep::kAtGoal) {
       const Object& door = env->object(front_obj());
@@ -210,6 +264,7 @@ struct Expert::Impl {
       if (locate(id, &p, &in_box)) targets.add(p);
     }
     if (targets.empty()) return give_up();
+    keep_reachable(targets);
     const PathStep s = approach(targets);
     if (s.kind == PathStep::kNone) return give_up();
     if (s.kind == PathStep::kMove) return take(s);
@@ -218,7 +273,7 @@ struct Expert::Impl {
 
   Action pass(const InstrNode& n) {
     if (n.inside) {
-      const PathStep s = planner.pass_exit(*env, n.rot);
+      const PathStep s = planner.pass_exit(*env, env->agent_pos(), env->agent_dir(), n.rot);
       if (s.kind == PathStep::kMove) return s.action;
       // No clear way out: take an object out of the way, else walk back to start over.
       const int r = ((n.rot % 4) + 4) % 4;
@@ -229,7 +284,7 @@ struct Expert::Impl {
     }
     if (n.approached != kNoObj) return Action::Forward;  // onto the door: now "inside"
     // Face a door of the description (an action that leaves an open one in front arms the
-    // verifier), preferring a side whose exit cell beyond the door is walkable.
+    // verifier), preferring a side from which the way out on the far side is clear.
     clear(fallback);
     ObjId locked = kNoObj;
     const int w = env->width();
@@ -242,14 +297,18 @@ struct Expert::Impl {
       fallback.add(d);
       if (o.is_locked && !o.is_open) locked = id;
       for (Dir k = 0; k < 4; ++k) {
-        const Vec2 a = d - dir_vec(k), exit = d + dir_vec(k);
-        if (!expert_detail::cell_walkable(*env, a) || !expert_detail::cell_walkable(*env, exit))
+        // A side is good when, once on the door cell facing away from it, the verifier's
+        // exit (rot 0, empty cell ahead) is within reach.
+        const Vec2 a = d - dir_vec(k);
+        if (!expert_detail::cell_walkable(*env, a) ||
+            planner.pass_exit(*env, d, k, 0).kind == PathStep::kNone)
           continue;
         goal_states[static_cast<std::size_t>((a.y * w + a.x) * 4 + k)] = 1;
         any_good = true;
       }
     }
     if (fallback.empty()) return give_up();
+    keep_reachable(fallback);
     if (locked != kNoObj && !holds_key_for(env->object(locked)))
       return fetch_key(env->object(locked));
     PathStep s;
@@ -269,10 +328,6 @@ struct Expert::Impl {
   template <class Accept>
   Action deliver(ObjId obj, ObjId pre, Accept ok) {
     const ObjId c = carrying();
-    if (c != obj) {
-      if (c != kNoObj) return drop_somewhere(true);
-      return fetch({obj});
-    }
     clear(targets);
     const Grid& g = env->grid();
     for (int y = 0; y < g.height(); ++y)
@@ -281,6 +336,24 @@ struct Expert::Impl {
         if (expert_detail::cell_free(*env, p) && ok(p)) targets.add(p);
       }
     if (targets.empty()) return give_up();
+    keep_reachable(targets);
+    if (c != obj) {
+      if (c != kNoObj) return drop_somewhere(true);
+      // Empty hands: if the way to the drop cells is blocked, clear it before fetching the
+      // object, so that the object is not put down again to free the hands.
+      Vec2 p;
+      bool in_box;
+      const bool located = locate(obj, &p, &in_box);
+      if (planner.to_facing(*env, targets, false).kind == PathStep::kNone) {
+        // The object itself is not the blocker to clear.
+        clear(fallback);
+        if (located) fallback.add(p);
+        const PathStep b = planner.to_facing(*env, targets, true, &fallback);
+        if (b.kind == PathStep::kMove) return b.action;
+      }
+      if (located) keep.add(p);
+      return fetch({obj});
+    }
     const PathStep s = approach(targets);
     if (s.kind == PathStep::kNone) return give_up();
     if (s.kind == PathStep::kMove) return take(s);
@@ -301,8 +374,13 @@ struct Expert::Impl {
     for (ObjId id : n.desc.obj_set)
       if (id == c) obj = id;
     if (obj == kNoObj) {
-      if (c != kNoObj) return drop_somewhere(true);
-      return fetch(n.desc.obj_set);
+      // Not holding one yet: deliver the first one that is still somewhere in the world.
+      for (ObjId id : n.desc.obj_set) {
+        Vec2 p;
+        bool in_box;
+        if (obj == kNoObj && (locate(id, &p, &in_box) || carried_box_holds(id))) obj = id;
+      }
+      if (obj == kNoObj) return give_up();
     }
     return deliver(obj, n.pre, [&](Vec2 p) { return next_to(p, n.fixed.obj_poss); });
   }
@@ -377,6 +455,7 @@ Expert& Expert::operator=(Expert&&) noexcept = default;
 Action Expert::act(const Env& env, const Instr& instr) {
   impl_->env = &env;
   impl_->solvable = true;
+  impl_->keep.reset(env.width(), env.height());
   Action a = Action::Done;
   if (instr.empty())
     impl_->solvable = false;

@@ -102,16 +102,17 @@ void PathPlanner::prepare(std::size_t states) {
   if (dist_.size() < states) {
     dist_.resize(states);
     first_.resize(states);
-    clears_.resize(states);
+    uses_.resize(states);
   }
   std::fill_n(dist_.begin(), states, kInf);
   heap_.clear();
 }
 
-PathStep PathPlanner::to_facing(const Env& env, const CellSet& targets, bool with_blockers) {
+PathStep PathPlanner::to_facing(const Env& env, const CellSet& targets, bool with_blockers,
+                                const CellSet* avoid) {
   if (targets.empty()) return {};
   return search(
-      env, [&](Vec2 p, Dir d) { return targets.has(p + dir_vec(d)); }, with_blockers);
+      env, [&](Vec2 p, Dir d) { return targets.has(p + dir_vec(d)); }, with_blockers, avoid);
 }
 
 PathStep PathPlanner::to_states(const Env& env, const std::vector<std::uint8_t>& goal,
@@ -120,11 +121,12 @@ PathStep PathPlanner::to_states(const Env& env, const std::vector<std::uint8_t>&
   return search(
       env,
       [&](Vec2 p, Dir d) { return goal[static_cast<std::size_t>((p.y * w + p.x) * 4 + d)] != 0; },
-      with_blockers);
+      with_blockers, nullptr);
 }
 
 template <class Goal>
-PathStep PathPlanner::search(const Env& env, Goal is_goal, bool with_blockers) {
+PathStep PathPlanner::search(const Env& env, Goal is_goal, bool with_blockers,
+                             const CellSet* avoid) {
   PathStep out;
   const int w = env.width();
   const Vec2 start = env.agent_pos();
@@ -151,20 +153,20 @@ PathStep PathPlanner::search(const Env& env, Goal is_goal, bool with_blockers) {
       out.kind = PathStep::kMove;
       out.action = static_cast<Action>(first_[s]);
       out.cost = cost;
-      out.clears_blocker = clears_[s] != 0;
+      out.uses_blocker = uses_[s] != 0;
       return out;
     }
-    auto relax = [&](int t, int c, Action a, bool clears) {
+    auto relax = [&](int t, int c, Action a, bool blocker) {
       if (c >= dist_[t]) return;
       dist_[t] = c;
       first_[t] = s == s0 ? static_cast<std::uint8_t>(a) : first_[s];
-      clears_[t] = s == s0 ? clears : clears_[s];
+      uses_[t] = (s == s0 ? 0 : uses_[s]) | (blocker ? 1 : 0);
       heap_.push(c, t);
     };
     relax(index(p, (d + 3) & 3), cost + 1, Action::Left, false);
     relax(index(p, (d + 1) & 3), cost + 1, Action::Right, false);
     const Vec2 f = p + dir_vec(d);
-    switch (enter_kind(env, f, with_blockers)) {
+    switch (avoid && avoid->has(f) ? Enter::kNo : enter_kind(env, f, with_blockers)) {
       case Enter::kNo:
         break;
       case Enter::kWalk:
@@ -181,15 +183,17 @@ PathStep PathPlanner::search(const Env& env, Goal is_goal, bool with_blockers) {
   return out;
 }
 
-PathStep PathPlanner::pass_exit(const Env& env, int rot) {
+PathStep PathPlanner::pass_exit(const Env& env, Vec2 pos, Dir dir, int rot) {
   PathStep out;
   const int w = env.width();
   const std::size_t cells = static_cast<std::size_t>(w) * env.height();
-  // States (cell, dir, rot): 16 per cell; one extra slot stands for "passed".
-  const int goal = static_cast<int>(cells * 16);
-  prepare(cells * 16 + 1);
-  auto index = [w](Vec2 p, Dir d, int r) { return ((p.y * w + p.x) * 4 + d) * 4 + r; };
-  const int s0 = index(env.agent_pos(), env.agent_dir(), ((rot % 4) + 4) % 4);
+  // States (cell, dir, rot, hands used): 32 per cell; one extra slot stands for "passed".
+  const int goal = static_cast<int>(cells * 32);
+  prepare(cells * 32 + 1);
+  auto index = [w](Vec2 p, Dir d, int r, int h) {
+    return (((p.y * w + p.x) * 4 + d) * 4 + r) * 2 + h;
+  };
+  const int s0 = index(pos, dir, ((rot % 4) + 4) % 4, env.carrying() == kNoObj ? 0 : 1);
   dist_[s0] = 0;
   heap_.push(0, s0);
   while (!heap_.empty()) {
@@ -203,9 +207,10 @@ PathStep PathPlanner::pass_exit(const Env& env, int rot) {
       out.cost = cost;
       return out;
     }
-    const int r = s & 3;
-    const Dir d = (s >> 2) & 3;
-    const int cell = s >> 4;
+    const int h = s & 1;
+    const int r = (s >> 1) & 3;
+    const Dir d = (s >> 3) & 3;
+    const int cell = s >> 5;
     const Vec2 p{cell % w, cell / w};
     auto relax = [&](int t, int c, Action a) {
       if (c >= dist_[t]) return;
@@ -213,18 +218,24 @@ PathStep PathPlanner::pass_exit(const Env& env, int rot) {
       first_[t] = s == s0 ? static_cast<std::uint8_t>(a) : first_[s];
       heap_.push(c, t);
     };
-    relax(index(p, (d + 3) & 3, (r + 3) & 3), cost + 1, Action::Left);
-    relax(index(p, (d + 1) & 3, (r + 1) & 3), cost + 1, Action::Right);
+    relax(index(p, (d + 3) & 3, (r + 3) & 3, h), cost + 1, Action::Left);
+    relax(index(p, (d + 1) & 3, (r + 1) & 3, h), cost + 1, Action::Right);
     if (r == 2) continue;  // a forward now would reset the verifier
     const Vec2 f = p + dir_vec(d);
-    const Enter e = enter_kind(env, f, false);
-    if (e != Enter::kWalk && e != Enter::kDoor) continue;
-    const int c = cost + (e == Enter::kDoor ? 2 : 1);
-    const Action a = e == Enter::kDoor ? Action::Toggle : Action::Forward;
+    Enter e = enter_kind(env, f, h == 0);
+    if (e == Enter::kNo) continue;
+    int c = cost + 1;
+    Action a = Action::Forward;
+    int nh = h;
+    if (e == Enter::kDoor) {
+      c = cost + 2, a = Action::Toggle;
+    } else if (e == Enter::kBlocker) {
+      c = cost + 2 + kBlockerCost, a = Action::Pickup, nh = 1;
+    }
     if (r == 0 && cell_free(env, f + dir_vec(d)))
       relax(goal, c, a);
     else
-      relax(index(f, d, r), c, a);
+      relax(index(f, d, r, nh), c, a);
   }
   return out;
 }

@@ -32,6 +32,11 @@ class CellSet {
            bits_[static_cast<std::size_t>(p.y) * w_ + p.x] != 0;
   }
   bool empty() const { return count_ == 0; }
+  // Adds every cell of o (same size).
+  void merge(const CellSet& o) {
+    for (std::size_t i = 0; i < bits_.size() && i < o.bits_.size(); ++i)
+      if (o.bits_[i] && !bits_[i]) bits_[i] = 1, ++count_;
+  }
 
  private:
   int w_ = 0, h_ = 0, count_ = 0;
@@ -44,23 +49,26 @@ struct PathStep {
   enum Kind : std::uint8_t { kNone, kAtGoal, kMove } kind = kNone;
   Action action = Action::Done;
   int cost = 0;
-  // For kMove whose first action clears a blocker (Pickup): true.
-  bool clears_blocker = false;
+  // For kMove: the path goes through a key/ball/box that must be picked up on the way.
+  bool uses_blocker = false;
 };
 
 class PathPlanner {
  public:
   // Cheapest way from the agent's state to a state whose front cell is in `targets`.
-  // `with_blockers` lets the path go through keys/balls/boxes (first action Pickup when
-  // the agent faces one; the caller must have empty hands to take it).
-  PathStep to_facing(const Env& env, const CellSet& targets, bool with_blockers);
+  // `with_blockers` lets the path go through keys/balls/boxes (the action is Pickup when
+  // the agent faces one, so the caller must free its hands first).
+  // Cells of `avoid` (when given) are never entered.
+  PathStep to_facing(const Env& env, const CellSet& targets, bool with_blockers,
+                     const CellSet* avoid = nullptr);
   // Cheapest way to any state (cell, dir) flagged in `goal`, indexed (y*W + x)*4 + dir.
   PathStep to_states(const Env& env, const std::vector<std::uint8_t>& goal, bool with_blockers);
 
-  // For the pass-door verifier once it is "inside" with turn count `rot` (mod 4): the
-  // cheapest left/right/forward(/toggle) sequence ending in a forward taken with rot = 0
-  // after which the front cell is empty, never moving forward while rot = 2.
-  PathStep pass_exit(const Env& env, int rot);
+  // For the pass-door verifier once it is "inside" with turn count `rot` (mod 4), from the
+  // agent state (pos, dir): the cheapest left/right/forward(/toggle) sequence ending in a
+  // forward taken with rot = 0 after which the front cell is empty, never moving forward
+  // while rot = 2. With empty hands one key/ball/box on the way may be picked up.
+  PathStep pass_exit(const Env& env, Vec2 pos, Dir dir, int rot);
 
  private:
   struct Heap {
@@ -73,11 +81,11 @@ class PathPlanner {
   };
   void prepare(std::size_t states);
   template <class Goal>
-  PathStep search(const Env& env, Goal is_goal, bool with_blockers);
+  PathStep search(const Env& env, Goal is_goal, bool with_blockers, const CellSet* avoid);
 
   std::vector<int> dist_;
-  std::vector<std::uint8_t> first_;   // first action of the best path, per state
-  std::vector<std::uint8_t> clears_;  // first action clears a blocker
+  std::vector<std::uint8_t> first_;  // first action of the best path, per state
+  std::vector<std::uint8_t> uses_;   // the best path goes through a blocker
   Heap heap_;
 };
 
