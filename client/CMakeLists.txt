@@ -1,0 +1,19 @@
+# client/: the gRPC client wrapper and CLI (vlmhrl_client) and the `vlmhrl` binary.
+file(GLOB client_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
+vlmhrl_library(NAME vlmhrl_client SOURCES ${client_sources}
+               DEPS vlmhrl_proto gRPC::grpc++ protobuf::libprotobuf Threads::Threads
+               PRIVATE_DEPS CLI11::CLI11)
+
+# grpc.health.v1, whose .proto and C++ client Debian's gRPC packages do not ship.
+set(health_out ${CMAKE_CURRENT_BINARY_DIR}/gen)
+file(MAKE_DIRECTORY ${health_out})
+target_sources(vlmhrl_client PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/grpc/health/v1/health.proto)
+target_include_directories(vlmhrl_client PRIVATE ${health_out})
+protobuf_generate(TARGET vlmhrl_client LANGUAGE cpp
+                  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${health_out})
+protobuf_generate(TARGET vlmhrl_client LANGUAGE grpc
+                  GENERATE_EXTENSIONS .grpc.pb.h .grpc.pb.cc
+                  PLUGIN protoc-gen-grpc=$<TARGET_FILE:gRPC::grpc_cpp_plugin>
+                  IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${health_out})
+
+vlmhrl_executable(NAME vlmhrl SOURCES tools/vlmhrl.cc DEPS vlmhrl_client)

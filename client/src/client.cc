@@ -1,0 +1,149 @@
+#include "vlmhrl/client/client.h"
+
+#include <thread>
+
+#include "grpc/health/v1/health.grpc.pb.h"
+
+namespace vlmhrl::client {
+
+const char* health_name(Health h) {
+  switch (h) {
+    case Health::kServing:
+      return "SERVING";
+    case Health::kNotServing:
+      return "NOT_SERVING";
+    case Health::kServiceUnknown:
+      return "SERVICE_UNKNOWN";
+    case Health::kUnknown:
+      break;
+  }
+  return "UNKNOWN";
+}
+
+struct Client::Stubs {
+  std::unique_ptr<v1::SubgoalService::Stub> subgoal;
+  std::unique_ptr<v1::TrainingService::Stub> training;
+  std::unique_ptr<grpc::health::v1::Health::Stub> health;
+};
+
+namespace {
+std::shared_ptr<grpc::Channel> make_channel(const ClientOptions& o) {
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(o.max_receive_message_bytes);
+  args.SetMaxSendMessageSize(o.max_send_message_bytes);
+  return grpc::CreateCustomChannel(o.target, grpc::InsecureChannelCredentials(), args);
+}
+}  // namespace
+
+Client::Client(ClientOptions options) : Client(options, make_channel(options)) {}
+
+Client::Client(ClientOptions options, std::shared_ptr<grpc::Channel> channel)
+    : options_(std::move(options)),
+      channel_(std::move(channel)),
+      stubs_(std::make_unique<Stubs>()) {
+  stubs_->subgoal = v1::SubgoalService::NewStub(channel_);
+  stubs_->training = v1::TrainingService::NewStub(channel_);
+  stubs_->health = grpc::health::v1::Health::NewStub(channel_);
+}
+
+Client::~Client() = default;
+
+void Client::prepare(grpc::ClientContext& ctx, bool admin) const {
+  ctx.set_deadline(std::chrono::system_clock::now() + options_.timeout);
+  if (admin && !options_.admin_token.empty()) {
+    ctx.AddMetadata("authorization", "Bearer " + options_.admin_token);
+  }
+}
+
+grpc::Status Client::propose(const v1::ProposeSubgoalRequest& request,
+                             v1::ProposeSubgoalResponse* response) {
+  grpc::ClientContext ctx;
+  prepare(ctx, false);
+  return stubs_->subgoal->ProposeSubgoal(&ctx, request, response);
+}
+
+grpc::Status Client::report(const v1::ReportSubgoalResultRequest& request,
+                            v1::ReportSubgoalResultResponse* response) {
+  grpc::ClientContext ctx;
+  prepare(ctx, false);
+  return stubs_->subgoal->ReportSubgoalResult(&ctx, request, response);
+}
+
+grpc::Status Client::info(v1::ServerInfo* info) {
+  grpc::ClientContext ctx;
+  prepare(ctx, false);
+  return stubs_->subgoal->GetServerInfo(&ctx, v1::GetServerInfoRequest(), info);
+}
+
+grpc::Status Client::train(const v1::TrainRequest& request, v1::TrainJob* job) {
+  grpc::ClientContext ctx;
+  prepare(ctx, true);
+  return stubs_->training->Train(&ctx, request, job);
+}
+
+grpc::Status Client::get_job(const std::string& id, v1::TrainJob* job) {
+  grpc::ClientContext ctx;
+  prepare(ctx, false);
+  v1::GetTrainJobRequest req;
+  req.set_job_id(id);
+  return stubs_->training->GetTrainJob(&ctx, req, job);
+}
+
+grpc::Status Client::list_jobs(const v1::ListTrainJobsRequest& request,
+                               v1::ListTrainJobsResponse* response) {
+  grpc::ClientContext ctx;
+  prepare(ctx, false);
+  return stubs_->training->ListTrainJobs(&ctx, request, response);
+}
+
+grpc::Status Client::cancel(const std::string& id, v1::TrainJob* job) {
+  grpc::ClientContext ctx;
+  prepare(ctx, true);
+  v1::CancelTrainJobRequest req;
+  req.set_job_id(id);
+  return stubs_->training->CancelTrainJob(&ctx, req, job);
+}
+
+grpc::Status Client::watch(const std::string& id,
+                           const std::function<void(const v1::TrainProgress&)>& on_progress,
+                           const std::atomic<bool>* detach, bool* detached) {
+  grpc::ClientContext ctx;
+  v1::WatchTrainJobRequest req;
+  req.set_job_id(id);
+  std::atomic<bool> done{false};
+  std::atomic<bool> cancelled{false};
+  std::thread watchdog;
+  if (detach != nullptr) {
+    watchdog = std::thread([&] {
+      while (!done.load()) {
+        if (detach->load()) {
+          cancelled = true;
+          ctx.TryCancel();
+          return;
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      }
+    });
+  }
+  auto reader = stubs_->training->WatchTrainJob(&ctx, req);
+  v1::TrainProgress p;
+  while (reader->Read(&p)) on_progress(p);
+  grpc::Status status = reader->Finish();
+  done = true;
+  if (watchdog.joinable()) watchdog.join();
+  if (detached != nullptr) *detached = cancelled.load();
+  return status;
+}
+
+grpc::Status Client::health(const std::string& service, Health* health) {
+  grpc::ClientContext ctx;
+  prepare(ctx, false);
+  grpc::health::v1::HealthCheckRequest req;
+  req.set_service(service);
+  grpc::health::v1::HealthCheckResponse resp;
+  grpc::Status status = stubs_->health->Check(&ctx, req, &resp);
+  *health = status.ok() ? static_cast<Health>(resp.status()) : Health::kUnknown;
+  return status;
+}
+
+}  // namespace vlmhrl::client

@@ -1,0 +1,22 @@
+# server/: the gRPC front door (vlmhrl_server) and its binary (vlmhrl-server).
+file(GLOB server_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/*/*.cc)
+vlmhrl_library(NAME vlmhrl_server SOURCES ${server_sources}
+               DEPS vlmhrl_proto gRPC::grpc++ protobuf::libprotobuf Threads::Threads
+               PRIVATE_DEPS gRPC::grpc++_reflection SQLite::SQLite3 spdlog::spdlog
+                            nlohmann_json::nlohmann_json prometheus-cpp::pull
+                            prometheus-cpp::core OpenCV::core OpenCV::imgproc
+                            OpenCV::imgcodecs)
+
+execute_process(COMMAND git rev-parse --short=12 HEAD
+                WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}
+                OUTPUT_VARIABLE VLMHRL_SOURCE_REVISION OUTPUT_STRIP_TRAILING_WHITESPACE
+                ERROR_QUIET)
+if(NOT VLMHRL_SOURCE_REVISION)
+  set(VLMHRL_SOURCE_REVISION unknown)
+endif()
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/server.cc PROPERTIES
+  COMPILE_DEFINITIONS "VLMHRL_VERSION=\"${PROJECT_VERSION}\";VLMHRL_SOURCE_REVISION=\"${VLMHRL_SOURCE_REVISION}\"")
+
+vlmhrl_executable(NAME vlmhrl-server SOURCES tools/vlmhrl_server.cc
+                  DEPS vlmhrl_server spdlog::spdlog CLI11::CLI11)

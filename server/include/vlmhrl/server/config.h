@@ -1,0 +1,67 @@
+// The server's configuration: defaults, a JSON config file, then command-line flags.
+#pragma once
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "vlmhrl/server/types.h"
+
+namespace vlmhrl::server {
+
+struct ServerConfig {
+  // Network.
+  std::string listen = "127.0.0.1:50051";
+  std::string metrics_listen = "127.0.0.1:9464";  // empty: no metrics endpoint
+  std::uint64_t max_receive_message_bytes = 64ULL << 20;
+  std::uint64_t max_send_message_bytes = 16ULL << 20;
+  std::string admin_token;  // empty: Train and CancelTrainJob need no token
+
+  // Storage.
+  std::string db_path = "vlmhrl.db";
+  std::string checkpoint_dir = "checkpoints";
+
+  // Serving.
+  std::string policy = "uniform-random";  // "uniform-random" (baseline) or "none"
+  std::uint32_t max_queue_depth = 1024;
+  std::uint32_t max_batch_size = 32;
+  std::uint32_t max_batch_delay_us = 2000;
+  std::uint32_t batch_workers = 2;
+  std::uint32_t default_deadline_ms = 10000;
+  std::uint32_t episode_idle_timeout_s = 600;
+  HistoryMode default_history_mode = HistoryMode::kFull;
+
+  // Request validation limits.
+  std::uint32_t max_history_subgoals = 512;
+  std::uint32_t max_observations = 8192;  // all observations of one history
+  std::uint32_t max_text_bytes = 1024;    // goal and subgoal texts
+  std::uint64_t max_image_bytes = 8ULL << 20;
+  std::uint32_t max_image_side = 4096;
+
+  // Training.
+  std::uint32_t job_workers = 1;
+
+  // Process.
+  std::uint32_t shutdown_grace_ms = 5000;
+  std::string log_level = "info";
+
+  // Tasks and their subgoal sets; default: the three testing levels.
+  std::vector<TaskSpec> tasks;
+};
+
+// Defaults with the three testing levels as tasks.
+ServerConfig default_config();
+
+// Applies the keys of a JSON object (same names as the fields; "tasks" maps a task name to
+// a list of {"text", "skill"}) over `config`. Throws std::invalid_argument naming the key
+// on an unknown key or a value of the wrong type or range.
+void apply_config_json(const std::string& json_text, ServerConfig& config);
+void apply_config_file(const std::string& path, ServerConfig& config);
+
+// The resolved configuration as pretty JSON, the admin token redacted.
+std::string config_to_json(const ServerConfig& config);
+
+// Throws std::invalid_argument naming the field when a value is out of range.
+void validate_config(const ServerConfig& config);
+
+}  // namespace vlmhrl::server

@@ -1,0 +1,41 @@
+// Prometheus metrics of the server (prometheus-cpp, pull). Kept behind this small
+// interface so prometheus templates stay out of the rest of the server.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+
+namespace vlmhrl::server {
+
+class Metrics {
+ public:
+  // Serves /metrics on `listen` ("host:port"; empty: collect without serving).
+  explicit Metrics(const std::string& listen);
+  ~Metrics();
+  Metrics(const Metrics&) = delete;
+  Metrics& operator=(const Metrics&) = delete;
+
+  // One finished RPC: method name (e.g. "ProposeSubgoal"), status code name, latency.
+  void observe_rpc(const std::string& method, const std::string& code, double seconds);
+  void set_queue_depth(std::size_t depth);
+  void set_active_episodes(std::size_t episodes);
+  void add_reports_stored(std::uint64_t n);
+  void set_reports_total(std::uint64_t n);
+  void set_policy_version(const std::string& task, std::uint64_t version);
+  void set_batch_size(std::size_t n);
+  void set_job_progress(const std::string& job_id, std::uint64_t frames, std::uint64_t target);
+  // A configured limit was hit ("queue_depth", "deadline", ...).
+  void limit_hit(const std::string& limit);
+
+  // The text exposition of every metric (what /metrics serves).
+  std::string scrape() const;
+  // The bound port of the endpoint (0 when not serving).
+  int port() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace vlmhrl::server

@@ -1,0 +1,61 @@
+// The high-level policy seam: what the server needs from a subgoal-proposing policy.
+//
+// Implementations (the Flamingo actor-critic from agent/ and model/, the uniform baseline
+// here) see only validated plain structs; no gRPC, no tensors cross this header.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "vlmhrl/server/types.h"
+
+namespace vlmhrl::server {
+
+// One proposal request, as the policy sees it.
+struct ProposalQuery {
+  std::shared_ptr<const TaskSpec> task;  // never null; the set to choose from
+  EpisodeHistory history;                // validated; history.subgoals.size() == subgoal_seq
+  HistoryMode history_mode = HistoryMode::kFull;
+  bool greedy = false;     // choose the most probable subgoal instead of sampling
+  std::uint64_t seed = 0;  // never 0 here: the server derives one when the request has none
+  // Identifies the episode for caches only; an answer must not depend on it.
+  std::string episode_key;
+};
+
+// The policy's answer to one query.
+struct Proposal {
+  std::uint32_t subgoal_id = 0;  // index into query.task->subgoals
+  std::string text;              // the subgoal's text (the server may rewrite DropNextTo)
+  std::string skill;
+  float value = 0.0F;        // critic's value of the history
+  float log_prob = 0.0F;     // log-probability of subgoal_id
+  std::vector<float> probs;  // one per subgoal of the task, summing to 1
+  std::uint64_t policy_version = 0;
+  bool cache_hit = false;
+};
+
+// A high-level policy. Immutable once published: the server shares one instance between
+// threads and swaps in a new instance (load, validate, swap) instead of mutating it, so
+// every method must be safe to call concurrently.
+class SubgoalPolicy {
+ public:
+  virtual ~SubgoalPolicy() = default;
+
+  // Answers a batch of queries (from different episodes, possibly different tasks), one
+  // Proposal per query in the same order. Must be a pure function of (query.task,
+  // query.history, query.history_mode, query.greedy, query.seed) and version(). Throws
+  // std::exception on failure; the server answers the whole batch INTERNAL.
+  virtual std::vector<Proposal> propose_batch(const std::vector<ProposalQuery>& queries) const = 0;
+
+  // Version stamped on every answer; strictly increases with each published policy.
+  virtual std::uint64_t version() const = 0;
+
+  // Short human-readable description, e.g. "uniform-random baseline".
+  virtual std::string describe() const = 0;
+};
+
+using PolicyPtr = std::shared_ptr<const SubgoalPolicy>;
+
+}  // namespace vlmhrl::server

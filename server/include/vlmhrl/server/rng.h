@@ -1,0 +1,36 @@
+// Seeded, library-independent randomness and hashing (same result on any machine).
+#pragma once
+
+#include <cstdint>
+#include <string_view>
+
+namespace vlmhrl::server {
+
+inline std::uint64_t splitmix64(std::uint64_t& state) {
+  std::uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+  return z ^ (z >> 31);
+}
+
+// FNV-1a 64 over bytes, folded into `h` (start with kFnvOffset).
+inline constexpr std::uint64_t kFnvOffset = 0xCBF29CE484222325ULL;
+inline std::uint64_t fnv1a(std::string_view bytes, std::uint64_t h = kFnvOffset) {
+  for (unsigned char c : bytes) {
+    h ^= c;
+    h *= 0x100000001B3ULL;
+  }
+  return h;
+}
+
+// Uniform integer in [0, n) without modulo bias (Lemire's method with rejection).
+inline std::uint32_t uniform_below(std::uint64_t& state, std::uint32_t n) {
+  const std::uint64_t threshold = (0x100000000ULL - n) % n;
+  for (;;) {
+    const std::uint64_t r = splitmix64(state) >> 32;
+    const std::uint64_t m = r * n;
+    if ((m & 0xFFFFFFFFULL) >= threshold) return static_cast<std::uint32_t>(m >> 32);
+  }
+}
+
+}  // namespace vlmhrl::server

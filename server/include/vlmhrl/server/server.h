@@ -1,0 +1,62 @@
+// The vlmhrl gRPC server: SubgoalService, TrainingService, grpc.health.v1 and reflection,
+// assembled from a ServerConfig and the components linked in (policy, training backends,
+// skill library).
+#pragma once
+
+#include <map>
+#include <memory>
+
+#include "vlmhrl/server/config.h"
+#include "vlmhrl/server/policy.h"
+#include "vlmhrl/server/skill_runner.h"
+#include "vlmhrl/server/training.h"
+
+namespace vlmhrl::server {
+
+class JobManager;
+class Metrics;
+class PolicyTable;
+class Store;
+
+// What the binary (or a test) links in. A null policy means config.policy decides.
+struct ServerComponents {
+  PolicyPtr policy;
+  std::map<TrainTarget, std::shared_ptr<TrainingBackend>> backends;
+  std::shared_ptr<const SkillRunner> skills;
+};
+
+// The readiness service name of grpc.health.v1 ("" is liveness).
+inline constexpr const char* kReadinessService = "vlmhrl.v1.SubgoalService";
+
+class Server {
+ public:
+  // Opens the database and builds every component; throws std::invalid_argument or
+  // std::runtime_error naming what is wrong.
+  explicit Server(ServerConfig config, ServerComponents components = {});
+  ~Server();  // shutdown() if still running
+  Server(const Server&) = delete;
+  Server& operator=(const Server&) = delete;
+
+  // Binds and starts serving; throws std::runtime_error when the address cannot be bound.
+  void start();
+  // The bound port (after start()), also when the config asked for port 0.
+  int port() const;
+  int metrics_port() const;
+
+  // Graceful stop: readiness and liveness NOT_SERVING, no new calls, in-flight calls
+  // drained for up to shutdown_grace_ms, running jobs interrupted at a checkpoint (they
+  // resume at the next start), the database closed last. Idempotent.
+  void shutdown();
+
+  const ServerConfig& config() const;
+  PolicyTable& policies();
+  JobManager& jobs();
+  Store& store();
+  Metrics& metrics();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace vlmhrl::server

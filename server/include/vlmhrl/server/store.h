@@ -1,0 +1,88 @@
+// Durable storage in one embedded SQLite database (WAL, synchronous=FULL): episodes and
+// their reported subgoals (idempotent on (run_id, episode_id, subgoal_seq)), training jobs,
+// and small counters. A call that returns has committed: an acknowledged report or job
+// record survives a crash or restart. Thread-safe (one connection behind a mutex).
+#pragma once
+
+#include <cstdint>
+#include <mutex>
+#include <optional>
+#include <string>
+#include <vector>
+
+struct sqlite3;
+
+namespace vlmhrl::server {
+
+class Store {
+ public:
+  // Opens (creating if needed) the database; throws std::runtime_error naming the path.
+  explicit Store(const std::string& path);
+  ~Store();
+  Store(const Store&) = delete;
+  Store& operator=(const Store&) = delete;
+
+  struct EpisodeStartRow {
+    std::string task_name;  // empty for a custom task
+    std::string task_blob;  // serialized vlmhrl.v1.Task
+    std::string goal;
+    std::string start_blob;  // serialized vlmhrl.v1.EpisodeStart
+    bool training_enabled = false;
+  };
+  struct EpisodeRow {
+    std::string task_blob;
+    bool done = false;
+    std::uint32_t stored_subgoals = 0;
+  };
+  std::optional<EpisodeRow> find_episode(const std::string& run_id,
+                                         const std::string& episode_id) const;
+
+  struct ReportRow {
+    std::string run_id;
+    std::string episode_id;
+    std::uint32_t subgoal_seq = 0;
+    std::optional<EpisodeStartRow> start;  // required for subgoal_seq 0
+    std::string report_blob;               // the deterministic serialized request
+    std::uint64_t policy_version = 0;
+    bool training_enabled = false;
+    bool episode_done = false;
+    double episode_return = 0.0;
+  };
+  enum class PutResult {
+    kStored,          // new, committed
+    kDuplicate,       // the same report was already stored; nothing changed
+    kConflict,        // a different report is stored under the same key
+    kUnknownEpisode,  // subgoal_seq > 0 and no episode
+    kGap,             // subgoal_seq > stored subgoals
+    kEpisodeDone,     // the episode already ended
+  };
+  struct PutOutcome {
+    PutResult result = PutResult::kStored;
+    std::uint32_t stored_subgoals = 0;  // after the call
+  };
+  // Checks and stores atomically (one transaction).
+  PutOutcome put_report(const ReportRow& row);
+
+  // The stored report blobs of an episode in subgoal_seq order.
+  std::vector<std::string> episode_reports(const std::string& run_id,
+                                           const std::string& episode_id) const;
+  std::uint64_t count_reports() const;
+  std::uint64_t count_episodes() const;
+
+  // Jobs: the serialized vlmhrl.v1.TrainJob keyed by id.
+  std::uint64_t next_job_number();  // 1, 2, ... persisted
+  void put_job(const std::string& id, int state, std::int64_t created_ms, const std::string& blob);
+  std::vector<std::string> load_jobs() const;  // oldest first
+
+  // Named counters (e.g. the highest policy version ever published).
+  std::uint64_t get_counter(const std::string& name) const;
+  void set_counter(const std::string& name, std::uint64_t value);
+
+ private:
+  void exec(const char* sql) const;
+  sqlite3* db_ = nullptr;
+  std::string path_;
+  mutable std::mutex mu_;
+};
+
+}  // namespace vlmhrl::server

@@ -1,0 +1,96 @@
+// The training seam: what a job manager needs from something that trains.
+//
+// A TrainingBackend is registered per target (HIGH_LEVEL, SKILL, BASELINE); the job
+// manager runs it on a worker thread, streams its progress to watchers, persists it, and
+// publishes the policy it returns. No gRPC or tensors cross this header.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <memory>
+#include <string>
+
+#include "vlmhrl/server/policy.h"
+#include "vlmhrl/server/types.h"
+
+namespace vlmhrl::server {
+
+enum class TrainTarget { kHighLevel = 1, kSkill = 2, kBaseline = 3 };
+enum class ExperienceSource { kSimulated = 1, kReported = 2 };
+enum class LmMode { kRandomInit = 1, kTuneAll = 2, kFrozenAll = 3 };
+
+// A job's configuration with the defaults of its target filled in.
+struct TrainConfig {
+  std::string job_id;
+  TrainTarget target = TrainTarget::kHighLevel;
+  std::string level;  // testing level (HIGH_LEVEL, BASELINE) or the skill's basic level
+  std::string skill;  // SKILL only
+  ExperienceSource source = ExperienceSource::kSimulated;
+  LmMode lm_mode = LmMode::kRandomInit;
+  std::string lm_preset = "small";
+  HistoryMode history_mode = HistoryMode::kFull;
+  float lr = 1e-4F;
+  std::uint64_t frames = 1'000'000;
+  std::uint64_t seed = 1;
+  std::uint32_t episodes_per_iteration = 4;
+  std::uint32_t minibatch_episodes = 4;
+  std::uint32_t epochs = 4;
+  std::uint32_t skill_budget_steps = 16;
+  std::uint64_t eval_interval_frames = 50'000;
+  std::uint32_t eval_episodes = 100;
+  std::string init_checkpoint;    // empty: fresh, or resume_checkpoint when set
+  std::string resume_checkpoint;  // the job's own latest checkpoint after a restart
+  std::string checkpoint_dir;     // where the job may write its checkpoints
+  bool publish_during_training = false;
+  // For HIGH_LEVEL: the task the job trains, and the version a policy it publishes must
+  // carry (the first publish; later publishes add 1 each).
+  std::shared_ptr<const TaskSpec> task;
+  std::uint64_t next_policy_version = 1;
+};
+
+// One progress snapshot reported by a backend.
+struct TrainProgressUpdate {
+  std::uint64_t frames = 0;
+  std::uint64_t iteration = 0;
+  double eval_return_mean = 0.0;
+  double eval_return_std = 0.0;
+  double eval_success_rate = 0.0;
+  double train_return_mean = 0.0;
+  double policy_loss = 0.0;
+  double value_loss = 0.0;
+  double entropy = 0.0;
+  double frames_per_second = 0.0;
+  std::string message;
+};
+
+// Where a running backend sends what it does. Called from the backend's thread.
+class ProgressSink {
+ public:
+  virtual ~ProgressSink() = default;
+  virtual void report(const TrainProgressUpdate& update) = 0;
+  // Records the path of the job's latest checkpoint (written atomically by the backend).
+  virtual void checkpoint(const std::string& path) = 0;
+  // Publishes an intermediate policy (publish_during_training). Throws std::exception
+  // when the server rejects it (wrong task, non-increasing version, failed validation).
+  virtual void publish(PolicyPtr policy) = 0;
+};
+
+// What a finished run hands back: the policy to publish (HIGH_LEVEL; may be null for
+// targets that do not serve proposals) and its final checkpoint.
+struct TrainResult {
+  PolicyPtr policy;
+  std::string checkpoint;
+};
+
+class TrainingBackend {
+ public:
+  virtual ~TrainingBackend() = default;
+  // Trains until config.frames are spent or `cancel` becomes true (then it finishes the
+  // current iteration, checkpoints and returns promptly). Throws std::exception on
+  // failure; the job ends FAILED with what().
+  virtual TrainResult run(const TrainConfig& config, ProgressSink& sink,
+                          const std::atomic<bool>& cancel) = 0;
+  virtual std::string describe() const = 0;
+};
+
+}  // namespace vlmhrl::server

@@ -1,0 +1,79 @@
+// Plain C++ mirrors of the wire contract's episode, task and proposal messages.
+//
+// This is the policy seam's vocabulary: it knows nothing of gRPC, protobuf or tensors, so
+// the agent/ and model/ modules can implement SubgoalPolicy against it alone. The server
+// translates proto <-> these structs in one place (convert.cc), where all validation
+// happens: a policy receives only histories that passed it.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace vlmhrl::server {
+
+// BabyAI's egocentric symbolic view: 7x7x3 bytes indexed (x*7 + y)*3 + channel.
+inline constexpr int kViewSize = 7;
+inline constexpr int kViewChannels = 3;
+inline constexpr std::size_t kSymbolicBytes = kViewSize * kViewSize * kViewChannels;  // 147
+// Largest value of each channel: object type, colour, state.
+inline constexpr std::uint8_t kMaxObjectType = 10;
+inline constexpr std::uint8_t kMaxColour = 5;
+inline constexpr std::uint8_t kMaxState = 2;
+
+// A decoded camera image, 8-bit RGB, row-major, rgb.size() == width * height * 3.
+struct RgbImage {
+  int width = 0;
+  int height = 0;
+  std::vector<std::uint8_t> rgb;
+};
+
+// One observation: a symbolic view or a decoded image.
+struct Observation {
+  enum class Kind { kSymbolic, kImage };
+  Kind kind = Kind::kSymbolic;
+  std::array<std::uint8_t, kSymbolicBytes> grid{};  // valid when kind == kSymbolic
+  RgbImage image;                                   // valid when kind == kImage
+  std::uint8_t direction = 0;                       // 0 east, 1 south, 2 west, 3 north
+};
+
+enum class HistoryMode { kFull = 1, kAbstract = 2 };
+enum class SubgoalStatus { kInProgress = 1, kSuccess = 2, kFailure = 3 };
+
+// One finished (or interrupted) subgoal of an episode.
+struct SubgoalRecord {
+  std::uint32_t subgoal_seq = 0;
+  std::uint32_t subgoal_id = 0;  // index into TaskSpec::subgoals
+  std::string subgoal_text;
+  std::string skill;
+  std::uint32_t start_step = 0;
+  std::uint32_t end_step = 0;
+  std::vector<Observation> observations;  // post-action observations, in order
+  SubgoalStatus status = SubgoalStatus::kInProgress;
+  double reward = 0.0;
+  std::uint64_t policy_version = 0;
+  float log_prob = 0.0F;
+  float value = 0.0F;
+};
+
+// An episode's history up to a subgoal boundary.
+struct EpisodeHistory {
+  std::string goal;
+  Observation initial_observation;
+  std::vector<SubgoalRecord> subgoals;  // subgoals[i].subgoal_seq == i
+};
+
+// One entry of a task's subgoal set.
+struct SubgoalSpec {
+  std::string text;   // e.g. "open the blue box"
+  std::string skill;  // e.g. "OpenBox"
+};
+
+// A subgoal set a proposal chooses from: a named task, or a custom list (name empty).
+struct TaskSpec {
+  std::string name;
+  std::vector<SubgoalSpec> subgoals;  // in id order
+};
+
+}  // namespace vlmhrl::server

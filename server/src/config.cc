@@ -1,0 +1,209 @@
+#include "vlmhrl/server/config.h"
+
+#include <fstream>
+#include <limits>
+#include <nlohmann/json.hpp>
+#include <sstream>
+#include <stdexcept>
+
+#include "vlmhrl/server/task_registry.h"
+
+namespace vlmhrl::server {
+namespace {
+
+using nlohmann::json;
+
+template <typename T>
+void read_uint(const json& v, const std::string& key, T& out) {
+  if (!v.is_number_unsigned() && !(v.is_number_integer() && v.get<std::int64_t>() >= 0)) {
+    throw std::invalid_argument("config." + key + ": expected a non-negative integer");
+  }
+  const auto x = v.get<std::uint64_t>();
+  if (x > std::numeric_limits<T>::max()) {
+    throw std::invalid_argument("config." + key + ": " + std::to_string(x) + " is too large");
+  }
+  out = static_cast<T>(x);
+}
+
+void read_string(const json& v, const std::string& key, std::string& out) {
+  if (!v.is_string()) throw std::invalid_argument("config." + key + ": expected a string");
+  out = v.get<std::string>();
+}
+
+std::string mode_name(HistoryMode m) {
+  return m == HistoryMode::kAbstract ? "abstract" : "full";
+}
+
+}  // namespace
+
+ServerConfig default_config() {
+  ServerConfig c;
+  c.tasks = default_tasks();
+  return c;
+}
+
+void apply_config_json(const std::string& json_text, ServerConfig& c) {
+  json j;
+  try {
+    j = json::parse(json_text);
+  } catch (const json::exception& e) {
+    throw std::invalid_argument(std::string("config: not valid JSON: ") + e.what());
+  }
+  if (!j.is_object()) throw std::invalid_argument("config: expected a JSON object");
+  for (const auto& [key, v] : j.items()) {
+    if (key == "listen") {
+      read_string(v, key, c.listen);
+    } else if (key == "metrics_listen") {
+      read_string(v, key, c.metrics_listen);
+    } else if (key == "max_receive_message_bytes") {
+      read_uint(v, key, c.max_receive_message_bytes);
+    } else if (key == "max_send_message_bytes") {
+      read_uint(v, key, c.max_send_message_bytes);
+    } else if (key == "admin_token") {
+      read_string(v, key, c.admin_token);
+    } else if (key == "db_path") {
+      read_string(v, key, c.db_path);
+    } else if (key == "checkpoint_dir") {
+      read_string(v, key, c.checkpoint_dir);
+    } else if (key == "policy") {
+      read_string(v, key, c.policy);
+    } else if (key == "max_queue_depth") {
+      read_uint(v, key, c.max_queue_depth);
+    } else if (key == "max_batch_size") {
+      read_uint(v, key, c.max_batch_size);
+    } else if (key == "max_batch_delay_us") {
+      read_uint(v, key, c.max_batch_delay_us);
+    } else if (key == "batch_workers") {
+      read_uint(v, key, c.batch_workers);
+    } else if (key == "default_deadline_ms") {
+      read_uint(v, key, c.default_deadline_ms);
+    } else if (key == "episode_idle_timeout_s") {
+      read_uint(v, key, c.episode_idle_timeout_s);
+    } else if (key == "default_history_mode") {
+      std::string m;
+      read_string(v, key, m);
+      if (m == "full") {
+        c.default_history_mode = HistoryMode::kFull;
+      } else if (m == "abstract") {
+        c.default_history_mode = HistoryMode::kAbstract;
+      } else {
+        throw std::invalid_argument("config.default_history_mode: \"" + m +
+                                    "\" is not \"full\" or \"abstract\"");
+      }
+    } else if (key == "max_history_subgoals") {
+      read_uint(v, key, c.max_history_subgoals);
+    } else if (key == "max_observations") {
+      read_uint(v, key, c.max_observations);
+    } else if (key == "max_text_bytes") {
+      read_uint(v, key, c.max_text_bytes);
+    } else if (key == "max_image_bytes") {
+      read_uint(v, key, c.max_image_bytes);
+    } else if (key == "max_image_side") {
+      read_uint(v, key, c.max_image_side);
+    } else if (key == "job_workers") {
+      read_uint(v, key, c.job_workers);
+    } else if (key == "shutdown_grace_ms") {
+      read_uint(v, key, c.shutdown_grace_ms);
+    } else if (key == "log_level") {
+      read_string(v, key, c.log_level);
+    } else if (key == "tasks") {
+      if (!v.is_object()) {
+        throw std::invalid_argument("config.tasks: expected an object of task name -> subgoals");
+      }
+      std::vector<TaskSpec> tasks;
+      for (const auto& [name, list] : v.items()) {
+        const std::string where = "config.tasks." + name;
+        if (!list.is_array()) throw std::invalid_argument(where + ": expected a list");
+        TaskSpec t;
+        t.name = name;
+        for (std::size_t i = 0; i < list.size(); ++i) {
+          const json& e = list[i];
+          const std::string at = where + "[" + std::to_string(i) + "]";
+          if (!e.is_object() || !e.contains("text") || !e.contains("skill") || e.size() != 2) {
+            throw std::invalid_argument(at + ": expected {\"text\": ..., \"skill\": ...}");
+          }
+          SubgoalSpec s;
+          read_string(e["text"], at.substr(7) + ".text", s.text);
+          read_string(e["skill"], at.substr(7) + ".skill", s.skill);
+          t.subgoals.push_back(std::move(s));
+        }
+        tasks.push_back(std::move(t));
+      }
+      c.tasks = std::move(tasks);
+    } else {
+      throw std::invalid_argument("config: unknown key \"" + key + "\"");
+    }
+  }
+}
+
+void apply_config_file(const std::string& path, ServerConfig& config) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument("config file " + path + ": cannot be read");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  apply_config_json(ss.str(), config);
+}
+
+std::string config_to_json(const ServerConfig& c) {
+  json j;
+  j["listen"] = c.listen;
+  j["metrics_listen"] = c.metrics_listen;
+  j["max_receive_message_bytes"] = c.max_receive_message_bytes;
+  j["max_send_message_bytes"] = c.max_send_message_bytes;
+  j["admin_token"] = c.admin_token.empty() ? "" : "<redacted>";
+  j["db_path"] = c.db_path;
+  j["checkpoint_dir"] = c.checkpoint_dir;
+  j["policy"] = c.policy;
+  j["max_queue_depth"] = c.max_queue_depth;
+  j["max_batch_size"] = c.max_batch_size;
+  j["max_batch_delay_us"] = c.max_batch_delay_us;
+  j["batch_workers"] = c.batch_workers;
+  j["default_deadline_ms"] = c.default_deadline_ms;
+  j["episode_idle_timeout_s"] = c.episode_idle_timeout_s;
+  j["default_history_mode"] = mode_name(c.default_history_mode);
+  j["max_history_subgoals"] = c.max_history_subgoals;
+  j["max_observations"] = c.max_observations;
+  j["max_text_bytes"] = c.max_text_bytes;
+  j["max_image_bytes"] = c.max_image_bytes;
+  j["max_image_side"] = c.max_image_side;
+  j["job_workers"] = c.job_workers;
+  j["shutdown_grace_ms"] = c.shutdown_grace_ms;
+  j["log_level"] = c.log_level;
+  json tasks = json::object();
+  for (const TaskSpec& t : c.tasks) {
+    json list = json::array();
+    for (const SubgoalSpec& s : t.subgoals) list.push_back({{"text", s.text}, {"skill", s.skill}});
+    tasks[t.name] = list;
+  }
+  j["tasks"] = tasks;
+  return j.dump(2);
+}
+
+void validate_config(const ServerConfig& c) {
+  auto require = [](bool ok, const std::string& msg) {
+    if (!ok) throw std::invalid_argument("config." + msg);
+  };
+  require(!c.listen.empty(), "listen: must not be empty");
+  require(c.policy == "uniform-random" || c.policy == "none",
+          "policy: \"" + c.policy + "\" is not \"uniform-random\" or \"none\"");
+  require(c.max_receive_message_bytes >= 1024 && c.max_receive_message_bytes <= (1ULL << 31) - 1,
+          "max_receive_message_bytes: must be in [1024, 2^31-1]");
+  require(c.max_send_message_bytes >= 1024 && c.max_send_message_bytes <= (1ULL << 31) - 1,
+          "max_send_message_bytes: must be in [1024, 2^31-1]");
+  require(c.max_queue_depth >= 1, "max_queue_depth: must be at least 1");
+  require(c.max_batch_size >= 1, "max_batch_size: must be at least 1");
+  require(c.batch_workers >= 1 && c.batch_workers <= 256, "batch_workers: must be in [1, 256]");
+  require(c.job_workers >= 1 && c.job_workers <= 64, "job_workers: must be in [1, 64]");
+  require(c.default_deadline_ms >= 1, "default_deadline_ms: must be at least 1");
+  require(c.max_history_subgoals >= 1, "max_history_subgoals: must be at least 1");
+  require(c.max_text_bytes >= 16, "max_text_bytes: must be at least 16");
+  require(c.max_image_side >= 1, "max_image_side: must be at least 1");
+  require(c.log_level == "trace" || c.log_level == "debug" || c.log_level == "info" ||
+              c.log_level == "warn" || c.log_level == "error" || c.log_level == "critical" ||
+              c.log_level == "off",
+          "log_level: \"" + c.log_level + "\" is not a spdlog level");
+  TaskRegistry check(c.tasks);  // throws on inconsistent task sets
+  (void)check;
+}
+
+}  // namespace vlmhrl::server

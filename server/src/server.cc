@@ -1,0 +1,168 @@
+#include "vlmhrl/server/server.h"
+
+#include <grpcpp/ext/proto_server_reflection_plugin.h>
+#include <grpcpp/grpcpp.h>
+#include <grpcpp/health_check_service_interface.h>
+#include <spdlog/spdlog.h>
+
+#include <stdexcept>
+
+#include "services.h"
+#include "vlmhrl/server/uniform_random_policy.h"
+
+#ifndef VLMHRL_VERSION
+#define VLMHRL_VERSION "0.0.0"
+#endif
+#ifndef VLMHRL_SOURCE_REVISION
+#define VLMHRL_SOURCE_REVISION "unknown"
+#endif
+
+namespace vlmhrl::server {
+
+struct Server::Impl {
+  ServerConfig config;
+  ServerComponents components;
+  TaskRegistry registry;
+  Metrics metrics;
+  Store store;
+  PolicyTable policies;
+  JobManager jobs;
+  EpisodeTracker episodes;
+  ProposalBatcher batcher;
+  ServiceState state;
+  SubgoalServiceImpl subgoal_service;
+  TrainingServiceImpl training_service;
+  std::unique_ptr<grpc::Server> server;
+  int port = 0;
+  bool started = false;
+  bool stopped = false;
+
+  Impl(ServerConfig c, ServerComponents comp)
+      : config((validate_config(c), std::move(c))),
+        components(std::move(comp)),
+        registry(config.tasks),
+        metrics(config.metrics_listen),
+        store(config.db_path),
+        policies(registry),
+        jobs({config.job_workers, config.checkpoint_dir, config.default_history_mode}, store,
+             policies, registry, &metrics),
+        episodes(std::chrono::seconds(config.episode_idle_timeout_s)),
+        batcher(
+            {config.max_queue_depth, config.max_batch_size,
+             std::chrono::microseconds(config.max_batch_delay_us), config.batch_workers},
+            [this](const std::string& task) { return policies.get(task); },
+            [this](std::size_t d) { metrics.set_queue_depth(d); },
+            [this](std::size_t n) { metrics.set_batch_size(n); }),
+        state{config,
+              registry,
+              ValidationLimits::from(config),
+              policies,
+              store,
+              jobs,
+              batcher,
+              metrics,
+              episodes,
+              components.skills,
+              VLMHRL_VERSION,
+              VLMHRL_SOURCE_REVISION},
+        subgoal_service(state),
+        training_service(state) {}
+};
+
+Server::Server(ServerConfig config, ServerComponents components)
+    : impl_(std::make_unique<Impl>(std::move(config), std::move(components))) {
+  Impl& m = *impl_;
+  m.policies.on_publish([this](const std::string& task, std::uint64_t version) {
+    impl_->metrics.set_policy_version(task, version);
+    if (impl_->server && !impl_->stopped) {
+      impl_->server->GetHealthCheckService()->SetServingStatus(kReadinessService, true);
+    }
+  });
+  // Versions are never reused: a restarted server starts above every version it published.
+  const std::uint64_t floor = m.store.get_counter("max_policy_version");
+  PolicyPtr initial = m.components.policy;
+  if (!initial && m.config.policy == "uniform-random") {
+    initial = std::make_shared<UniformRandomPolicy>(floor + 1);
+  }
+  if (initial) {
+    m.policies.publish("", initial);
+    m.store.set_counter("max_policy_version", std::max(floor, initial->version()));
+  }
+  for (const auto& [target, backend] : m.components.backends) {
+    m.jobs.register_backend(target, backend);
+  }
+  m.metrics.set_reports_total(m.store.count_reports());
+}
+
+Server::~Server() {
+  shutdown();
+}
+
+void Server::start() {
+  Impl& m = *impl_;
+  if (m.started) return;
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(m.config.listen, grpc::InsecureServerCredentials(), &m.port);
+  builder.SetMaxReceiveMessageSize(static_cast<int>(m.config.max_receive_message_bytes));
+  builder.SetMaxSendMessageSize(static_cast<int>(m.config.max_send_message_bytes));
+  builder.RegisterService(&m.subgoal_service);
+  builder.RegisterService(&m.training_service);
+  m.server = builder.BuildAndStart();
+  if (!m.server || m.port == 0) {
+    m.server.reset();
+    throw std::runtime_error("listen " + m.config.listen + ": cannot bind");
+  }
+  grpc::HealthCheckServiceInterface* health = m.server->GetHealthCheckService();
+  health->SetServingStatus("", true);
+  health->SetServingStatus(kReadinessService, m.policies.ready());
+  health->SetServingStatus("vlmhrl.v1.TrainingService", true);
+  m.jobs.start();
+  m.started = true;
+  spdlog::info("listening on {} (port {}); policy: {}; metrics: {}", m.config.listen, m.port,
+               m.policies.ready() ? m.policies.get("")->describe() : "none",
+               m.config.metrics_listen.empty() ? "off" : m.config.metrics_listen);
+}
+
+int Server::port() const {
+  return impl_->port;
+}
+int Server::metrics_port() const {
+  return impl_->metrics.port();
+}
+
+void Server::shutdown() {
+  Impl& m = *impl_;
+  if (m.stopped) return;
+  m.stopped = true;
+  if (m.server) {
+    spdlog::info("shutting down: draining for up to {} ms", m.config.shutdown_grace_ms);
+    m.server->GetHealthCheckService()->SetServingStatus(false);
+    m.jobs.request_stop();  // ends watch streams, asks running jobs to checkpoint
+    m.server->Shutdown(std::chrono::system_clock::now() +
+                       std::chrono::milliseconds(m.config.shutdown_grace_ms));
+  }
+  m.batcher.stop();
+  m.jobs.shutdown();
+  if (m.server) m.server->Wait();
+  spdlog::info("stopped");
+}
+
+const ServerConfig& Server::config() const {
+  return impl_->config;
+}
+PolicyTable& Server::policies() {
+  return impl_->policies;
+}
+JobManager& Server::jobs() {
+  return impl_->jobs;
+}
+Store& Server::store() {
+  return impl_->store;
+}
+Metrics& Server::metrics() {
+  return impl_->metrics;
+}
+
+}  // namespace vlmhrl::server

@@ -1,0 +1,462 @@
+#include "services.h"
+
+#include <google/protobuf/io/coded_stream.h>
+#include <google/protobuf/io/zero_copy_stream_impl_lite.h>
+#include <spdlog/spdlog.h>
+
+namespace vlmhrl::server {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double seconds_since(Clock::time_point t0) {
+  return std::chrono::duration<double>(Clock::now() - t0).count();
+}
+
+// Runs a handler body: RpcError becomes its status, any other exception INTERNAL with its
+// message (one failing request never takes the server down); every call is counted.
+template <typename F>
+grpc::Status guarded(ServiceState& s, const char* method, F&& body) {
+  const Clock::time_point t0 = Clock::now();
+  grpc::Status status;
+  try {
+    status = body();
+  } catch (const RpcError& e) {
+    status = e.status();
+  } catch (const std::exception& e) {
+    status = grpc::Status(grpc::StatusCode::INTERNAL, std::string(method) + ": " + e.what());
+  } catch (...) {
+    status = grpc::Status(grpc::StatusCode::INTERNAL, std::string(method) + ": unknown error");
+  }
+  s.metrics.observe_rpc(method, status_code_name(status.error_code()), seconds_since(t0));
+  if (status.error_code() == grpc::StatusCode::INTERNAL) {
+    spdlog::error("rpc={} code=INTERNAL msg=\"{}\"", method, status.error_message());
+  } else if (!status.ok()) {
+    spdlog::debug("rpc={} code={} msg=\"{}\"", method, status_code_name(status.error_code()),
+                  status.error_message());
+  }
+  return status;
+}
+
+std::string deterministic_bytes(const google::protobuf::Message& m) {
+  std::string out;
+  {
+    google::protobuf::io::StringOutputStream raw(&out);
+    google::protobuf::io::CodedOutputStream coded(&raw);
+    coded.SetSerializationDeterministic(true);
+    m.SerializeToCodedStream(&coded);
+  }
+  return out;
+}
+
+// The deadline a proposal must be answered by: the client's, capped by the default.
+Clock::time_point proposal_deadline(const grpc::CallbackServerContext& ctx,
+                                    std::uint32_t default_ms) {
+  const Clock::time_point cap = Clock::now() + std::chrono::milliseconds(default_ms);
+  const auto client = ctx.deadline();
+  if (client == std::chrono::system_clock::time_point::max()) return cap;
+  const auto remaining = client - std::chrono::system_clock::now();
+  const Clock::time_point own =
+      Clock::now() + std::chrono::duration_cast<Clock::duration>(remaining);
+  return std::min(own, cap);
+}
+
+bool constant_time_equal(const std::string& a, const std::string& b) {
+  if (a.size() != b.size()) return false;
+  unsigned char diff = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    diff |= static_cast<unsigned char>(a[i] ^ b[i]);
+  }
+  return diff == 0;
+}
+
+}  // namespace
+
+const char* status_code_name(grpc::StatusCode code) {
+  switch (code) {
+    case grpc::StatusCode::OK:
+      return "OK";
+    case grpc::StatusCode::CANCELLED:
+      return "CANCELLED";
+    case grpc::StatusCode::UNKNOWN:
+      return "UNKNOWN";
+    case grpc::StatusCode::INVALID_ARGUMENT:
+      return "INVALID_ARGUMENT";
+    case grpc::StatusCode::DEADLINE_EXCEEDED:
+      return "DEADLINE_EXCEEDED";
+    case grpc::StatusCode::NOT_FOUND:
+      return "NOT_FOUND";
+    case grpc::StatusCode::ALREADY_EXISTS:
+      return "ALREADY_EXISTS";
+    case grpc::StatusCode::PERMISSION_DENIED:
+      return "PERMISSION_DENIED";
+    case grpc::StatusCode::RESOURCE_EXHAUSTED:
+      return "RESOURCE_EXHAUSTED";
+    case grpc::StatusCode::FAILED_PRECONDITION:
+      return "FAILED_PRECONDITION";
+    case grpc::StatusCode::ABORTED:
+      return "ABORTED";
+    case grpc::StatusCode::OUT_OF_RANGE:
+      return "OUT_OF_RANGE";
+    case grpc::StatusCode::UNIMPLEMENTED:
+      return "UNIMPLEMENTED";
+    case grpc::StatusCode::INTERNAL:
+      return "INTERNAL";
+    case grpc::StatusCode::UNAVAILABLE:
+      return "UNAVAILABLE";
+    case grpc::StatusCode::DATA_LOSS:
+      return "DATA_LOSS";
+    case grpc::StatusCode::UNAUTHENTICATED:
+      return "UNAUTHENTICATED";
+    default:
+      return "UNKNOWN";
+  }
+}
+
+std::size_t EpisodeTracker::touch(const std::string& key) {
+  std::lock_guard lock(mu_);
+  const Clock::time_point now = Clock::now();
+  last_seen_[key] = now;
+  if (now - last_prune_ > std::chrono::seconds(1)) {
+    last_prune_ = now;
+    for (auto it = last_seen_.begin(); it != last_seen_.end();) {
+      it = now - it->second > idle_ ? last_seen_.erase(it) : std::next(it);
+    }
+  }
+  return last_seen_.size();
+}
+
+std::size_t EpisodeTracker::size() const {
+  std::lock_guard lock(mu_);
+  return last_seen_.size();
+}
+
+// ---------------------------------------------------------------------------------------
+// SubgoalService
+
+grpc::ServerUnaryReactor* SubgoalServiceImpl::ProposeSubgoal(
+    grpc::CallbackServerContext* context, const v1::ProposeSubgoalRequest* request,
+    v1::ProposeSubgoalResponse* response) {
+  grpc::ServerUnaryReactor* reactor = context->DefaultReactor();
+  const Clock::time_point t0 = Clock::now();
+  ServiceState& s = s_;
+  auto finish = [&s, reactor, t0](const grpc::Status& status) {
+    s.metrics.observe_rpc("ProposeSubgoal", status_code_name(status.error_code()),
+                          seconds_since(t0));
+    if (status.error_code() == grpc::StatusCode::INTERNAL) {
+      spdlog::error("rpc=ProposeSubgoal code=INTERNAL msg=\"{}\"", status.error_message());
+    } else if (!status.ok()) {
+      spdlog::debug("rpc=ProposeSubgoal code={} msg=\"{}\"", status_code_name(status.error_code()),
+                    status.error_message());
+    }
+    reactor->Finish(status);
+  };
+  try {
+    ProposalQuery query =
+        proposal_query_from_proto(*request, s.registry, s.limits, s.config.default_history_mode);
+    s.metrics.set_active_episodes(s.episodes.touch(query.episode_key));
+    ProposalBatcher::Item item;
+    item.task_name = request->task().kind_case() == v1::Task::kName ? request->task().name() : "";
+    item.query = std::move(query);
+    item.deadline = proposal_deadline(*context, s.config.default_deadline_ms);
+    const std::uint32_t seq = request->subgoal_seq();
+    item.done = [finish, response, seq, &s](ProposalBatcher::Result r) {
+      grpc::Status status;
+      try {
+        switch (r.outcome) {
+          case ProposalBatcher::Outcome::kOk:
+            proposal_to_proto(r.query, r.proposal, seq, response);
+            break;
+          case ProposalBatcher::Outcome::kNoPolicy:
+            status = grpc::Status(grpc::StatusCode::FAILED_PRECONDITION, "task: " + r.error);
+            break;
+          case ProposalBatcher::Outcome::kDeadlineExceeded:
+            s.metrics.limit_hit("deadline");
+            status = grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, r.error);
+            break;
+          case ProposalBatcher::Outcome::kPolicyError:
+            status = grpc::Status(grpc::StatusCode::INTERNAL, r.error);
+            break;
+        }
+      } catch (const RpcError& e) {
+        status = e.status();
+      } catch (const std::exception& e) {
+        status = grpc::Status(grpc::StatusCode::INTERNAL, e.what());
+      }
+      finish(status);
+    };
+    if (!s.batcher.submit(std::move(item))) {
+      s.metrics.limit_hit("queue_depth");
+      finish(grpc::Status(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                          "proposal queue is full (max_queue_depth " +
+                              std::to_string(s.config.max_queue_depth) + "); retry later"));
+    }
+  } catch (const RpcError& e) {
+    finish(e.status());
+  } catch (const std::exception& e) {
+    finish(grpc::Status(grpc::StatusCode::INTERNAL, std::string("ProposeSubgoal: ") + e.what()));
+  }
+  return reactor;
+}
+
+grpc::Status SubgoalServiceImpl::ReportSubgoalResult(grpc::ServerContext* /*context*/,
+                                                     const v1::ReportSubgoalResultRequest* req,
+                                                     v1::ReportSubgoalResultResponse* resp) {
+  return guarded(s_, "ReportSubgoalResult", [&]() -> grpc::Status {
+    validate_id("episode_id", req->episode_id());
+    validate_id("run_id", req->run_id());
+    if (!req->has_record()) throw_invalid("record: must be set");
+    const std::uint32_t seq = req->record().subgoal_seq();
+    std::shared_ptr<const TaskSpec> episode_task;
+    std::string task_name;
+    if (seq > 0) {
+      auto row = s_.store.find_episode(req->run_id(), req->episode_id());
+      if (!row) {
+        throw_not_found("episode_id: unknown episode \"" + req->episode_id() + "\" of run_id \"" +
+                        req->run_id() + "\" (its subgoal 0 was never reported)");
+      }
+      v1::Task task;
+      if (!task.ParseFromString(row->task_blob)) {
+        throw std::runtime_error("stored task of the episode does not parse");
+      }
+      if (task.kind_case() == v1::Task::kName) task_name = task.name();
+      episode_task = resolve_task("stored episode task", task, s_.registry, s_.limits);
+    } else if (req->start().task().kind_case() == v1::Task::kName) {
+      task_name = req->start().task().name();
+    }
+    ValidatedReport checked =
+        validate_report(*req, episode_task, s_.registry, s_.limits, s_.config.default_history_mode);
+    // The stored form: what a retry must repeat exactly (start is ignored after seq 0).
+    v1::ReportSubgoalResultRequest canonical = *req;
+    if (seq > 0) canonical.clear_start();
+    Store::ReportRow row;
+    row.run_id = req->run_id();
+    row.episode_id = req->episode_id();
+    row.subgoal_seq = seq;
+    row.report_blob = deterministic_bytes(canonical);
+    row.policy_version = req->record().policy_version();
+    row.training_enabled = req->training_enabled();
+    row.episode_done = req->episode_done();
+    row.episode_return = req->episode_return();
+    if (seq == 0) {
+      Store::EpisodeStartRow start;
+      start.task_name = task_name;
+      start.task_blob = deterministic_bytes(req->start().task());
+      start.goal = req->start().goal();
+      start.start_blob = deterministic_bytes(req->start());
+      start.training_enabled = req->training_enabled();
+      row.start = std::move(start);
+    }
+    const Store::PutOutcome out = s_.store.put_report(row);
+    const std::string at = "record.subgoal_seq: " + std::to_string(seq);
+    switch (out.result) {
+      case Store::PutResult::kStored:
+        s_.metrics.add_reports_stored(1);
+        break;
+      case Store::PutResult::kDuplicate:
+        resp->set_duplicate(true);
+        break;
+      case Store::PutResult::kConflict:
+        throw_precondition(at + ": a different report for this subgoal is already stored");
+      case Store::PutResult::kUnknownEpisode:
+        throw_not_found("episode_id: unknown episode \"" + req->episode_id() + "\"");
+      case Store::PutResult::kGap:
+        throw_precondition(at + " but the episode has " + std::to_string(out.stored_subgoals) +
+                           " stored subgoals; report subgoal " +
+                           std::to_string(out.stored_subgoals) + " first");
+      case Store::PutResult::kEpisodeDone:
+        throw_precondition("episode_id: the episode already ended after " +
+                           std::to_string(out.stored_subgoals) + " subgoals");
+    }
+    s_.metrics.set_active_episodes(s_.episodes.touch(req->run_id() + "/" + req->episode_id()));
+    resp->set_stored_subgoals(out.stored_subgoals);
+    resp->set_policy_version(s_.policies.version(task_name));
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status SubgoalServiceImpl::RunSkill(
+    grpc::ServerContext* context,
+    grpc::ServerReaderWriter<v1::RunSkillResponse, v1::RunSkillRequest>* stream) {
+  return guarded(s_, "RunSkill", [&]() -> grpc::Status {
+    if (!s_.skills) throw_precondition("skill: no skill library is loaded in this server");
+    std::unique_ptr<SkillSession> session;
+    std::string session_skill;
+    std::string last_text;
+    std::uint32_t steps = 0;
+    v1::RunSkillRequest req;
+    std::uint64_t n = 0;
+    while (!context->IsCancelled() && stream->Read(&req)) {
+      const std::string at = "message " + std::to_string(n++) + ": ";
+      if (req.subgoal_text().empty()) throw_invalid(at + "subgoal_text: must not be empty");
+      if (req.subgoal_text().size() > s_.limits.max_text_bytes) {
+        throw_invalid(at + "subgoal_text: exceeds the text limit");
+      }
+      if (req.episode_id().size() > 128) throw_invalid(at + "episode_id: exceeds 128 characters");
+      std::string skill = req.skill();
+      if (skill.empty()) skill = s_.skills->skill_for(req.subgoal_text());
+      if (skill.empty()) {
+        throw_not_found(at + "subgoal_text: no loaded skill serves \"" + req.subgoal_text() + "\"");
+      }
+      if (!req.has_observation()) throw_invalid(at + "observation: must be set");
+      const Observation obs = observation_from_proto("observation", req.observation(), s_.limits);
+      if (!session || skill != session_skill) {
+        try {
+          session = s_.skills->open(skill);
+        } catch (const std::invalid_argument& e) {
+          throw_not_found(at + "skill: " + e.what());
+        }
+        session_skill = skill;
+        steps = 0;
+      } else if (req.reset_memory() || req.subgoal_text() != last_text) {
+        session->reset();
+        steps = 0;
+      }
+      last_text = req.subgoal_text();
+      const SkillStep step = session->step(req.subgoal_text(), obs);
+      if (step.action >= kNumActions) {
+        throw std::runtime_error("skill " + skill + " answered action " +
+                                 std::to_string(step.action));
+      }
+      v1::RunSkillResponse resp;
+      resp.set_action(step.action);
+      resp.mutable_action_probs()->Assign(step.action_probs.begin(), step.action_probs.end());
+      resp.set_value(step.value);
+      resp.set_step(++steps);
+      resp.set_skill(skill);
+      if (!stream->Write(resp)) break;
+    }
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status SubgoalServiceImpl::GetServerInfo(grpc::ServerContext* /*context*/,
+                                               const v1::GetServerInfoRequest* /*request*/,
+                                               v1::ServerInfo* info) {
+  return guarded(s_, "GetServerInfo", [&]() -> grpc::Status {
+    info->set_version(s_.version);
+    info->set_source_revision(s_.source_revision);
+    info->set_policy_version(s_.policies.version(""));
+    for (const auto& task : s_.registry.tasks()) {
+      v1::TaskInfo* t = info->add_tasks();
+      t->set_name(task->name);
+      for (std::size_t i = 0; i < task->subgoals.size(); ++i) {
+        v1::SubgoalInfo* sg = t->add_subgoals();
+        sg->set_id(static_cast<std::uint32_t>(i));
+        sg->set_text(task->subgoals[i].text);
+        sg->set_skill(task->subgoals[i].skill);
+      }
+      t->set_policy_version(s_.policies.version(task->name));
+    }
+    if (s_.skills) {
+      for (const SkillDescription& d : s_.skills->skills()) {
+        v1::SkillInfo* k = info->add_skills();
+        k->set_name(d.name);
+        k->set_level(d.level);
+        k->set_success_rate(d.success_rate);
+        k->set_checkpoint(d.checkpoint);
+      }
+    }
+    v1::ModelInfo* m = info->mutable_model();
+    PolicyPtr policy = s_.policies.get("");
+    m->set_preset(policy ? policy->describe() : "");
+    m->set_history_mode(s_.config.default_history_mode == HistoryMode::kFull
+                            ? v1::HISTORY_MODE_FULL
+                            : v1::HISTORY_MODE_ABSTRACT);
+    m->set_max_images(s_.config.max_observations);
+    v1::Limits* l = info->mutable_limits();
+    l->set_max_receive_message_bytes(s_.config.max_receive_message_bytes);
+    l->set_max_send_message_bytes(s_.config.max_send_message_bytes);
+    l->set_max_queue_depth(s_.config.max_queue_depth);
+    l->set_default_deadline_ms(s_.config.default_deadline_ms);
+    l->set_episode_idle_timeout_s(s_.config.episode_idle_timeout_s);
+    l->set_max_batch_delay_us(s_.config.max_batch_delay_us);
+    l->set_max_batch_size(s_.config.max_batch_size);
+    info->set_admin_token_required(!s_.config.admin_token.empty());
+    return grpc::Status::OK;
+  });
+}
+
+// ---------------------------------------------------------------------------------------
+// TrainingService
+
+void TrainingServiceImpl::check_admin(const grpc::ServerContext& context) const {
+  if (s_.config.admin_token.empty()) return;
+  const auto& md = context.client_metadata();
+  auto it = md.find("authorization");
+  if (it == md.end()) {
+    throw RpcError(grpc::StatusCode::UNAUTHENTICATED,
+                   "authorization: this call requires \"authorization: Bearer <token>\"");
+  }
+  const std::string presented(it->second.data(), it->second.size());
+  if (!constant_time_equal(presented, "Bearer " + s_.config.admin_token)) {
+    throw RpcError(grpc::StatusCode::UNAUTHENTICATED, "authorization: wrong bearer token");
+  }
+}
+
+grpc::Status TrainingServiceImpl::Train(grpc::ServerContext* context,
+                                        const v1::TrainRequest* request, v1::TrainJob* job) {
+  return guarded(s_, "Train", [&]() -> grpc::Status {
+    check_admin(*context);
+    *job = s_.jobs.submit(*request);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status TrainingServiceImpl::GetTrainJob(grpc::ServerContext* /*context*/,
+                                              const v1::GetTrainJobRequest* request,
+                                              v1::TrainJob* job) {
+  return guarded(s_, "GetTrainJob", [&]() -> grpc::Status {
+    validate_id("job_id", request->job_id());
+    auto found = s_.jobs.get(request->job_id());
+    if (!found) throw_not_found("job_id: unknown job \"" + request->job_id() + "\"");
+    *job = std::move(*found);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status TrainingServiceImpl::ListTrainJobs(grpc::ServerContext* /*context*/,
+                                                const v1::ListTrainJobsRequest* request,
+                                                v1::ListTrainJobsResponse* response) {
+  return guarded(s_, "ListTrainJobs", [&]() -> grpc::Status {
+    std::uint32_t limit = request->limit() == 0 ? 50 : request->limit();
+    if (limit > 1000) throw_invalid("limit: " + std::to_string(limit) + " exceeds 1000");
+    std::vector<v1::JobState> states;
+    for (int i = 0; i < request->states_size(); ++i) {
+      const int st = request->states(i);
+      if (st < v1::JOB_STATE_QUEUED || st > v1::JOB_STATE_CANCELLED) {
+        throw_invalid("states[" + std::to_string(i) + "]: " + std::to_string(st) +
+                      " is not a job state");
+      }
+      states.push_back(static_cast<v1::JobState>(st));
+    }
+    for (auto& j : s_.jobs.list(limit, states)) *response->add_jobs() = std::move(j);
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status TrainingServiceImpl::WatchTrainJob(grpc::ServerContext* context,
+                                                const v1::WatchTrainJobRequest* request,
+                                                grpc::ServerWriter<v1::TrainProgress>* writer) {
+  return guarded(s_, "WatchTrainJob", [&]() -> grpc::Status {
+    validate_id("job_id", request->job_id());
+    const bool known = s_.jobs.watch(
+        request->job_id(), [&](const v1::TrainProgress& p) { return writer->Write(p); },
+        [&] { return context->IsCancelled(); });
+    if (!known) throw_not_found("job_id: unknown job \"" + request->job_id() + "\"");
+    return grpc::Status::OK;
+  });
+}
+
+grpc::Status TrainingServiceImpl::CancelTrainJob(grpc::ServerContext* context,
+                                                 const v1::CancelTrainJobRequest* request,
+                                                 v1::TrainJob* job) {
+  return guarded(s_, "CancelTrainJob", [&]() -> grpc::Status {
+    check_admin(*context);
+    validate_id("job_id", request->job_id());
+    *job = s_.jobs.cancel(request->job_id());
+    return grpc::Status::OK;
+  });
+}
+
+}  // namespace vlmhrl::server

@@ -1,0 +1,76 @@
+#include "vlmhrl/server/task_registry.h"
+
+#include <stdexcept>
+
+namespace vlmhrl::server {
+
+std::vector<TaskSpec> default_tasks() {
+  return {
+      {"DiscoverHiddenBallBlueBoxR2",
+       {{"open the blue box", "OpenBox"},
+        {"pick up the green ball", "Pickup"},
+        {"pick up the red ball", "Pickup"}}},
+      {"GoToBallNeighborOpenRoomR2",
+       {{"pass the red door", "PassDoor"},
+        {"pass the green door", "PassDoor"},
+        {"go to the red ball", "GoTo"},
+        {"go to the green ball", "GoTo"},
+        {"go to the blue ball", "GoTo"},
+        {"go to the purple ball", "GoTo"}}},
+      {"MoveToNeighborClosedRoomR2",
+       {{"open the yellow door", "OpenDoor"},
+        {"pass the yellow door", "PassDoor"},
+        {"pick up the green ball", "Pickup"},
+        {"pick up the red ball", "Pickup"},
+        {"drop next to the blue box", "DropNextTo"}}},
+  };
+}
+
+TaskRegistry::TaskRegistry(const std::vector<TaskSpec>& tasks) {
+  for (const TaskSpec& t : tasks) {
+    if (t.name.empty()) throw std::invalid_argument("tasks: a task has an empty name");
+    if (t.subgoals.empty()) {
+      throw std::invalid_argument("tasks." + t.name + ": empty subgoal set");
+    }
+    for (const SubgoalSpec& s : t.subgoals) {
+      if (s.text.empty() || s.skill.empty()) {
+        throw std::invalid_argument("tasks." + t.name + ": a subgoal has an empty text or skill");
+      }
+      auto [it, inserted] = vocabulary_.emplace(s.text, s.skill);
+      if (!inserted && it->second != s.skill) {
+        throw std::invalid_argument("tasks." + t.name + ": subgoal \"" + s.text +
+                                    "\" maps to skill " + s.skill + " here and " + it->second +
+                                    " elsewhere");
+      }
+    }
+    if (!tasks_.emplace(t.name, std::make_shared<const TaskSpec>(t)).second) {
+      throw std::invalid_argument("tasks: duplicate task " + t.name);
+    }
+  }
+}
+
+std::shared_ptr<const TaskSpec> TaskRegistry::find(const std::string& name) const {
+  auto it = tasks_.find(name);
+  return it == tasks_.end() ? nullptr : it->second;
+}
+
+std::optional<std::string> TaskRegistry::skill_of(const std::string& text) const {
+  auto it = vocabulary_.find(text);
+  if (it == vocabulary_.end()) return std::nullopt;
+  return it->second;
+}
+
+bool TaskRegistry::has_skill(const std::string& skill) const {
+  for (const auto& [text, s] : vocabulary_) {
+    if (s == skill) return true;
+  }
+  return false;
+}
+
+std::vector<std::shared_ptr<const TaskSpec>> TaskRegistry::tasks() const {
+  std::vector<std::shared_ptr<const TaskSpec>> out;
+  for (const auto& [name, t] : tasks_) out.push_back(t);
+  return out;
+}
+
+}  // namespace vlmhrl::server
