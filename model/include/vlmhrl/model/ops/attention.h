@@ -1,0 +1,46 @@
+// Multi-head scaled dot-product attention (models.md 3.2, 3.3, 4.2, 5.5, 5.6). Scale is
+// 1/sqrt(head_dim). See ops.h for the conventions.
+#pragma once
+
+#include <cstdint>
+#include <span>
+
+#include "vlmhrl/model/tensor.h"
+
+namespace vlmhrl::model {
+
+// Causal self-attention on GPT-2's fused layout.
+// qkv [B,T,3C] or [T,3C]: column blocks q | k | v of width C; head h uses columns
+// [h*hd, (h+1)*hd) of each block, hd = C / num_heads.
+// out [B,T,C] (same rank as qkv): the heads' outputs concatenated (before c_proj).
+// att [B,NH,T,T] (or [NH,T,T] when qkv is 2-D): cache of the probabilities P; entries
+// above the diagonal are 0.
+void causal_attention_forward(TensorView out, TensorView att, TensorView qkv, int num_heads);
+void causal_attention_backward(TensorView dqkv, TensorView dout, TensorView qkv, TensorView att,
+                               int num_heads);
+
+// Attention of queries to a separate key/value set, with an optional allowed key range per
+// query row (Perceiver attention: no ranges; Flamingo masked cross-attention: media ranges).
+// q [B,Tq,C] or [Tq,C]; kv [B,Tk,2C] or [Tk,2C]: column blocks k | v; out like q.
+// att [B,NH,Tq,Tk]: cache of P, zero outside each row's range.
+// key_begin/key_end: B*Tq entries (row b*Tq+t) giving the allowed keys [begin, end) of each
+// query row, or both empty for "all keys". A row with an empty range gets P = 0, so its
+// output is exactly 0 and it passes no gradient (models.md 3.3 step 7).
+void cross_attention_forward(TensorView out, TensorView att, TensorView q, TensorView kv,
+                             int num_heads, std::span<const int32_t> key_begin = {},
+                             std::span<const int32_t> key_end = {});
+void cross_attention_backward(TensorView dq, TensorView dkv, TensorView dout, TensorView q,
+                              TensorView kv, TensorView att, int num_heads,
+                              std::span<const int32_t> key_begin = {},
+                              std::span<const int32_t> key_end = {});
+
+// Key ranges of Flamingo's media mask (models.md 3.3). media_locations: B*T flags (row-major
+// [B,T], nonzero = a media starts at this token). tau_t = inclusive count of flags up to t
+// within its row; media m (1-based) owns keys [(m-1)*tokens_per_media, m*tokens_per_media).
+// only_immediate: keys of media tau_t only; otherwise media 1..tau_t. tau_t = 0 gives an
+// empty range. Throws if some tau_t exceeds num_media.
+void media_key_ranges(std::span<const uint8_t> media_locations, int64_t batch, int64_t tokens,
+                      int64_t num_media, int64_t tokens_per_media, bool only_immediate,
+                      std::span<int32_t> key_begin, std::span<int32_t> key_end);
+
+}  // namespace vlmhrl::model

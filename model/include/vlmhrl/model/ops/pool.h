@@ -1,0 +1,18 @@
+// Global spatial max-pool (BabyAI's MaxPool2d(7, stride 2) on 7x7 maps, models.md 5.14).
+// See ops.h for the conventions.
+#pragma once
+
+#include <cstdint>
+#include <span>
+
+#include "vlmhrl/model/tensor.h"
+
+namespace vlmhrl::model {
+
+// out [N,C] = max over the H*W positions of inp [N,C,H,W]; argmax [N*C] (cache) holds the
+// winning position, the first one on ties.
+void maxpool_global_forward(TensorView out, std::span<int32_t> argmax, TensorView inp);
+// dinp[n,c,argmax] += dout[n,c].
+void maxpool_global_backward(TensorView dinp, TensorView dout, std::span<const int32_t> argmax);
+
+}  // namespace vlmhrl::model

@@ -1,0 +1,124 @@
+// Elementwise activations: gelu (erf and tanh forms), relu, tanh, sigmoid (models.md 5.3, 5.14).
+#include "vlmhrl/model/ops/activation.h"
+
+#include <cmath>
+
+#include "vlmhrl/model/threads.h"
+
+namespace vlmhrl::model {
+
+namespace {
+
+constexpr float kSqrt2OverPi = 0.7978845608028654f;
+constexpr float kGeluC = 0.044715f;
+constexpr float kInvSqrt2 = 0.7071067811865476f;
+constexpr float kInvSqrt2Pi = 0.3989422804014327f;
+
+void check_unary(const char* op, TensorView a, const char* an, TensorView b, const char* bn) {
+  check_present(op, an, a);
+  check_numel(op, bn, b, a.numel());
+}
+
+template <class F>
+void map_parallel(int64_t n, F f) {
+  parallel_for(n, 4096, [&](int64_t b, int64_t e) {
+    for (int64_t i = b; i < e; ++i) f(i);
+  });
+}
+
+}  // namespace
+
+void gelu_forward(TensorView out, TensorView inp, GeluKind kind) {
+  check_unary("gelu_forward", inp, "inp", out, "out");
+  const float* x = inp.data;
+  float* y = out.data;
+  if (kind == GeluKind::kTanh) {
+    map_parallel(inp.numel(), [&](int64_t i) {
+      const float v = x[i];
+      y[i] = 0.5f * v * (1.0f + std::tanh(kSqrt2OverPi * (v + kGeluC * v * v * v)));
+    });
+  } else {
+    map_parallel(inp.numel(), [&](int64_t i) {
+      const float v = x[i];
+      y[i] = 0.5f * v * (1.0f + std::erf(v * kInvSqrt2));
+    });
+  }
+}
+
+// tanh form: y' = 0.5 (1 + t) + 0.5 x (1 - t^2) k (1 + 3 c x^2), t = tanh(k (x + c x^3)).
+// erf form:  y' = Phi(x) + x phi(x).
+void gelu_backward(TensorView dinp, TensorView dout, TensorView inp, GeluKind kind) {
+  if (dinp.empty()) return;
+  check_unary("gelu_backward", inp, "inp", dout, "dout");
+  check_numel("gelu_backward", "dinp", dinp, inp.numel());
+  const float* x = inp.data;
+  const float* g = dout.data;
+  float* dx = dinp.data;
+  if (kind == GeluKind::kTanh) {
+    map_parallel(inp.numel(), [&](int64_t i) {
+      const float v = x[i];
+      const float t = std::tanh(kSqrt2OverPi * (v + kGeluC * v * v * v));
+      const float d = 0.5f * (1.0f + t) +
+                      0.5f * v * (1.0f - t * t) * kSqrt2OverPi * (1.0f + 3.0f * kGeluC * v * v);
+      dx[i] += g[i] * d;
+    });
+  } else {
+    map_parallel(inp.numel(), [&](int64_t i) {
+      const float v = x[i];
+      const float d =
+          0.5f * (1.0f + std::erf(v * kInvSqrt2)) + v * kInvSqrt2Pi * std::exp(-0.5f * v * v);
+      dx[i] += g[i] * d;
+    });
+  }
+}
+
+void relu_forward(TensorView out, TensorView inp) {
+  check_unary("relu_forward", inp, "inp", out, "out");
+  map_parallel(inp.numel(),
+               [&](int64_t i) { out.data[i] = inp.data[i] > 0.0f ? inp.data[i] : 0.0f; });
+}
+
+// dx = dy [y > 0] (y > 0 exactly where x > 0).
+void relu_backward(TensorView dinp, TensorView dout, TensorView out) {
+  if (dinp.empty()) return;
+  check_unary("relu_backward", out, "out", dout, "dout");
+  check_numel("relu_backward", "dinp", dinp, out.numel());
+  map_parallel(out.numel(), [&](int64_t i) {
+    if (out.data[i] > 0.0f) dinp.data[i] += dout.data[i];
+  });
+}
+
+void tanh_forward(TensorView out, TensorView inp) {
+  check_unary("tanh_forward", inp, "inp", out, "out");
+  map_parallel(inp.numel(), [&](int64_t i) { out.data[i] = std::tanh(inp.data[i]); });
+}
+
+// dx = dy (1 - y^2).
+void tanh_backward(TensorView dinp, TensorView dout, TensorView out) {
+  if (dinp.empty()) return;
+  check_unary("tanh_backward", out, "out", dout, "dout");
+  check_numel("tanh_backward", "dinp", dinp, out.numel());
+  map_parallel(out.numel(), [&](int64_t i) {
+    const float y = out.data[i];
+    dinp.data[i] += dout.data[i] * (1.0f - y * y);
+  });
+}
+
+void sigmoid_forward(TensorView out, TensorView inp) {
+  check_unary("sigmoid_forward", inp, "inp", out, "out");
+  map_parallel(inp.numel(),
+               [&](int64_t i) { out.data[i] = 1.0f / (1.0f + std::exp(-inp.data[i])); });
+}
+
+// dx = dy y (1 - y).
+void sigmoid_backward(TensorView dinp, TensorView dout, TensorView out) {
+  if (dinp.empty()) return;
+  check_unary("sigmoid_backward", out, "out", dout, "dout");
+  check_numel("sigmoid_backward", "dinp", dinp, out.numel());
+  map_parallel(out.numel(), [&](int64_t i) {
+    const float y = out.data[i];
+    dinp.data[i] += dout.data[i] * y * (1.0f - y);
+  });
+}
+
+}  // namespace vlmhrl::model

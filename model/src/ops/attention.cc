@@ -1,0 +1,302 @@
+// Multi-head scaled dot-product attention: causal self-attention on GPT-2's fused qkv, and
+// attention to a separate key/value set with per-row key ranges (Perceiver, Flamingo masked
+// cross-attention). Forward and backward side by side (models.md 5.5, 5.6).
+//
+// Per (batch b, head h), with s = 1/sqrt(hd) and each query row t allowed keys [lo_t, hi_t):
+//   S = s Q K^T [Tq,Tk];  P = softmax over [lo_t, hi_t) of each row, 0 elsewhere;  O = P V.
+// Backward:  dV += P^T dO;  dP = dO V^T;  dS = P (dP - rowsum(dP P));  dQ += s dS K;
+//            dK += s dS^T Q.
+#include "vlmhrl/model/ops/attention.h"
+
+#include <cmath>
+#include <cstring>
+#include <string>
+
+#include "../scratch.h"
+#include "vlmhrl/model/gemm.h"
+#include "vlmhrl/model/threads.h"
+
+namespace vlmhrl::model {
+
+namespace {
+
+enum class Mask { kAll, kCausal, kRanges };
+
+// Pointers are at head 0 of batch 0; head h adds h*hd columns, batch b adds b*bs floats.
+struct Operand {
+  float* p;
+  int64_t bs;  // batch stride (floats)
+  int64_t ld;  // row stride (floats)
+};
+
+struct Attn {
+  int64_t B, Tq, Tk, NH, hd;
+  Mask mask;
+  const int32_t* kb;
+  const int32_t* ke;
+  float scale;
+  float* att;  // [B,NH,Tq,Tk]
+
+  void range(int64_t b, int64_t t, int64_t& lo, int64_t& hi) const {
+    lo = 0, hi = Tk;
+    switch (mask) {
+      case Mask::kAll:
+        break;
+      case Mask::kCausal:
+        lo = 0, hi = t + 1;
+        break;
+      case Mask::kRanges:
+        lo = kb[b * Tq + t], hi = ke[b * Tq + t];
+        break;
+    }
+  }
+};
+
+float* head(const Operand& o, int64_t b, int64_t h, int64_t hd) {
+  return o.p + b * o.bs + h * hd;
+}
+
+void attn_forward(const Attn& a, Operand q, Operand k, Operand v, Operand o) {
+  parallel_for(a.B * a.NH, 1, [&](int64_t i0, int64_t i1) {
+    for (int64_t i = i0; i < i1; ++i) {
+      const int64_t b = i / a.NH, h = i % a.NH;
+      float* P = a.att + i * a.Tq * a.Tk;
+      gemm(false, true, a.Tq, a.Tk, a.hd, a.scale, head(q, b, h, a.hd), q.ld, head(k, b, h, a.hd),
+           k.ld, 0.0f, P, a.Tk);
+      for (int64_t t = 0; t < a.Tq; ++t) {
+        float* row = P + t * a.Tk;
+        int64_t lo, hi;
+        a.range(b, t, lo, hi);
+        if (hi <= lo) {
+          std::memset(row, 0, sizeof(float) * static_cast<size_t>(a.Tk));
+          continue;
+        }
+        float m = row[lo];
+        for (int64_t s = lo + 1; s < hi; ++s) m = std::max(m, row[s]);
+        float sum = 0.0f;
+        for (int64_t s = lo; s < hi; ++s) {
+          row[s] = std::exp(row[s] - m);
+          sum += row[s];
+        }
+        const float inv = 1.0f / sum;
+        for (int64_t s = 0; s < lo; ++s) row[s] = 0.0f;
+        for (int64_t s = lo; s < hi; ++s) row[s] *= inv;
+        for (int64_t s = hi; s < a.Tk; ++s) row[s] = 0.0f;
+      }
+      gemm(false, false, a.Tq, a.hd, a.Tk, 1.0f, P, a.Tk, head(v, b, h, a.hd), v.ld, 0.0f,
+           head(o, b, h, a.hd), o.ld);
+    }
+  });
+}
+
+void attn_backward(const Attn& a, Operand q, Operand k, Operand v, Operand dout, Operand dq,
+                   Operand dk, Operand dv) {
+  parallel_for(a.B * a.NH, 1, [&](int64_t i0, int64_t i1) {
+    float* dS = detail::scratch_floats(1, static_cast<size_t>(a.Tq * a.Tk));
+    for (int64_t i = i0; i < i1; ++i) {
+      const int64_t b = i / a.NH, h = i % a.NH;
+      const float* P = a.att + i * a.Tq * a.Tk;
+      const float* dO = head(dout, b, h, a.hd);
+      if (dv.p) {
+        gemm(true, false, a.Tk, a.hd, a.Tq, 1.0f, P, a.Tk, dO, dout.ld, 1.0f, head(dv, b, h, a.hd),
+             dv.ld);
+      }
+      if (!dq.p && !dk.p) continue;
+      gemm(false, true, a.Tq, a.Tk, a.hd, 1.0f, dO, dout.ld, head(v, b, h, a.hd), v.ld, 0.0f, dS,
+           a.Tk);
+      for (int64_t t = 0; t < a.Tq; ++t) {
+        float* row = dS + t * a.Tk;
+        const float* p = P + t * a.Tk;
+        int64_t lo, hi;
+        a.range(b, t, lo, hi);
+        float dot = 0.0f;
+        for (int64_t s = lo; s < hi; ++s) dot += row[s] * p[s];
+        for (int64_t s = 0; s < lo; ++s) row[s] = 0.0f;
+        for (int64_t s = lo; s < hi; ++s) row[s] = p[s] * (row[s] - dot);
+        for (int64_t s = std::max(hi, lo); s < a.Tk; ++s) row[s] = 0.0f;
+      }
+      if (dq.p) {
+        gemm(false, false, a.Tq, a.hd, a.Tk, a.scale, dS, a.Tk, head(k, b, h, a.hd), k.ld, 1.0f,
+             head(dq, b, h, a.hd), dq.ld);
+      }
+      if (dk.p) {
+        gemm(true, false, a.Tk, a.hd, a.Tq, a.scale, dS, a.Tk, head(q, b, h, a.hd), q.ld, 1.0f,
+             head(dk, b, h, a.hd), dk.ld);
+      }
+    }
+  });
+}
+
+// Splits [B,T,X] / [T,X] into (B, T, X).
+void bt(const char* op, const char* name, TensorView t, int64_t& B, int64_t& T, int64_t& X) {
+  check_present(op, name, t);
+  check_arg(t.ndim == 2 || t.ndim == 3, op,
+            std::string(name) + " must be [B,T,X] or [T,X], got " + t.str());
+  B = t.ndim == 3 ? t.shape[0] : 1;
+  T = t.dim(-2);
+  X = t.dim(-1);
+}
+
+void check_att(const char* op, TensorView att, int64_t B, int64_t NH, int64_t Tq, int64_t Tk,
+               bool batched) {
+  if (batched) {
+    check_shape(op, "att", att, {B, NH, Tq, Tk});
+  } else {
+    check_shape(op, "att", att, {NH, Tq, Tk});
+  }
+}
+
+struct CausalDims {
+  int64_t B, T, C, hd;
+};
+
+CausalDims check_causal(const char* op, TensorView y, TensorView att, TensorView qkv,
+                        int num_heads) {
+  int64_t B, T, C3;
+  bt(op, "qkv", qkv, B, T, C3);
+  check_arg(num_heads > 0 && C3 % (3 * num_heads) == 0, op,
+            "qkv width " + std::to_string(C3) + " is not 3 * num_heads(" +
+                std::to_string(num_heads) + ") * head_dim");
+  const int64_t C = C3 / 3;
+  if (qkv.ndim == 3) {
+    check_shape(op, "out/dout", y, {B, T, C});
+  } else {
+    check_shape(op, "out/dout", y, {T, C});
+  }
+  check_att(op, att, B, num_heads, T, T, qkv.ndim == 3);
+  return {B, T, C, C / num_heads};
+}
+
+}  // namespace
+
+void causal_attention_forward(TensorView out, TensorView att, TensorView qkv, int num_heads) {
+  const auto d = check_causal("causal_attention_forward", out, att, qkv, num_heads);
+  const Attn a{d.B,       d.T,     d.T,
+               num_heads, d.hd,    Mask::kCausal,
+               nullptr,   nullptr, 1.0f / std::sqrt(static_cast<float>(d.hd)),
+               att.data};
+  const int64_t bs = d.T * 3 * d.C, ld = 3 * d.C;
+  attn_forward(a, {qkv.data, bs, ld}, {qkv.data + d.C, bs, ld}, {qkv.data + 2 * d.C, bs, ld},
+               {out.data, d.T * d.C, d.C});
+}
+
+void causal_attention_backward(TensorView dqkv, TensorView dout, TensorView qkv, TensorView att,
+                               int num_heads) {
+  if (dqkv.empty()) return;
+  const auto d = check_causal("causal_attention_backward", dout, att, qkv, num_heads);
+  check_same_shape("causal_attention_backward", "dqkv", dqkv, "qkv", qkv);
+  const Attn a{d.B,       d.T,     d.T,
+               num_heads, d.hd,    Mask::kCausal,
+               nullptr,   nullptr, 1.0f / std::sqrt(static_cast<float>(d.hd)),
+               att.data};
+  const int64_t bs = d.T * 3 * d.C, ld = 3 * d.C;
+  attn_backward(a, {qkv.data, bs, ld}, {qkv.data + d.C, bs, ld}, {qkv.data + 2 * d.C, bs, ld},
+                {dout.data, d.T * d.C, d.C}, {dqkv.data, bs, ld}, {dqkv.data + d.C, bs, ld},
+                {dqkv.data + 2 * d.C, bs, ld});
+}
+
+namespace {
+
+struct CrossDims {
+  int64_t B, Tq, Tk, C, hd;
+};
+
+CrossDims check_cross(const char* op, TensorView y, TensorView att, TensorView q, TensorView kv,
+                      int num_heads, std::span<const int32_t> kb, std::span<const int32_t> ke) {
+  int64_t B, Tq, C, Bk, Tk, C2;
+  bt(op, "q", q, B, Tq, C);
+  bt(op, "kv", kv, Bk, Tk, C2);
+  check_arg(kv.ndim == q.ndim && Bk == B && C2 == 2 * C, op,
+            "kv " + kv.str() + " must be [B,Tk,2C] for q " + q.str());
+  check_arg(num_heads > 0 && C % num_heads == 0, op,
+            "q width " + std::to_string(C) + " is not a multiple of num_heads " +
+                std::to_string(num_heads));
+  check_same_shape(op, "out/dout", y, "q", q);
+  check_att(op, att, B, num_heads, Tq, Tk, q.ndim == 3);
+  check_arg(
+      kb.size() == ke.size() && (kb.empty() || static_cast<int64_t>(kb.size()) == B * Tq), op,
+      "key_begin/key_end must both be empty or hold B*Tq = " + std::to_string(B * Tq) + " entries");
+  for (size_t i = 0; i < kb.size(); ++i) {
+    check_arg(kb[i] >= 0 && kb[i] <= ke[i] && ke[i] <= Tk, op,
+              "key range [" + std::to_string(kb[i]) + "," + std::to_string(ke[i]) + ") of row " +
+                  std::to_string(i) + " is outside [0," + std::to_string(Tk) + ")");
+  }
+  return {B, Tq, Tk, C, C / num_heads};
+}
+
+}  // namespace
+
+void cross_attention_forward(TensorView out, TensorView att, TensorView q, TensorView kv,
+                             int num_heads, std::span<const int32_t> key_begin,
+                             std::span<const int32_t> key_end) {
+  const auto d =
+      check_cross("cross_attention_forward", out, att, q, kv, num_heads, key_begin, key_end);
+  const Attn a{d.B,
+               d.Tq,
+               d.Tk,
+               num_heads,
+               d.hd,
+               key_begin.empty() ? Mask::kAll : Mask::kRanges,
+               key_begin.data(),
+               key_end.data(),
+               1.0f / std::sqrt(static_cast<float>(d.hd)),
+               att.data};
+  const int64_t kbs = d.Tk * 2 * d.C;
+  attn_forward(a, {q.data, d.Tq * d.C, d.C}, {kv.data, kbs, 2 * d.C}, {kv.data + d.C, kbs, 2 * d.C},
+               {out.data, d.Tq * d.C, d.C});
+}
+
+void cross_attention_backward(TensorView dq, TensorView dkv, TensorView dout, TensorView q,
+                              TensorView kv, TensorView att, int num_heads,
+                              std::span<const int32_t> key_begin,
+                              std::span<const int32_t> key_end) {
+  if (dq.empty() && dkv.empty()) return;
+  const auto d =
+      check_cross("cross_attention_backward", dout, att, q, kv, num_heads, key_begin, key_end);
+  if (!dq.empty()) check_same_shape("cross_attention_backward", "dq", dq, "q", q);
+  if (!dkv.empty()) check_same_shape("cross_attention_backward", "dkv", dkv, "kv", kv);
+  const Attn a{d.B,
+               d.Tq,
+               d.Tk,
+               num_heads,
+               d.hd,
+               key_begin.empty() ? Mask::kAll : Mask::kRanges,
+               key_begin.data(),
+               key_end.data(),
+               1.0f / std::sqrt(static_cast<float>(d.hd)),
+               att.data};
+  const int64_t qbs = d.Tq * d.C, kbs = d.Tk * 2 * d.C;
+  float* dkv_p = dkv.empty() ? nullptr : dkv.data;
+  attn_backward(a, {q.data, qbs, d.C}, {kv.data, kbs, 2 * d.C}, {kv.data + d.C, kbs, 2 * d.C},
+                {dout.data, qbs, d.C}, {dq.empty() ? nullptr : dq.data, qbs, d.C},
+                {dkv_p, kbs, 2 * d.C}, {dkv_p ? dkv_p + d.C : nullptr, kbs, 2 * d.C});
+}
+
+void media_key_ranges(std::span<const uint8_t> media_locations, int64_t batch, int64_t tokens,
+                      int64_t num_media, int64_t tokens_per_media, bool only_immediate,
+                      std::span<int32_t> key_begin, std::span<int32_t> key_end) {
+  const char* op = "media_key_ranges";
+  const auto n = static_cast<size_t>(batch * tokens);
+  check_arg(media_locations.size() == n && key_begin.size() == n && key_end.size() == n, op,
+            "media_locations, key_begin and key_end must hold batch*tokens = " + std::to_string(n) +
+                " entries");
+  for (int64_t b = 0; b < batch; ++b) {
+    int64_t tau = 0;
+    for (int64_t t = 0; t < tokens; ++t) {
+      const size_t i = static_cast<size_t>(b * tokens + t);
+      if (media_locations[i]) ++tau;
+      check_arg(tau <= num_media, op,
+                "token " + std::to_string(t) + " of row " + std::to_string(b) + " has seen " +
+                    std::to_string(tau) + " media but only " + std::to_string(num_media) +
+                    " were given");
+      if (tau == 0) {
+        key_begin[i] = key_end[i] = 0;
+      } else {
+        key_begin[i] = static_cast<int32_t>(only_immediate ? (tau - 1) * tokens_per_media : 0);
+        key_end[i] = static_cast<int32_t>(tau * tokens_per_media);
+      }
+    }
+  }
+}
+
+}  // namespace vlmhrl::model

@@ -1,0 +1,69 @@
+// Adam/AdamW (PyTorch form) and global gradient-norm clipping over a ParamStore (models.md 2.7).
+#include "vlmhrl/model/optim.h"
+
+#include <cmath>
+#include <stdexcept>
+
+namespace vlmhrl::model {
+
+Adam::Adam(ParamStore& store, AdamConfig config) : store_(store), config_(config) {
+  if (!store.finalized()) throw std::logic_error("Adam: the ParamStore is not finalized");
+  m_ = FloatBuffer(store.size());
+  v_ = FloatBuffer(store.size());
+}
+
+void Adam::step() {
+  ++t_;
+  const AdamConfig& c = config_;
+  const double bc1 = 1.0 - std::pow(static_cast<double>(c.beta1), static_cast<double>(t_));
+  const double bc2 = 1.0 - std::pow(static_cast<double>(c.beta2), static_cast<double>(t_));
+  const float step_size = static_cast<float>(c.lr / bc1);
+  const float bc2_sqrt = static_cast<float>(std::sqrt(bc2));
+  for (const ParamInfo& p : store_.infos()) {
+    if (p.frozen) continue;
+    float* w = store_.data() + p.offset;
+    const float* g = store_.grads() + p.offset;
+    float* m = m_.data() + p.offset;
+    float* v = v_.data() + p.offset;
+    for (int64_t i = 0; i < p.numel; ++i) {
+      float gi = g[i];
+      if (c.weight_decay != 0.0f) {
+        if (c.decoupled_weight_decay) {
+          w[i] *= 1.0f - c.lr * c.weight_decay;
+        } else {
+          gi += c.weight_decay * w[i];
+        }
+      }
+      m[i] = c.beta1 * m[i] + (1.0f - c.beta1) * gi;
+      v[i] = c.beta2 * v[i] + (1.0f - c.beta2) * gi * gi;
+      const float denom = std::sqrt(v[i]) / bc2_sqrt + c.eps;
+      w[i] -= step_size * m[i] / denom;
+    }
+  }
+}
+
+double grad_norm(ParamStore& store) {
+  double ss = 0.0;
+  for (const ParamInfo& p : store.infos()) {
+    if (p.frozen) continue;
+    const float* g = store.grads() + p.offset;
+    for (int64_t i = 0; i < p.numel; ++i) ss += static_cast<double>(g[i]) * g[i];
+  }
+  return std::sqrt(ss);
+}
+
+double clip_grad_norm(ParamStore& store, double max_norm) {
+  const double norm = grad_norm(store);
+  const double scale = max_norm / (norm + 1e-6);
+  if (scale < 1.0) {
+    const auto s = static_cast<float>(scale);
+    for (const ParamInfo& p : store.infos()) {
+      if (p.frozen) continue;
+      float* g = store.grads() + p.offset;
+      for (int64_t i = 0; i < p.numel; ++i) g[i] *= s;
+    }
+  }
+  return norm;
+}
+
+}  // namespace vlmhrl::model
