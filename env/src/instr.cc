@@ -334,6 +334,7 @@ void Instr::reset_node(const Env& env, int i) {
   n.approached = kNoObj;
   n.inside = false;
   n.rot = 0;
+  n.last_match = false;
   switch (n.kind) {
     case InstrKind::Before:
     case InstrKind::After:
@@ -392,6 +393,14 @@ Status Instr::verify(const Env& env, Action action) {
 }
 
 Status Instr::verify_node(const Env& env, int i, Action action) {
+  if (!done_actions_ || !is_leaf(nodes_[i].kind)) return verify_rules(env, i, action);
+  InstrNode& n = nodes_[i];
+  if (action == Action::Done) return n.last_match ? Status::Success : Status::Failure;
+  n.last_match = verify_rules(env, i, action) == Status::Success;
+  return Status::Continue;
+}
+
+Status Instr::verify_rules(const Env& env, int i, Action action) {
   InstrNode& n = nodes_[i];
   const Vec2 fpos = env.front_pos();
   switch (n.kind) {
@@ -528,6 +537,9 @@ Status Instr::verify_node(const Env& env, int i, Action action) {
     case InstrKind::And: {
       if (n.a_st != Status::Success) n.a_st = verify_node(env, n.a, action);
       if (n.b_st != Status::Success) n.b_st = verify_node(env, n.b, action);
+      if (done_actions_ && action == Action::Done && n.a_st == Status::Failure &&
+          n.b_st == Status::Failure)
+        return Status::Failure;
       if (n.a_st == Status::Success && n.b_st == Status::Success) return Status::Success;
       return Status::Continue;
     }

@@ -347,3 +347,20 @@ TEST(Instr, NumNavsAndValidation) {
   fine.reset(apart.env);
   EXPECT_TRUE(fine.valid_for_generation(apart.env));
 }
+
+TEST(Verify, DoneActionMode) {
+  Scene sc = load(kBallsAndDoor, 3, 3, 0);
+  Instr in = Instr::go_to(ObjDesc(Type::Ball, Color::Red));
+  in.set_done_actions(true);
+  in.reset(sc.env);
+  sc.env.step(A::Left);  // facing the ball: success is only reported on done
+  EXPECT_EQ(in.verify(sc.env, A::Left), C);
+  sc.env.step(A::Done);
+  EXPECT_EQ(in.verify(sc.env, A::Done), S);
+  Instr early = Instr::go_to(ObjDesc(Type::Ball, Color::Red));
+  early.set_done_actions(true);
+  Scene other = load(kBallsAndDoor, 3, 3, 0);
+  early.reset(other.env);
+  other.env.step(A::Done);
+  EXPECT_EQ(early.verify(other.env, A::Done), F);
+}

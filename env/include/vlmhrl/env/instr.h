@@ -93,6 +93,7 @@ struct InstrNode {
   ObjId approached = kNoObj;            // Pass state machine
   bool inside = false;
   int rot = 0;
+  bool last_match = false;  // done-action mode: the previous step verified as success
 };
 
 class Instr {
@@ -132,6 +133,11 @@ class Instr {
   // Verify one step (call after the world changed).
   Status verify(const Env& env, Action action);
 
+  // Done-action mode (off by default, unused by the paper): a leaf reports success on `done`
+  // iff its previous verification succeeded and failure otherwise; other actions continue.
+  void set_done_actions(bool on) { done_actions_ = on; }
+  bool done_actions() const { return done_actions_; }
+
   // Number of navigations (PutNext 2, other leaves 1, compositions sum).
   int num_navs() const;
   // Generation-time validation of 6.10 for PutNext leaves (also inside compositions): no
@@ -145,8 +151,12 @@ class Instr {
   void reset_node(const Env& env, int i);
   Status verify_node(const Env& env, int i, Action action);
 
+  // The per-kind rules of 6.3-6.9, without the done-action wrapper.
+  Status verify_rules(const Env& env, int i, Action action);
+
   std::vector<InstrNode> nodes_;
   int root_ = -1;
+  bool done_actions_ = false;
 };
 
 }  // namespace vlmhrl::env
