@@ -361,7 +361,7 @@ void JobManager::run_job(const std::shared_ptr<Job>& job) {
     }
     finish(job, v1::JOB_STATE_SUCCEEDED, "", "succeeded");
   } catch (const std::exception& e) {
-    finish(job, v1::JOB_STATE_FAILED, e.what(), "failed");
+    finish(job, v1::JOB_STATE_FAILED, e.what(), std::string("failed: ") + e.what());
   } catch (...) {
     finish(job, v1::JOB_STATE_FAILED, "the training backend threw a non-standard exception",
            "failed");

@@ -72,6 +72,7 @@ struct Server::Impl {
 Server::Server(ServerConfig config, ServerComponents components)
     : impl_(std::make_unique<Impl>(std::move(config), std::move(components))) {
   Impl& m = *impl_;
+  spdlog::set_level(spdlog::level::from_str(m.config.log_level));
   m.policies.on_publish([this](const std::string& task, std::uint64_t version) {
     impl_->metrics.set_policy_version(task, version);
     if (impl_->server && !impl_->stopped) {

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "test_support.h"
+#include "vlmhrl/server/metrics.h"
 #include "vlmhrl/server/policy_table.h"
 #include "vlmhrl/server/store.h"
 
