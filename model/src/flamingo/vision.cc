@@ -1,0 +1,223 @@
+// Vision encoder (models.md 3.6): BOW (symbolic) or patch (RGB) stem, then two
+// Conv3x3 + BatchNorm2d + ReLU layers, then 49 tokens (and a Linear W -> d when W != d).
+#include <stdexcept>
+
+#include "common.h"
+
+namespace vlmhrl::model::flamingo {
+
+namespace {
+constexpr int64_t kGrid = 7, kCells = 49;
+
+// [N,W,49] (channel-major) <-> [N,49,W] (token-major).
+void to_tokens(float* dst, const float* src, int64_t N, int64_t W) {
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t c = 0; c < W; ++c)
+      for (int64_t s = 0; s < kCells; ++s)
+        dst[(n * kCells + s) * W + c] = src[(n * W + c) * kCells + s];
+}
+void to_channels(float* dst, const float* src, int64_t N, int64_t W) {
+  for (int64_t n = 0; n < N; ++n)
+    for (int64_t s = 0; s < kCells; ++s)
+      for (int64_t c = 0; c < W; ++c) dst[(n * W + c) * kCells + s] = src[(n * kCells + s) * W + c];
+}
+}  // namespace
+
+void VisionEncoder::register_params(ParamStore& store, const std::string& prefix, int64_t d,
+                                    const FlamingoVisionConfig& config) {
+  s_ = &store;
+  d_ = d;
+  cfg_ = config;
+  const int64_t W = config.width;
+  if (config.input == VisionInput::kSymbolic) {
+    bow_ = store.add(prefix + ".bow.weight", {3 * static_cast<int64_t>(config.bow_max_value), W});
+  } else {
+    const int64_t P = config.rgb_size / kGrid;
+    patch_w_ = store.add(prefix + ".patch.weight", {W, P * P * 3});
+    patch_b_ = store.add(prefix + ".patch.bias", {W});
+  }
+  for (int k = 0; k < 2; ++k) {
+    const std::string p = prefix + ".conv" + std::to_string(k + 1);
+    const std::string b = prefix + ".bn" + std::to_string(k + 1);
+    layer_[k].conv_w = store.add(p + ".weight", {W, W, 3, 3});
+    layer_[k].conv_b = store.add(p + ".bias", {W});
+    layer_[k].bn_w = store.add(b + ".weight", {W});
+    layer_[k].bn_b = store.add(b + ".bias", {W});
+    run_mean_[k] = FloatBuffer(static_cast<size_t>(W));
+    run_var_[k] = FloatBuffer(static_cast<size_t>(W));
+  }
+  if (W != d) proj_ = store.add(prefix + ".proj.weight", {d, W});
+}
+
+void VisionEncoder::init(Rng& rng) {
+  const int64_t W = cfg_.width;
+  if (bow_ >= 0) init_normal(s_->value(bow_), rng, 0.0f, 1.0f);
+  if (patch_w_ >= 0) {
+    const int64_t fan_in = s_->value(patch_w_).dim(1);
+    init_fan_in_uniform(s_->value(patch_w_), rng, fan_in);
+    init_fan_in_uniform(s_->value(patch_b_), rng, fan_in);
+  }
+  for (int k = 0; k < 2; ++k) {
+    init_fan_in_uniform(s_->value(layer_[k].conv_w), rng, W * 9);
+    init_fan_in_uniform(s_->value(layer_[k].conv_b), rng, W * 9);
+    init_constant(s_->value(layer_[k].bn_w), 1.0f);
+    init_constant(s_->value(layer_[k].bn_b), 0.0f);
+    run_mean_[k].fill(0.0f);
+    run_var_[k].fill(1.0f);
+  }
+  if (proj_ >= 0) detail::init_linear(*s_, proj_, rng);
+}
+
+int64_t VisionEncoder::image_bytes() const {
+  return cfg_.input == VisionInput::kSymbolic
+             ? kCells * 3
+             : static_cast<int64_t>(cfg_.rgb_size) * cfg_.rgb_size * 3;
+}
+
+TensorView VisionEncoder::forward(Pass& p, std::span<const uint8_t> images, int64_t N,
+                                  bool batch_stats, bool update_running_stats, Arena& arena) {
+  const int64_t W = cfg_.width;
+  if (N <= 0 || static_cast<int64_t>(images.size()) != N * image_bytes())
+    throw std::invalid_argument("flamingo vision: " + std::to_string(images.size()) +
+                                " bytes for " + std::to_string(N) + " images of " +
+                                std::to_string(image_bytes()) + " bytes");
+  p.N = N;
+  p.batch_stats = batch_stats;
+  p.stem = arena.alloc({N, W, kGrid, kGrid});
+  if (cfg_.input == VisionInput::kSymbolic) {
+    const int64_t maxv = cfg_.bow_max_value;
+    p.idx.resize(static_cast<size_t>(N * kCells * 3));
+    for (size_t k = 0; k < p.idx.size(); ++k) {
+      const int64_t v = images[k];
+      if (v >= maxv)
+        throw std::invalid_argument("flamingo vision: image value " + std::to_string(v) +
+                                    " at byte " + std::to_string(k) + " is not below " +
+                                    std::to_string(maxv));
+      p.idx[k] = static_cast<int32_t>(v + static_cast<int64_t>(k % 3) * maxv);
+    }
+    // stem[n, :, i, j] = sum over the 3 channels of bow[idx]; cell s = i*7+j.
+    const float* E = s_->value(bow_).data;
+    for (int64_t n = 0; n < N; ++n)
+      for (int64_t s = 0; s < kCells; ++s) {
+        const int32_t* id = p.idx.data() + (n * kCells + s) * 3;
+        const float *e0 = E + id[0] * W, *e1 = E + id[1] * W, *e2 = E + id[2] * W;
+        float* dst = p.stem.data + n * W * kCells + s;
+        for (int64_t c = 0; c < W; ++c) dst[c * kCells] = e0[c] + e1[c] + e2[c];
+      }
+  } else {
+    const int64_t S = cfg_.rgb_size, P = S / kGrid, K = P * P * 3;
+    p.patches = arena.alloc({N * kCells, K});
+    for (int64_t n = 0; n < N; ++n)
+      for (int64_t pi = 0; pi < kGrid; ++pi)
+        for (int64_t pj = 0; pj < kGrid; ++pj) {
+          float* row = p.patches.data + (n * kCells + pi * kGrid + pj) * K;
+          for (int64_t y = 0; y < P; ++y) {
+            const uint8_t* src = images.data() + ((n * S + pi * P + y) * S + pj * P) * 3;
+            for (int64_t x = 0; x < P * 3; ++x) row[y * P * 3 + x] = src[x] * (1.0f / 255.0f);
+          }
+        }
+    TensorView lin = arena.alloc({N * kCells, W});
+    linear_forward(lin, p.patches, s_->value(patch_w_), s_->value(patch_b_));
+    to_channels(p.stem.data, lin.data, N, W);
+  }
+  TensorView x = p.stem;
+  TensorView* cols[2] = {&p.cols1, &p.cols2};
+  TensorView* conv[2] = {&p.c1, &p.c2};
+  TensorView* mean[2] = {&p.bn1_mean, &p.bn2_mean};
+  TensorView* rstd[2] = {&p.bn1_rstd, &p.bn2_rstd};
+  TensorView* relu[2] = {&p.r1, &p.r2};
+  for (int k = 0; k < 2; ++k) {
+    const ConvBn& l = layer_[k];
+    *cols[k] = arena.alloc({N * kCells, W * 9});
+    *conv[k] = arena.alloc({N, W, kGrid, kGrid});
+    conv2d_3x3_forward(*conv[k], *cols[k], x, s_->value(l.conv_w), s_->value(l.conv_b));
+    *relu[k] = arena.alloc({N, W, kGrid, kGrid});
+    *mean[k] = arena.alloc({W});
+    *rstd[k] = arena.alloc({W});
+    if (batch_stats) {
+      batchnorm2d_forward_train(
+          *relu[k], *mean[k], *rstd[k], update_running_stats ? running_mean(k) : TensorView{},
+          update_running_stats ? running_var(k) : TensorView{}, *conv[k], s_->value(l.bn_w),
+          s_->value(l.bn_b), cfg_.bn_momentum, cfg_.bn_eps);
+    } else {
+      // Eval mode: keep the running statistics used here (mean / var) for the backward.
+      detail::copy_into(*mean[k], running_mean(k));
+      detail::copy_into(*rstd[k], running_var(k));
+      batchnorm2d_forward_eval(*relu[k], *conv[k], s_->value(l.bn_w), s_->value(l.bn_b), *mean[k],
+                               *rstd[k], cfg_.bn_eps);
+      if (update_running_stats) {
+        TensorView tmp = arena.alloc({N, W, kGrid, kGrid});
+        TensorView m = arena.alloc({W}), r = arena.alloc({W});
+        batchnorm2d_forward_train(tmp, m, r, running_mean(k), running_var(k), *conv[k],
+                                  s_->value(l.bn_w), s_->value(l.bn_b), cfg_.bn_momentum,
+                                  cfg_.bn_eps);
+      }
+    }
+    relu_forward(*relu[k], *relu[k]);
+    x = *relu[k];
+  }
+  p.tok_w = arena.alloc({N, kCells, W});
+  to_tokens(p.tok_w.data, p.r2.data, N, W);
+  if (proj_ < 0) {
+    p.out = p.tok_w;
+  } else {
+    p.out = arena.alloc({N, kCells, d_});
+    linear_forward(p.out, p.tok_w, s_->value(proj_), {});
+  }
+  return p.out;
+}
+
+void VisionEncoder::backward(const Pass& p, TensorView dout, Arena& arena) const {
+  const int64_t N = p.N, W = cfg_.width;
+  check_shape("flamingo vision backward", "dout", dout, {N, kCells, d_});
+  TensorView dtok = dout;
+  if (proj_ >= 0) {
+    dtok = arena.alloc_zero({N, kCells, W});
+    linear_backward(dtok, s_->grad(proj_), {}, dout, p.tok_w, s_->value(proj_));
+  }
+  TensorView dx = arena.alloc({N, W, kGrid, kGrid});
+  to_channels(dx.data, dtok.data, N, W);
+  const TensorView* cols[2] = {&p.cols1, &p.cols2};
+  const TensorView* conv[2] = {&p.c1, &p.c2};
+  const TensorView* mean[2] = {&p.bn1_mean, &p.bn2_mean};
+  const TensorView* rstd[2] = {&p.bn1_rstd, &p.bn2_rstd};
+  const TensorView* relu[2] = {&p.r1, &p.r2};
+  for (int k = 1; k >= 0; --k) {
+    const ConvBn& l = layer_[k];
+    TensorView dbn = arena.alloc_zero({N, W, kGrid, kGrid});
+    relu_backward(dbn, dx, *relu[k]);
+    TensorView dconv = arena.alloc_zero({N, W, kGrid, kGrid});
+    if (p.batch_stats) {
+      batchnorm2d_backward_train(dconv, s_->grad(l.bn_w), s_->grad(l.bn_b), dbn, *conv[k],
+                                 s_->value(l.bn_w), *mean[k], *rstd[k]);
+    } else {
+      batchnorm2d_backward_eval(dconv, s_->grad(l.bn_w), s_->grad(l.bn_b), dbn, *conv[k],
+                                s_->value(l.bn_w), *mean[k], *rstd[k], cfg_.bn_eps);
+    }
+    TensorView dprev = arena.alloc_zero({N, W, kGrid, kGrid});
+    conv2d_3x3_backward(dprev, s_->grad(l.conv_w), s_->grad(l.conv_b), dconv, *cols[k],
+                        s_->value(l.conv_w));
+    dx = dprev;
+  }
+  // dx is now d(stem) [N,W,7,7].
+  if (cfg_.input == VisionInput::kSymbolic) {
+    TensorView dE = s_->grad(bow_);
+    if (dE.empty()) return;
+    for (int64_t n = 0; n < N; ++n)
+      for (int64_t s = 0; s < kCells; ++s) {
+        const int32_t* id = p.idx.data() + (n * kCells + s) * 3;
+        const float* g = dx.data + n * W * kCells + s;
+        for (int ch = 0; ch < 3; ++ch) {
+          float* e = dE.data + static_cast<int64_t>(id[ch]) * W;
+          for (int64_t c = 0; c < W; ++c) e[c] += g[c * kCells];
+        }
+      }
+  } else {
+    TensorView dlin = arena.alloc({N * kCells, W});
+    to_tokens(dlin.data, dx.data, N, W);
+    linear_backward({}, s_->grad(patch_w_), s_->grad(patch_b_), dlin, p.patches,
+                    s_->value(patch_w_));
+  }
+}
+
+}  // namespace vlmhrl::model::flamingo
