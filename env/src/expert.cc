@@ -19,7 +19,7 @@ struct Expert::Impl {
   CellSet fallback;
   std::vector<std::uint8_t> goal_states;
   // Drop-spot search: what must stay reachable, candidate sets, flood-fill buffers.
-  CellSet keep, drop_best, drop_ok, drop_any;
+  CellSet keep, drop_best, drop_ok, drop_loose, drop_any;
   std::vector<std::uint8_t> reach;
   std::vector<Vec2> queue;
 
@@ -75,24 +75,27 @@ struct Expert::Impl {
 
   // Whether, with cell c blocked, the agent could still walk (opening doors) to a cell next
   // to one of `keep` (always true when keep is empty).
-  bool keeps_reachable(Vec2 c) {
+  // With `through_objects`, keys/balls/boxes count as passable (they can be cleared later).
+  bool keeps_reachable(Vec2 c, bool through_objects) {
     if (keep.empty()) return true;
     const Vec2 a = env->agent_pos();
-    if (!(c == a)) return reachable_from(a, c);
+    if (!(c == a)) return reachable_from(a, c, through_objects);
     // Dropping on the agent's own cell means standing on a neighbour first.
     for (Dir d = 0; d < 4; ++d) {
       const Vec2 n = a + dir_vec(d);
-      if (expert_detail::cell_walkable(*env, n) && reachable_from(n, c)) return true;
+      if (expert_detail::cell_walkable(*env, n) && reachable_from(n, c, through_objects))
+        return true;
     }
     return false;
   }
-  bool reachable_from(Vec2 a, Vec2 c) {
+  bool reachable_from(Vec2 a, Vec2 c, bool through_objects) {
     const int w = env->width(), h = env->height();
     reach.assign(static_cast<std::size_t>(w) * h, 0);
     queue.clear();
     auto passable = [&](Vec2 p) {
       if (p == c || !env->grid().in_bounds(p)) return false;
       if (expert_detail::cell_walkable(*env, p)) return true;
+      if (through_objects && expert_detail::cell_pickable(*env, p)) return true;
       const ObjId id = env->cell(p);
       if (env->object(id).type != Type::Door) return false;
       return !env->object(id).is_locked || holds_key_for(env->object(id));
@@ -114,10 +117,11 @@ struct Expert::Impl {
 
   // Drops the carried object on the nearest free cell, preferring (when `safe`) cells that
   // keep `keep` reachable and the surroundings connected, then cells that keep `keep`
-  // reachable, then any free cell.
+  // reachable, then cells that keep it reachable once other objects are cleared, then any.
   Action drop_somewhere(bool safe) {
     clear(drop_best);
     clear(drop_ok);
+    clear(drop_loose);
     clear(drop_any);
     const Grid& g = env->grid();
     for (int y = 0; y < g.height(); ++y)
@@ -125,11 +129,15 @@ struct Expert::Impl {
         const Vec2 p{x, y};
         if (!expert_detail::cell_free(*env, p)) continue;
         drop_any.add(p);
-        if (!safe || !keeps_reachable(p)) continue;
-        drop_ok.add(p);
-        if (expert_detail::safe_drop_cell(*env, p)) drop_best.add(p);
+        if (!safe) continue;
+        if (keeps_reachable(p, false)) {
+          drop_ok.add(p);
+          if (expert_detail::safe_drop_cell(*env, p)) drop_best.add(p);
+        } else if (keeps_reachable(p, true)) {
+          drop_loose.add(p);
+        }
       }
-    for (const CellSet* set : {&drop_best, &drop_ok, &drop_any}) {
+    for (const CellSet* set : {&drop_best, &drop_ok, &drop_loose, &drop_any}) {
       if (set->empty()) continue;
       const PathStep s = planner.to_facing(*env, *set, false);
       if (s.kind == PathStep::kAtGoal) return Action::Drop;

@@ -9,7 +9,7 @@ namespace {
 
 constexpr int kInf = std::numeric_limits<int>::max();
 // Extra cost of taking a key/ball/box out of the way (pickup, and a drop later on).
-constexpr int kBlockerCost = 8;
+constexpr int kBlockerCost = 20;
 
 enum class Enter : std::uint8_t { kNo, kWalk, kDoor, kBlocker };
 

@@ -1,6 +1,8 @@
 #include "vlmhrl/env/gif_writer.h"
 
+#include <fcntl.h>
 #include <gif_lib.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <array>
@@ -150,9 +152,15 @@ GifWriter::GifWriter(const std::string& path, int width, int height) : impl_(new
   impl_->temp_path = path + ".tmp";
   impl_->width = width;
   impl_->height = height;
+  // Our own descriptor, so the file gets the usual 0666 & ~umask (giflib would use 0600).
+  const int fd = ::open(impl_->temp_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0666);
+  if (fd < 0) throw std::runtime_error("gif: cannot create '" + impl_->temp_path + "'");
   int error = 0;
-  impl_->gif = EGifOpenFileName(impl_->temp_path.c_str(), false, &error);
-  if (!impl_->gif) impl_->fail("open", error);
+  impl_->gif = EGifOpenFileHandle(fd, &error);
+  if (!impl_->gif) {
+    ::close(fd);
+    impl_->fail("open", error);
+  }
   EGifSetGifVersion(impl_->gif, true);
   if (EGifPutScreenDesc(impl_->gif, width, height, 8, 0, nullptr) == GIF_ERROR)
     impl_->fail("screen descriptor", impl_->gif->Error);

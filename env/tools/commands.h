@@ -10,5 +10,7 @@ namespace vlmhrl::env::tools {
 void register_replay_command(CLI::App& app);
 void register_dump_command(CLI::App& app);
 void register_bench_command(CLI::App& app);
+void register_expert_eval_command(CLI::App& app);
+void register_render_command(CLI::App& app);
 
 }  // namespace vlmhrl::env::tools

@@ -12,6 +12,8 @@ int main(int argc, char** argv) {
   t::register_replay_command(app);
   t::register_dump_command(app);
   t::register_bench_command(app);
+  t::register_expert_eval_command(app);
+  t::register_render_command(app);
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

@@ -3,9 +3,16 @@
 // toward an instruction. It re-plans from scratch on every call, so it can be asked at any
 // state, including states reached by a different acting agent (DAgger-style advice).
 //
-// Privileged means: it does not restrict itself to cells the agent has seen, it knows what
-// every box holds, and it reads the verifier's state (e.g. the pass-door state machine,
-// the object designated by a drop instruction). See docs/expert.md.
+// Privileged means: it plans over the whole grid, not only the cells the agent has seen; it
+// knows what every box holds (a hidden target is reached by opening its box); and it reads
+// the verifier state the instruction carries (the pass-door state machine, the object a
+// drop instruction designated, what the verifier saw carried on the previous step).
+//
+// Planning: shortest action sequences over (cell, direction) states, where a closed door
+// on the way costs a toggle and a key/ball/box on the way can be picked up and put where it
+// keeps the goal reachable when no clear path exists. Passing a door ends with a search
+// over (cell, direction, turn count) that reproduces the verifier's rule: a forward with no
+// net turn after which the cell ahead is empty (sidestepping objects behind the door).
 #pragma once
 
 #include <memory>
