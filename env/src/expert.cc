@@ -3,6 +3,8 @@
 // memory is the verifier state the instruction itself carries.
 #include "vlmhrl/env/expert.h"
 
+#include <span>
+
 #include "expert_path.h"
 
 namespace vlmhrl::env {
@@ -150,7 +152,7 @@ struct Expert::Impl {
 
   // Gets hold of one object among `ids` (picking it up, opening the box that hides it, or
   // freeing the hands first). Returns Done via give_up() when none can be reached.
-  Action fetch(const std::vector<ObjId>& ids) {
+  Action fetch(std::span<const ObjId> ids) {
     const ObjId c = carrying();
     clear(targets);
     for (ObjId id : ids) {
@@ -185,17 +187,17 @@ struct Expert::Impl {
     clear(targets);
     for (Vec2 p : n.desc.obj_poss) targets.add(p);
     if (targets.empty()) {
-      // Nothing on the grid the verifier tracks: reveal a hidden match or find it live.
+      // Nothing on the grid the verifier tracks: open the box hiding a match (the mission's
+      // positions are refreshed when the grid changes; a subgoal's are not, so a subgoal
+      // whose target was hidden at selection cannot succeed and ends here).
       for (ObjId id : n.desc.obj_set) {
         Vec2 p;
         bool in_box;
         if (carried_box_holds(id)) return cell_free_front() ? Action::Drop : drop_somewhere(false);
         if (locate(id, &p, &in_box) && in_box) {
-          std::vector<ObjId> box{env->cell(p)};
-          CellSet one;
-          one.reset(env->width(), env->height());
-          one.add(p);
-          const PathStep s = approach(one);
+          clear(fallback);
+          fallback.add(p);
+          const PathStep s = approach(fallback);
           if (s.kind == PathStep::kAtGoal) return Action::Toggle;
           if (s.kind == PathStep::kMove) return take(s);
         }
@@ -360,7 +362,8 @@ struct Expert::Impl {
         if (b.kind == PathStep::kMove) return b.action;
       }
       if (located) keep.add(p);
-      return fetch({obj});
+      const ObjId one[1] = {obj};
+      return fetch(one);
     }
     const PathStep s = approach(targets);
     if (s.kind == PathStep::kNone) return give_up();

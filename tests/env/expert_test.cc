@@ -309,6 +309,45 @@ TEST(ExpertScenes, DropNextToADoorAndDropNothing) {
   EXPECT_TRUE(solve(t).success);
 }
 
+TEST(ExpertScenes, CompositionsAndDropNotNext) {
+  Scene before = scene(R"({"x":7,"y":3,"type":"door","color":"red","state":"closed"},
+                          {"x":11,"y":5,"type":"key","color":"blue"})",
+                       2, 2, 0,
+                       R"({"text":"open the red door, then pick up the blue key","instr":{
+                           "kind":"before",
+                           "a":{"kind":"open","obj":{"type":"door","color":"red"}},
+                           "b":{"kind":"pickup","obj":{"type":"key","color":"blue"}}}})");
+  EXPECT_TRUE(solve(before).success);
+  Scene after = scene(R"({"x":7,"y":3,"type":"door","color":"red","state":"open"},
+                         {"x":2,"y":5,"type":"ball","color":"green"},
+                         {"x":11,"y":5,"type":"box","color":"purple"})",
+                      4, 4, 2,
+                      R"({"text":"go to the purple box after you go to the green ball","instr":{
+                          "kind":"after",
+                          "a":{"kind":"goto","obj":{"type":"box","color":"purple"}},
+                          "b":{"kind":"goto","obj":{"type":"ball","color":"green"}}}})");
+  EXPECT_TRUE(solve(after).success);
+  Scene both = scene(R"({"x":7,"y":3,"type":"door","color":"red","state":"closed"},
+                        {"x":2,"y":5,"type":"box","color":"green"},
+                        {"x":5,"y":1,"type":"key","color":"grey"})",
+                     4, 4, 2,
+                     R"({"text":"open the green box and pass the red door","instr":{
+                         "kind":"and",
+                         "a":{"kind":"open_box","obj":{"type":"box","color":"green"}},
+                         "b":{"kind":"pass","obj":{"type":"door","color":"red"}}}})");
+  EXPECT_TRUE(solve(both).success);
+  Scene not_next = scene(R"({"x":7,"y":3,"type":"door","color":"red","state":"closed"},
+                            {"x":3,"y":3,"type":"ball","color":"green"})",
+                         3, 4, 3,
+                         R"({"text":"drop the blue key not next to the green ball","instr":{
+                             "kind":"drop_not_next","carried":{"type":"key","color":"blue"},
+                             "fixed":{"type":"ball","color":"green"}}})",
+                         R"({"type":"key","color":"blue"})");
+  const ExpertRun run = solve(not_next);
+  EXPECT_TRUE(run.success);
+  EXPECT_LE(run.steps, 3);  // facing the ball: turn and drop
+}
+
 TEST(ExpertScenes, ReportsImpossibleGoals) {
   // "drop next to" with nothing carried designates nothing: impossible, act() says so.
   Scene s = scene(R"({"x":7,"y":3,"type":"door","color":"grey","state":"closed"},
