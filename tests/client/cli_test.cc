@@ -11,6 +11,7 @@
 #include "../server/test_support.h"
 #include "vlmhrl/client/client.h"
 #include "vlmhrl/server/policy_table.h"
+#include "vlmhrl/server/store.h"
 
 namespace vlmhrl::client {
 namespace {

@@ -398,6 +398,61 @@ TEST_F(ServerTest, PolicySwapUnderConcurrentProposalsFailsNothing) {
   EXPECT_EQ(r.server->policies().version(""), 20U);
 }
 
+// Records the size of every batch it answers.
+class RecordingPolicy final : public SubgoalPolicy {
+ public:
+  std::vector<Proposal> propose_batch(const std::vector<ProposalQuery>& qs) const override {
+    {
+      std::lock_guard lock(mu_);
+      sizes_.push_back(qs.size());
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(2));
+    return UniformRandomPolicy(1).propose_batch(qs);
+  }
+  std::uint64_t version() const override { return 1; }
+  std::string describe() const override { return "recording uniform (test)"; }
+  std::size_t largest() const {
+    std::lock_guard lock(mu_);
+    std::size_t m = 0;
+    for (std::size_t s : sizes_) m = std::max(m, s);
+    return m;
+  }
+
+ private:
+  mutable std::mutex mu_;
+  mutable std::vector<std::size_t> sizes_;
+};
+
+TEST_F(ServerTest, ConcurrentEpisodesAreMicroBatched) {
+  auto config = test_config(dir);
+  config.max_batch_delay_us = 20000;  // generous, so concurrent requests meet
+  config.max_batch_size = 8;
+  auto policy = std::make_shared<RecordingPolicy>();
+  ServerComponents comp;
+  comp.policy = policy;
+  Running r(config, comp);
+  std::atomic<int> ok{0};
+  std::vector<std::thread> agents;
+  for (int a = 0; a < 16; ++a) {
+    agents.emplace_back([&, a] {
+      for (int i = 0; i < 5; ++i) {
+        // Mixed tasks in one batch: each answer must match its own subgoal set.
+        // (built with a format string: GCC 12 warns falsely on chained string +)
+        char id[32];
+        std::snprintf(id, sizeof id, "b%d-%d", a, i);
+        auto req = propose_request(id);
+        if (a % 2 == 1) req.mutable_task()->set_name("GoToBallNeighborOpenRoomR2");
+        v1::ProposeSubgoalResponse resp;
+        if (propose(r, req, &resp).ok() && resp.probs_size() == (a % 2 == 1 ? 6 : 3)) ++ok;
+      }
+    });
+  }
+  for (auto& t : agents) t.join();
+  EXPECT_EQ(ok.load(), 80);
+  EXPECT_GT(policy->largest(), 1U) << "requests from different episodes shared a policy call";
+  EXPECT_LE(policy->largest(), 8U) << "max_batch_size holds";
+}
+
 class ThrowingPolicy final : public SubgoalPolicy {
  public:
   std::vector<Proposal> propose_batch(const std::vector<ProposalQuery>& qs) const override {

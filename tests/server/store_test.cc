@@ -1,0 +1,90 @@
+// The SQLite store on its own: idempotence rules, ordering checks, durability on reopen.
+#include "vlmhrl/server/store.h"
+
+#include <gtest/gtest.h>
+
+#include "test_support.h"
+
+namespace vlmhrl::server {
+namespace {
+
+Store::ReportRow row(const std::string& episode, std::uint32_t seq, const std::string& blob,
+                     bool done = false) {
+  Store::ReportRow r;
+  r.run_id = "run";
+  r.episode_id = episode;
+  r.subgoal_seq = seq;
+  r.report_blob = blob;
+  r.policy_version = 1;
+  r.episode_done = done;
+  r.episode_return = done ? 1.0 : 0.0;
+  if (seq == 0) r.start = Store::EpisodeStartRow{"T", "task-bytes", "goal", "start-bytes", true};
+  return r;
+}
+
+class StoreTest : public ::testing::Test {
+ protected:
+  std::filesystem::path dir = testing::temp_dir("store");
+  std::string path = (dir / "s.db").string();
+  void TearDown() override { std::filesystem::remove_all(dir); }
+};
+
+TEST_F(StoreTest, OrderingAndIdempotence) {
+  Store s(path);
+  using P = Store::PutResult;
+  EXPECT_EQ(s.put_report(row("e", 1, "b1")).result, P::kUnknownEpisode);
+  auto out = s.put_report(row("e", 0, "b0"));
+  EXPECT_EQ(out.result, P::kStored);
+  EXPECT_EQ(out.stored_subgoals, 1U);
+  EXPECT_EQ(s.put_report(row("e", 0, "b0")).result, P::kDuplicate);
+  EXPECT_EQ(s.put_report(row("e", 0, "other")).result, P::kConflict);
+  out = s.put_report(row("e", 2, "b2"));
+  EXPECT_EQ(out.result, P::kGap);
+  EXPECT_EQ(out.stored_subgoals, 1U);
+  EXPECT_EQ(s.put_report(row("e", 1, "b1", true)).result, P::kStored);
+  EXPECT_EQ(s.put_report(row("e", 2, "b2")).result, P::kEpisodeDone);
+  EXPECT_EQ(s.put_report(row("e", 1, "b1", true)).result, P::kDuplicate) << "retries still ack";
+  EXPECT_EQ(s.count_reports(), 2U);
+  EXPECT_EQ(s.count_episodes(), 1U);
+  const auto ep = s.find_episode("run", "e");
+  ASSERT_TRUE(ep);
+  EXPECT_TRUE(ep->done);
+  EXPECT_EQ(ep->stored_subgoals, 2U);
+  EXPECT_EQ(ep->task_blob, "task-bytes");
+  EXPECT_FALSE(s.find_episode("run", "nope"));
+}
+
+TEST_F(StoreTest, EverythingSurvivesReopening) {
+  {
+    Store s(path);
+    for (std::uint32_t i = 0; i < 20; ++i) {
+      ASSERT_EQ(s.put_report(row("e", i, "blob" + std::to_string(i))).result,
+                Store::PutResult::kStored);
+    }
+    s.put_job("job-000001", 3, 100, "job-bytes");
+    EXPECT_EQ(s.next_job_number(), 1U);
+    EXPECT_EQ(s.next_job_number(), 2U);
+    s.set_counter("max_policy_version", 9);
+  }
+  Store s(path);
+  EXPECT_EQ(s.count_reports(), 20U);
+  const auto blobs = s.episode_reports("run", "e");
+  ASSERT_EQ(blobs.size(), 20U);
+  EXPECT_EQ(blobs[13], "blob13");
+  EXPECT_EQ(s.load_jobs(), std::vector<std::string>{"job-bytes"});
+  EXPECT_EQ(s.next_job_number(), 3U);
+  EXPECT_EQ(s.get_counter("max_policy_version"), 9U);
+  EXPECT_EQ(s.put_report(row("e", 5, "blob5")).result, Store::PutResult::kDuplicate);
+}
+
+TEST_F(StoreTest, UnopenablePathNamesThePath) {
+  try {
+    Store s((dir / "missing-dir" / "x.db").string());
+    ADD_FAILURE() << "opened a database in a missing folder";
+  } catch (const std::runtime_error& e) {
+    EXPECT_NE(std::string(e.what()).find("missing-dir"), std::string::npos) << e.what();
+  }
+}
+
+}  // namespace
+}  // namespace vlmhrl::server
