@@ -1,4 +1,5 @@
 // Gpt2Config presets, validation and the Hugging Face config.json mapping.
+#include <charconv>
 #include <fstream>
 #include <nlohmann/json.hpp>
 #include <sstream>
@@ -7,6 +8,16 @@
 #include "vlmhrl/model/gpt2.h"
 
 namespace vlmhrl::model {
+namespace {
+
+// The shortest decimal that reads back as the same float (1e-05, not 9.99999974e-06).
+double json_number(float v) {
+  char buf[32];
+  const auto r = std::to_chars(buf, buf + sizeof buf, v);
+  return std::stod(std::string(buf, r.ptr));
+}
+
+}  // namespace
 
 Gpt2Config Gpt2Config::distilgpt2() {
   return Gpt2Config{};
@@ -78,11 +89,11 @@ std::string Gpt2Config::to_json() const {
   else
     j["n_inner"] = nullptr;
   j["activation_function"] = "gelu_new";
-  j["layer_norm_epsilon"] = layer_norm_epsilon;
-  j["embd_pdrop"] = embd_pdrop;
-  j["resid_pdrop"] = resid_pdrop;
-  j["attn_pdrop"] = attn_pdrop;
-  j["initializer_range"] = initializer_range;
+  j["layer_norm_epsilon"] = json_number(layer_norm_epsilon);
+  j["embd_pdrop"] = json_number(embd_pdrop);
+  j["resid_pdrop"] = json_number(resid_pdrop);
+  j["attn_pdrop"] = json_number(attn_pdrop);
+  j["initializer_range"] = json_number(initializer_range);
   return j.dump(2);
 }
 

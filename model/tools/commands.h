@@ -1,0 +1,16 @@
+// Subcommands of the vlmhrl-model tool; each file registers one on the app.
+#pragma once
+
+namespace CLI {
+class App;
+}
+
+namespace vlmhrl::model::tools {
+
+void add_tokenize_command(CLI::App& app);
+void add_detokenize_command(CLI::App& app);
+void add_gpt2_command(CLI::App& app);
+void add_gpt2_init_command(CLI::App& app);
+void add_inspect_command(CLI::App& app);
+
+}  // namespace vlmhrl::model::tools
