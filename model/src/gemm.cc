@@ -1,17 +1,210 @@
-// The matrix product over Eigen (single-threaded per call), split across the pool along the
-// larger of M and N. Eigen's cache blocking over K is chosen from the full K and the panel
-// sizes, so a given C element is computed the same way for a fixed thread count.
+// The engine's matrix product. With AVX-512 (VLMHRL_NATIVE builds on these machines) it is
+// our own packed GEMM in the usual three-level blocking: B is packed in kc x nc blocks
+// (panels of 32 columns), A in mc x kc blocks (panels of 12 rows), and a 12x32 register-tile
+// micro-kernel (24 accumulators) runs over the panels. Without AVX-512 (the portable x86-64-v3
+// build) Eigen's product is used.
+//
+// Threads split the larger of M and N at panel boundaries and work independently. The K
+// blocking depends on K only, and every C element is accumulated in the same order in any
+// tile, so results are bitwise identical for any thread count.
 #include "vlmhrl/model/gemm.h"
 
-#include <Eigen/Core>
 #include <algorithm>
+#include <cstring>
 #include <stdexcept>
 
+#include "vlmhrl/model/arena.h"
 #include "vlmhrl/model/threads.h"
+
+#if defined(__AVX512F__)
+#include <immintrin.h>
+#else
+#include <Eigen/Core>
+#endif
 
 namespace vlmhrl::model {
 
 namespace {
+
+#if defined(__AVX512F__)
+
+constexpr int64_t kMR = 12;    // rows per A panel / micro-tile
+constexpr int64_t kNR = 32;    // columns per B panel / micro-tile (two zmm)
+constexpr int64_t kKC = 256;   // most k per block: a B panel (kc x 32) stays in L1
+constexpr int64_t kMC = 384;   // rows per packed A block (L2)
+constexpr int64_t kNC = 3072;  // columns per packed B block
+
+struct Buffers {
+  FloatBuffer a, b;
+  float* get_a(size_t n) {
+    if (a.size() < n) a = FloatBuffer(n);
+    return a.data();
+  }
+  float* get_b(size_t n) {
+    if (b.size() < n) b = FloatBuffer(n);
+    return b.data();
+  }
+};
+
+Buffers& buffers() {
+  thread_local Buffers b;
+  return b;
+}
+
+// Packs op(A)[i0:i0+mc, k0:k0+kc] into panels of kMR rows: panel p holds, for each k, the kMR
+// values of rows p*kMR.. (zero beyond mc).
+void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_t k0, int64_t kc,
+            float* dst) {
+  for (int64_t p = 0; p < mc; p += kMR) {
+    const int64_t rows = std::min(kMR, mc - p);
+    float* d = dst + p * kc;
+    if (ta) {  // A stored [K, M]: the kMR values of one k are contiguous
+      for (int64_t k = 0; k < kc; ++k) {
+        const float* s = A + (k0 + k) * lda + i0 + p;
+        float* o = d + k * kMR;
+        for (int64_t r = 0; r < rows; ++r) o[r] = s[r];
+        for (int64_t r = rows; r < kMR; ++r) o[r] = 0.0f;
+      }
+    } else {
+      for (int64_t r = 0; r < rows; ++r) {
+        const float* s = A + (i0 + p + r) * lda + k0;
+        for (int64_t k = 0; k < kc; ++k) d[k * kMR + r] = s[k];
+      }
+      for (int64_t r = rows; r < kMR; ++r) {
+        for (int64_t k = 0; k < kc; ++k) d[k * kMR + r] = 0.0f;
+      }
+    }
+  }
+}
+
+// Packs op(B)[k0:k0+kc, j0:j0+nc] into panels of kNR columns: panel q holds, for each k, the
+// kNR values of columns q*kNR.. (zero beyond nc).
+void pack_b(bool tb, const float* B, int64_t ldb, int64_t k0, int64_t kc, int64_t j0, int64_t nc,
+            float* dst) {
+  for (int64_t q = 0; q < nc; q += kNR) {
+    const int64_t cols = std::min(kNR, nc - q);
+    float* d = dst + q * kc;
+    if (!tb) {  // B stored [K, N]: one k's columns are contiguous
+      if (cols == kNR) {
+        for (int64_t k = 0; k < kc; ++k) {
+          const float* s = B + (k0 + k) * ldb + j0 + q;
+          _mm512_store_ps(d + k * kNR, _mm512_loadu_ps(s));
+          _mm512_store_ps(d + k * kNR + 16, _mm512_loadu_ps(s + 16));
+        }
+      } else {
+        for (int64_t k = 0; k < kc; ++k) {
+          const float* s = B + (k0 + k) * ldb + j0 + q;
+          float* o = d + k * kNR;
+          for (int64_t c = 0; c < cols; ++c) o[c] = s[c];
+          for (int64_t c = cols; c < kNR; ++c) o[c] = 0.0f;
+        }
+      }
+    } else {  // B stored [N, K]: transpose 16 k at a time through a small tile
+      for (int64_t c = 0; c < kNR; ++c) {
+        if (c >= cols) {
+          for (int64_t k = 0; k < kc; ++k) d[k * kNR + c] = 0.0f;
+          continue;
+        }
+        const float* s = B + (j0 + q + c) * ldb + k0;
+        for (int64_t k = 0; k < kc; ++k) d[k * kNR + c] = s[k];
+      }
+    }
+  }
+}
+
+// C[R rows, 32 cols (mask)] (op)= alpha * Apanel * Bpanel, R <= kMR.
+// beta_mode: 0 overwrite, 1 accumulate, 2 C = beta C + alpha acc.
+template <int R>
+void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, float* c,
+                  int64_t ldc, __mmask16 m0, __mmask16 m1, float alpha, int beta_mode, float beta) {
+  __m512 acc0[R], acc1[R];
+#pragma GCC unroll 12
+  for (int r = 0; r < R; ++r) {
+    acc0[r] = _mm512_setzero_ps();
+    acc1[r] = _mm512_setzero_ps();
+  }
+#pragma GCC unroll 2
+  for (int64_t k = 0; k < kc; ++k) {
+    const __m512 b0 = _mm512_load_ps(b + k * kNR);
+    const __m512 b1 = _mm512_load_ps(b + k * kNR + 16);
+    const float* ak = a + k * kMR;
+#pragma GCC unroll 12
+    for (int r = 0; r < R; ++r) {
+      const __m512 av = _mm512_set1_ps(ak[r]);
+      acc0[r] = _mm512_fmadd_ps(av, b0, acc0[r]);
+      acc1[r] = _mm512_fmadd_ps(av, b1, acc1[r]);
+    }
+  }
+  const __m512 va = _mm512_set1_ps(alpha);
+  const __m512 vb = _mm512_set1_ps(beta);
+#pragma GCC unroll 12
+  for (int r = 0; r < R; ++r) {
+    float* cr = c + r * ldc;
+    __m512 x0 = _mm512_mul_ps(acc0[r], va), x1 = _mm512_mul_ps(acc1[r], va);
+    if (beta_mode == 1) {
+      x0 = _mm512_add_ps(x0, _mm512_maskz_loadu_ps(m0, cr));
+      x1 = _mm512_add_ps(x1, _mm512_maskz_loadu_ps(m1, cr + 16));
+    } else if (beta_mode == 2) {
+      x0 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(m0, cr), vb, x0);
+      x1 = _mm512_fmadd_ps(_mm512_maskz_loadu_ps(m1, cr + 16), vb, x1);
+    }
+    _mm512_mask_storeu_ps(cr, m0, x0);
+    _mm512_mask_storeu_ps(cr + 16, m1, x1);
+  }
+}
+
+using Kernel = void (*)(int64_t, const float*, const float*, float*, int64_t, __mmask16, __mmask16,
+                        float, int, float);
+constexpr Kernel kKernels[kMR + 1] = {
+    nullptr,          micro_kernel<1>,  micro_kernel<2>, micro_kernel<3>, micro_kernel<4>,
+    micro_kernel<5>,  micro_kernel<6>,  micro_kernel<7>, micro_kernel<8>, micro_kernel<9>,
+    micro_kernel<10>, micro_kernel<11>, micro_kernel<12>};
+
+// One thread's share: C[0:m, 0:n] with A, B, C already offset to the share.
+void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, const float* A,
+                int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
+  if (K == 0 || alpha == 0.0f) {
+    for (int64_t i = 0; i < m; ++i) {
+      float* c = C + i * ldc;
+      for (int64_t j = 0; j < n; ++j) c[j] = beta == 0.0f ? 0.0f : beta * c[j];
+    }
+    return;
+  }
+  // K blocking from K alone: nkb equal blocks of at most kKC.
+  const int64_t nkb = (K + kKC - 1) / kKC;
+  const int64_t kc_max = (K + nkb - 1) / nkb;
+  Buffers& buf = buffers();
+  float* bp = buf.get_b(static_cast<size_t>(kc_max * ((std::min(n, kNC) + kNR - 1) / kNR * kNR)));
+  float* ap = buf.get_a(static_cast<size_t>(kc_max * ((std::min(m, kMC) + kMR - 1) / kMR * kMR)));
+  for (int64_t jc = 0; jc < n; jc += kNC) {
+    const int64_t nc = std::min(kNC, n - jc);
+    for (int64_t pc = 0; pc < K; pc += kc_max) {
+      const int64_t kc = std::min(kc_max, K - pc);
+      pack_b(tb, B, ldb, pc, kc, jc, nc, bp);
+      const int mode = pc > 0 ? 1 : (beta == 0.0f ? 0 : (beta == 1.0f ? 1 : 2));
+      for (int64_t ic = 0; ic < m; ic += kMC) {
+        const int64_t mc = std::min(kMC, m - ic);
+        pack_a(ta, A, lda, ic, mc, pc, kc, ap);
+        for (int64_t jr = 0; jr < nc; jr += kNR) {
+          const int64_t cols = std::min(kNR, nc - jr);
+          const auto m0 = static_cast<__mmask16>(cols >= 16 ? 0xFFFF : (1u << cols) - 1);
+          const auto m1 = static_cast<__mmask16>(
+              cols >= 32 ? 0xFFFF : (cols <= 16 ? 0 : (1u << (cols - 16)) - 1));
+          for (int64_t ir = 0; ir < mc; ir += kMR) {
+            const int64_t rows = std::min(kMR, mc - ir);
+            kKernels[rows](kc, ap + ir * kc, bp + jr * kc, C + (ic + ir) * ldc + jc + jr, ldc, m0,
+                           m1, alpha, mode, beta);
+          }
+        }
+      }
+    }
+  }
+}
+
+constexpr int64_t kSplitM = kMR;
+constexpr int64_t kSplitN = kNR;
+
+#else  // portable build: Eigen
 
 using Stride = Eigen::OuterStride<>;
 using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
@@ -20,7 +213,6 @@ using CMapR = Eigen::Map<const RowMat, 0, Stride>;
 using CMapC = Eigen::Map<const ColMat, 0, Stride>;
 using MapR = Eigen::Map<RowMat, 0, Stride>;
 
-// C block [m, n] = alpha op(A) op(B) + beta C, one thread.
 void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t k, float alpha, const float* A,
                 int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
   MapR c(C, m, n, Stride(ldc));
@@ -30,7 +222,6 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t k, float alpha, 
     c *= beta;
   }
   if (k == 0 || alpha == 0.0f) return;
-  // A row-major [m,k] with stride lda; A^T: A stored [k,m] row-major = [m,k] col-major.
   if (!ta && !tb) {
     c.noalias() += alpha * (CMapR(A, m, k, Stride(lda)) * CMapR(B, k, n, Stride(ldb)));
   } else if (!ta && tb) {
@@ -42,6 +233,11 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t k, float alpha, 
   }
 }
 
+constexpr int64_t kSplitM = 8;
+constexpr int64_t kSplitN = 16;
+
+#endif
+
 }  // namespace
 
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
@@ -49,23 +245,22 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
   if (M < 0 || N < 0 || K < 0) throw std::invalid_argument("gemm: negative size");
   if (M == 0 || N == 0) return;
   const double flops = 2.0 * static_cast<double>(M) * N * K;
-  const int threads = flops < 2e5 ? 1 : num_threads();
+  const int threads = flops < 4e5 ? 1 : num_threads();
   if (threads <= 1) {
     gemm_block(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
     return;
   }
-  // Split along N in multiples of 16 columns when N is wide enough, else along M.
-  if (N >= 32 * threads || N >= M) {
-    const int64_t blocks = (N + 15) / 16;
-    parallel_for(blocks, 1, [&](int64_t b0, int64_t b1) {
-      const int64_t n0 = b0 * 16, n1 = std::min(N, b1 * 16);
+  // Split whichever of M, N has more panels, at panel boundaries.
+  const int64_t npan = (N + kSplitN - 1) / kSplitN, mpan = (M + kSplitM - 1) / kSplitM;
+  if (npan >= mpan || mpan < threads) {
+    parallel_for(npan, 1, [&](int64_t b0, int64_t b1) {
+      const int64_t n0 = b0 * kSplitN, n1 = std::min(N, b1 * kSplitN);
       const float* Bp = trans_b ? B + n0 * ldb : B + n0;
       gemm_block(trans_a, trans_b, M, n1 - n0, K, alpha, A, lda, Bp, ldb, beta, C + n0, ldc);
     });
   } else {
-    const int64_t blocks = (M + 7) / 8;
-    parallel_for(blocks, 1, [&](int64_t b0, int64_t b1) {
-      const int64_t m0 = b0 * 8, m1 = std::min(M, b1 * 8);
+    parallel_for(mpan, 1, [&](int64_t b0, int64_t b1) {
+      const int64_t m0 = b0 * kSplitM, m1 = std::min(M, b1 * kSplitM);
       const float* Ap = trans_a ? A + m0 : A + m0 * lda;
       gemm_block(trans_a, trans_b, m1 - m0, N, K, alpha, Ap, lda, B, ldb, beta, C + m0 * ldc, ldc);
     });

@@ -1,0 +1,9 @@
+# Benchmarks: built with everything else (they are cheap), never run by the tests.
+if(TARGET vlmhrl_model AND BLAS_FOUND)
+  # OpenBLAS is the yardstick only: it is linked here and nowhere in the engine.
+  vlmhrl_executable(NAME vlmhrl-bench-gemm SOURCES gemm_bench.cc
+                    DEPS vlmhrl_model ${BLAS_LIBRARIES})
+endif()
+if(TARGET vlmhrl_model)
+  vlmhrl_executable(NAME vlmhrl-bench-gpt2 SOURCES gpt2_bench.cc DEPS vlmhrl_model)
+endif()
