@@ -4,6 +4,8 @@
 
 #include <atomic>
 #include <cmath>
+#include <cstring>
+#include <tuple>
 #include <vector>
 
 #include "gradcheck.h"
@@ -186,6 +188,21 @@ TEST(Gemm, AllTransposesStridesAndBeta) {
   }
   set_num_threads(2);
 }
+
+#if defined(__AVX512F__)
+// Our own kernel blocks K from K alone, so any thread split gives the same bits.
+TEST(Gemm, BitwiseIdenticalForAnyThreadCount) {
+  for (auto [M, N, K] : {std::tuple<int64_t, int64_t, int64_t>{64, 768, 300}, {300, 40, 600}}) {
+    auto A = random_vector(M * K, 4), B = random_vector(K * N, 5);
+    std::vector<float> c1(M * N), c2(M * N);
+    set_num_threads(1);
+    gemm(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f, c1.data(), N);
+    set_num_threads(2);
+    gemm(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f, c2.data(), N);
+    EXPECT_EQ(0, std::memcmp(c1.data(), c2.data(), c1.size() * sizeof(float)));
+  }
+}
+#endif
 
 TEST(Gemm, BetaZeroIgnoresNaNsInC) {
   std::vector<float> A = {1, 2}, B = {3, 4}, C = {NAN};

@@ -193,5 +193,15 @@ TEST(TinyNet, ThreadedTrainingStepsAreBitwiseReproducible) {
   EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(float)));
 }
 
+#if defined(__AVX512F__)
+// With our own GEMM every op splits work without changing any sum's order.
+TEST(TinyNet, OneAndTwoThreadsGiveTheSameBits) {
+  size_t g = 0;
+  const auto a = train(1, 93, &g);
+  const auto b = train(2, 93, &g);
+  EXPECT_EQ(0, std::memcmp(a.data(), b.data(), a.size() * sizeof(float)));
+}
+#endif
+
 }  // namespace
 }  // namespace vlmhrl::model
