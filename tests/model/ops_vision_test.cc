@@ -238,5 +238,30 @@ TEST(MaxPoolGlobal, FirstIndexTieBreakAndGradientRouting) {
   EXPECT_GRADCHECK(gradcheck("maxpool dinp", forward, x, dx, opt));
 }
 
+TEST(BowEmbedding, SumsChannelRowsIntoChannelFirstMapsAndScatterAdds) {
+  const int64_t N = 2, H = 3, W = 2, K = 3, D = 4, maxv = 5;
+  std::vector<uint8_t> img(N * H * W * K);
+  Rng rng(71);
+  for (auto& v : img) v = static_cast<uint8_t>(rng.below(maxv));
+  auto table = random_vector(K * maxv * D, 72), dy = random_vector(N * D * H * W, 73),
+       y = zeros(N * D * H * W);
+  auto forward = [&] {
+    bow_embedding_forward(view(y, {N, D, H, W}), img, view(table, {K * maxv, D}), maxv);
+    return weighted_sum(y, dy);
+  };
+  forward();
+  // Cell (n=1, i=2, j=1), feature 3.
+  const int64_t n = 1, i = 2, j = 1, d = 3;
+  const uint8_t* cell = img.data() + ((n * H + i) * W + j) * K;
+  const float ref = table[(cell[0] + 0 * maxv) * D + d] + table[(cell[1] + 1 * maxv) * D + d] +
+                    table[(cell[2] + 2 * maxv) * D + d];
+  EXPECT_FLOAT_EQ(y[((n * D + d) * H + i) * W + j], ref);
+  auto dt = zeros(table.size());
+  bow_embedding_backward(view(dt, {K * maxv, D}), view(dy, {N, D, H, W}), img, maxv);
+  EXPECT_GRADCHECK(gradcheck("bow embedding dtable", forward, table, dt));
+  img[0] = maxv;  // out of range for its channel
+  EXPECT_THROW(forward(), std::invalid_argument);
+}
+
 }  // namespace
 }  // namespace vlmhrl::model
