@@ -117,13 +117,16 @@ TEST(Gpt2Config, JsonRoundTripAndHuggingFaceConfig) {
 }
 
 TEST(Gpt2, DistilGpt2ShapesAndNames) {
-  Gpt2 m(Gpt2Config::distilgpt2());
-  EXPECT_EQ(m.params().num_parameters(), 81'912'576);
+  // Registered in a store that is never finalized: shapes and counts without allocating the
+  // 82M parameters.
+  ParamStore s;
+  Gpt2 m(Gpt2Config::distilgpt2(), s, "");
+  EXPECT_EQ(s.num_parameters(), 81'912'576);
   const auto names = m.param_names();
   EXPECT_EQ(names.size(), 2u + 6 * 12 + 2);
-  const ParamStore& s = m.params();
+  EXPECT_EQ(s.count(), names.size());
   const auto shape = [&](const std::string& n) {
-    const ParamInfo& pi = s.info(m.params().at(n));
+    const ParamInfo& pi = s.info(s.at(n));
     return std::vector<int64_t>(pi.shape.begin(), pi.shape.begin() + pi.ndim);
   };
   EXPECT_EQ(shape("wte.weight"), (std::vector<int64_t>{50257, 768}));
