@@ -134,8 +134,37 @@ void JobManager::start() {
     order_.push_back(id);
     jobs_[id] = std::move(job);
   }
+  reload_published_policies();
   for (std::uint32_t i = 0; i < std::max<std::uint32_t>(1, options_.workers); ++i) {
     workers_.emplace_back([this] { work(); });
+  }
+}
+
+void JobManager::reload_published_policies() {
+  // The newest published policy of each level (caller holds mu_).
+  std::map<std::string, const v1::TrainJob*> latest;
+  for (const auto& [id, job] : jobs_) {
+    const v1::TrainJob& j = job->proto;
+    if (j.state() != v1::JOB_STATE_SUCCEEDED ||
+        j.request().target() != v1::TRAIN_TARGET_HIGH_LEVEL || j.progress().policy_version() == 0 ||
+        j.checkpoint().empty()) {
+      continue;
+    }
+    const v1::TrainJob*& best = latest[j.request().level()];
+    if (!best || best->progress().policy_version() < j.progress().policy_version()) best = &j;
+  }
+  auto it = backends_.find(TrainTarget::kHighLevel);
+  if (it == backends_.end()) return;
+  for (const auto& [level, j] : latest) {
+    try {
+      PolicyPtr policy = it->second->load_policy(j->checkpoint(), j->progress().policy_version());
+      if (!policy) continue;
+      policies_.publish(level, policy);
+      spdlog::info("reloaded policy version {} for {} from {} ({})", policy->version(), level,
+                   j->checkpoint(), j->id());
+    } catch (const std::exception& e) {
+      spdlog::warn("cannot reload the policy of {} for {}: {}", j->id(), level, e.what());
+    }
   }
 }
 

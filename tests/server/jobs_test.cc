@@ -253,6 +253,29 @@ TEST_F(JobsTest, JobsSurviveARestartAndInterruptedOnesResume) {
   EXPECT_GT(r.server->policies().version(""), 1U);
 }
 
+TEST_F(JobsTest, PublishedPoliciesAreReloadedAtStart) {
+  auto config = test_config(dir);
+  backend->iterations = 1;
+  backend->step_ms = 1;
+  std::string checkpoint;
+  {
+    Running r(config, components());
+    v1::TrainJob job;
+    ASSERT_TRUE(train(r, high_level(), &job).ok());
+    checkpoint = wait_for(r, job.id(), v1::JOB_STATE_SUCCEEDED).checkpoint();
+    EXPECT_EQ(r.server->policies().version(testing::kTask), 2U);
+  }
+  {
+    Running r(config, components());  // the backend cannot load: the default serves
+    EXPECT_EQ(r.server->policies().version(testing::kTask), 3U);
+  }
+  backend->loadable = true;
+  Running r(config, components());
+  EXPECT_EQ(backend->loaded_checkpoint, checkpoint);
+  EXPECT_EQ(r.server->policies().version(testing::kTask), 2U) << "the trained policy is back";
+  EXPECT_EQ(r.server->policies().version(""), 4U) << "a fresh baseline version";
+}
+
 TEST_F(JobsTest, ShutdownEndsWatchStreams) {
   backend->iterations = 100000;
   backend->step_ms = 5;

@@ -137,6 +137,14 @@ class TestBackend final : public server::TrainingBackend {
     return {std::make_shared<server::UniformRandomPolicy>(config.next_policy_version),
             config.checkpoint_dir + "/final"};
   }
+  // load_policy succeeds when `loadable`, recording what it was asked for.
+  bool loadable = false;
+  std::string loaded_checkpoint;
+  server::PolicyPtr load_policy(const std::string& checkpoint, std::uint64_t version) override {
+    if (!loadable) return nullptr;
+    loaded_checkpoint = checkpoint;
+    return std::make_shared<server::UniformRandomPolicy>(version);
+  }
   std::string describe() const override { return "test backend"; }
 };
 

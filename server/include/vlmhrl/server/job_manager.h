@@ -42,7 +42,8 @@ class JobManager {
   void register_backend(TrainTarget target, std::shared_ptr<TrainingBackend> backend);
   bool has_backend(TrainTarget target) const;
 
-  // Loads the persisted jobs, queues the unfinished ones again, starts the workers.
+  // Loads the persisted jobs, queues the unfinished ones again, reloads the newest
+  // published policy of each level (TrainingBackend::load_policy), starts the workers.
   void start();
   // Interrupts running jobs (they checkpoint and stay resumable) and ends watch streams;
   // returns at once. New jobs are refused from then on.
@@ -71,6 +72,7 @@ class JobManager {
   struct Job;
   class Sink;
   void work();
+  void reload_published_policies();
   void run_job(const std::shared_ptr<Job>& job);
   void persist(const Job& job);  // caller holds mu_
   void finish(const std::shared_ptr<Job>& job, v1::JobState state, const std::string& error,

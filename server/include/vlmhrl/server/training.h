@@ -90,6 +90,15 @@ class TrainingBackend {
   // failure; the job ends FAILED with what().
   virtual TrainResult run(const TrainConfig& config, ProgressSink& sink,
                           const std::atomic<bool>& cancel) = 0;
+  // Loads the policy a finished HIGH_LEVEL job published, from its final checkpoint, with
+  // the version it was published under; the server calls it at start so published
+  // policies survive a restart. Returns null when the backend cannot (the task then
+  // serves the default policy); throws std::exception on a corrupt checkpoint.
+  virtual PolicyPtr load_policy(const std::string& checkpoint, std::uint64_t version) {
+    (void)checkpoint;
+    (void)version;
+    return nullptr;
+  }
   virtual std::string describe() const = 0;
 };
 
