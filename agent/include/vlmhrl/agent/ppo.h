@@ -1,0 +1,107 @@
+// The high-level PPO of Algorithm 1 (models.md 6.5-6.7): per-subgoal GAE, the per-subgoal loss
+// terms of Equation 1 with the mask normalisation, and the minibatch update (encode every
+// image of the minibatch once, forward per episode on its final history, backward per episode,
+// one encode_backward, global grad-norm clip, Adam step).
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "vlmhrl/agent/rng.h"
+#include "vlmhrl/agent/rollout.h"
+#include "vlmhrl/model/arena.h"
+#include "vlmhrl/model/flamingo/policy.h"
+#include "vlmhrl/model/optim.h"
+
+namespace vlmhrl::agent {
+
+// models.md 6.5, backwards over the subgoals k = K-1..0 (the discount is per subgoal):
+//   nm = 0 for the last subgoal, else 1
+//   delta_k = r_k + gamma V_{k+1} nm - V_k;  A_k = delta_k + gamma lambda A_{k+1} nm
+//   Ret_k = V_k + A_k.  No bootstrap: episodes run to termination.
+void subgoal_gae(std::span<const float> rewards, std::span<const float> values, float gamma,
+                 float lambda, std::span<float> advantages, std::span<float> returns);
+// Fills ep.advantages and ep.returns.
+void compute_advantages(HrlEpisode& ep, float gamma, float lambda);
+
+struct LossCoefs {
+  float clip_eps = 0.1f;        // policy and value clipping (paper: 0.1)
+  float value_coef = 0.5f;      // c_V
+  float entropy_coef = 0.002f;  // c_H (paper)
+};
+
+// Equation 1's weights for a minibatch whose episodes have num_subgoals[j] = K_j subgoals:
+// w[j][i] = 1 / (MNS * count_i), MNS = max_j K_j, count_i = #{j : K_j > i}, so that
+// L = sum_j sum_i w[j][i] l_j^(i).
+std::vector<std::vector<float>> eq1_weights(std::span<const int> num_subgoals);
+
+// Weighted sums (with the Eq. 1 weights) of the loss and its terms.
+struct LossTerms {
+  double loss = 0.0, policy = 0.0, value = 0.0, entropy = 0.0;
+  LossTerms& operator+=(const LossTerms& o) {
+    loss += o.loss, policy += o.policy, value += o.value, entropy += o.entropy;
+    return *this;
+  }
+};
+
+// What the loss of one episode compares against (K entries each).
+struct EpisodeTargets {
+  std::span<const int32_t> actions;
+  std::span<const float> logp_old, value_old, advantages, returns;
+};
+
+// One episode's part of L: sum_i w_i (L_pol + c_V L_val - c_H H) at its K decisions.
+// logp [K,A] log-probabilities, value [K], entropy [K] from a forward. When dlogits [K,A] /
+// dvalue [K] are given they are overwritten with dL/dlogits and dL/dvalue.
+LossTerms eq1_episode_loss(model::TensorView logp, model::TensorView entropy,
+                           model::TensorView value, const EpisodeTargets& targets,
+                           std::span<const float> weights, const LossCoefs& coefs,
+                           model::TensorView dlogits, model::TensorView dvalue,
+                           model::Arena& arena);
+
+struct PpoConfig {
+  int epochs = 4;              // K
+  int minibatch_episodes = 4;  // M
+  LossCoefs loss;
+  float max_grad_norm = 0.5f;
+};
+
+struct MinibatchStats {
+  LossTerms terms;
+  double grad_norm = 0.0;  // before clipping
+  // Per episode of the minibatch: log pi(a_k) of the forward (before the Adam step).
+  std::vector<std::vector<float>> logp;
+};
+
+struct UpdateStats {
+  LossTerms terms;  // averaged over the minibatches
+  double grad_norm = 0.0;
+  int minibatches = 0;
+};
+
+class HrlPpo {
+ public:
+  // The policy's config must have dropout 0 for exact ratios (the forward runs with train =
+  // false, so the LM's dropout is off regardless).
+  // action_mask: the task's mask over the actor outputs (ActionSpace::mask), may be empty.
+  HrlPpo(model::FlamingoPolicy& policy, model::Adam& adam, PpoConfig config,
+         std::span<const uint8_t> action_mask);
+
+  // One gradient step on a minibatch of episodes (each with advantages computed).
+  MinibatchStats update_minibatch(std::span<HrlEpisode* const> episodes);
+  // K epochs over the episodes: shuffle (rng), split into floor(N/M) minibatches, step each.
+  UpdateStats update(std::vector<HrlEpisode>& episodes, AgentRng& rng);
+  const PpoConfig& config() const { return config_; }
+
+ private:
+  model::FlamingoPolicy& policy_;
+  model::Adam& adam_;
+  PpoConfig config_;
+  std::vector<uint8_t> action_mask_;
+  model::Arena encode_arena_, episode_arena_;
+  std::vector<uint8_t> images_;
+  std::vector<int32_t> media_index_;
+};
+
+}  // namespace vlmhrl::agent

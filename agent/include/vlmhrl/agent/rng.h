@@ -1,0 +1,37 @@
+// The agent's own seeded generator (xoshiro256** seeded through splitmix64) with a state that
+// can be saved in checkpoints, and the sampling helpers built on it. The same seed gives the
+// same draws on any machine and standard library.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <span>
+
+namespace vlmhrl::agent {
+
+class AgentRng {
+ public:
+  explicit AgentRng(uint64_t seed = 0) { seed_with(seed); }
+  void seed_with(uint64_t seed);
+  uint64_t next_u64();
+  // Uniform double in [0, 1) from the top 53 bits.
+  double uniform();
+  // Uniform integer in [0, n), unbiased (rejection); n > 0.
+  uint64_t below(uint64_t n);
+  std::array<uint64_t, 4> state() const { return s_; }
+  void set_state(const std::array<uint64_t, 4>& s) { s_ = s; }
+
+ private:
+  std::array<uint64_t, 4> s_{};
+};
+
+// A 64-bit mix of two values (splitmix64 finaliser), for deriving seeds.
+uint64_t mix_seed(uint64_t a, uint64_t b);
+
+// Index drawn from probabilities p (inverse CDF with one uniform; entries <= 0 are never
+// drawn; p need not be normalised exactly).
+int sample_index(std::span<const float> p, AgentRng& rng);
+// First index of the largest value.
+int argmax_index(std::span<const float> p);
+
+}  // namespace vlmhrl::agent

@@ -1,0 +1,229 @@
+#include "vlmhrl/agent/ppo.h"
+
+#include <algorithm>
+#include <cstring>
+#include <stdexcept>
+#include <string>
+
+#include "vlmhrl/model/ops/categorical.h"
+#include "vlmhrl/model/ops/ppo.h"
+
+namespace vlmhrl::agent {
+
+using model::TensorView;
+
+void subgoal_gae(std::span<const float> rewards, std::span<const float> values, float gamma,
+                 float lambda, std::span<float> advantages, std::span<float> returns) {
+  const size_t K = rewards.size();
+  if (values.size() != K || advantages.size() != K || returns.size() != K)
+    throw std::invalid_argument("subgoal_gae: " + std::to_string(K) + " rewards but " +
+                                std::to_string(values.size()) + " values, " +
+                                std::to_string(advantages.size()) + " advantages, " +
+                                std::to_string(returns.size()) + " returns");
+  float next_adv = 0.0f;
+  for (size_t i = K; i-- > 0;) {
+    const float nm = i + 1 < K ? 1.0f : 0.0f;
+    const float next_value = i + 1 < K ? values[i + 1] : 0.0f;
+    const float delta = rewards[i] + gamma * next_value * nm - values[i];
+    const float a = delta + gamma * lambda * next_adv * nm;
+    advantages[i] = a;
+    returns[i] = values[i] + a;
+    next_adv = a;
+  }
+}
+
+void compute_advantages(HrlEpisode& ep, float gamma, float lambda) {
+  const size_t K = ep.rewards.size();
+  ep.advantages.assign(K, 0.0f);
+  ep.returns.assign(K, 0.0f);
+  subgoal_gae(ep.rewards, ep.value_old, gamma, lambda, ep.advantages, ep.returns);
+}
+
+std::vector<std::vector<float>> eq1_weights(std::span<const int> num_subgoals) {
+  int mns = 0;
+  for (int k : num_subgoals) {
+    if (k < 1) throw std::invalid_argument("eq1_weights: an episode has no subgoal");
+    mns = std::max(mns, k);
+  }
+  std::vector<int> count(static_cast<size_t>(mns), 0);
+  for (int k : num_subgoals)
+    for (int i = 0; i < k; ++i) ++count[static_cast<size_t>(i)];
+  std::vector<std::vector<float>> w;
+  for (int k : num_subgoals) {
+    std::vector<float> row(static_cast<size_t>(k));
+    for (int i = 0; i < k; ++i)
+      row[static_cast<size_t>(i)] =
+          1.0f / (static_cast<float>(mns) * static_cast<float>(count[static_cast<size_t>(i)]));
+    w.push_back(std::move(row));
+  }
+  return w;
+}
+
+namespace {
+
+TensorView copy_to(model::Arena& arena, std::span<const float> v) {
+  TensorView t = arena.alloc({static_cast<int64_t>(v.size())});
+  std::memcpy(t.data, v.data(), sizeof(float) * v.size());
+  return t;
+}
+
+}  // namespace
+
+LossTerms eq1_episode_loss(TensorView logp, TensorView entropy, TensorView value,
+                           const EpisodeTargets& t, std::span<const float> weights,
+                           const LossCoefs& coefs, TensorView dlogits, TensorView dvalue,
+                           model::Arena& arena) {
+  const int64_t K = static_cast<int64_t>(t.actions.size());
+  const int64_t A = logp.cols();
+  if (logp.rows() != K || entropy.numel() != K || value.numel() != K ||
+      static_cast<int64_t>(weights.size()) != K || static_cast<int64_t>(t.logp_old.size()) != K ||
+      static_cast<int64_t>(t.value_old.size()) != K ||
+      static_cast<int64_t>(t.advantages.size()) != K || static_cast<int64_t>(t.returns.size()) != K)
+    throw std::invalid_argument("eq1_episode_loss: inconsistent sizes for K = " +
+                                std::to_string(K) + " subgoals (logp " + logp.str() + ")");
+  TensorView logp_a = arena.alloc({K});
+  for (int64_t k = 0; k < K; ++k) {
+    const int32_t a = t.actions[static_cast<size_t>(k)];
+    if (a < 0 || a >= A)
+      throw std::invalid_argument("eq1_episode_loss: action " + std::to_string(a) +
+                                  " outside [0, " + std::to_string(A) + ")");
+    logp_a.data[k] = logp.data[k * A + a];
+  }
+  TensorView lp_old = copy_to(arena, t.logp_old), v_old = copy_to(arena, t.value_old);
+  TensorView adv = copy_to(arena, t.advantages), ret = copy_to(arena, t.returns);
+  TensorView v = value.reshape({K});
+  TensorView pol = arena.alloc({K}), val = arena.alloc({K});
+  model::ppo_policy_loss_forward(pol, logp_a, lp_old, adv, coefs.clip_eps);
+  model::ppo_value_loss_forward(val, v, v_old, ret, coefs.clip_eps);
+  LossTerms terms;
+  for (int64_t k = 0; k < K; ++k) {
+    const double w = weights[static_cast<size_t>(k)];
+    const double h = entropy.data[k];
+    terms.policy += w * pol.data[k];
+    terms.value += w * val.data[k];
+    terms.entropy += w * h;
+    terms.loss += w * (pol.data[k] + coefs.value_coef * val.data[k] - coefs.entropy_coef * h);
+  }
+  if (!dlogits.empty()) {
+    TensorView w_pol = copy_to(arena, weights);
+    TensorView dlogp_a = arena.alloc_zero({K});
+    model::ppo_policy_loss_backward(dlogp_a, w_pol, logp_a, lp_old, adv, coefs.clip_eps);
+    TensorView dent = arena.alloc({K});
+    for (int64_t k = 0; k < K; ++k) dent.data[k] = -coefs.entropy_coef * w_pol.data[k];
+    std::memset(dlogits.data, 0, sizeof(float) * static_cast<size_t>(dlogits.numel()));
+    model::categorical_backward(dlogits, dlogp_a, dent, logp, t.actions);
+  }
+  if (!dvalue.empty()) {
+    TensorView w_val = arena.alloc({K});
+    for (int64_t k = 0; k < K; ++k)
+      w_val.data[k] = coefs.value_coef * weights[static_cast<size_t>(k)];
+    TensorView dv = dvalue.reshape({K});
+    std::memset(dv.data, 0, sizeof(float) * static_cast<size_t>(K));
+    model::ppo_value_loss_backward(dv, w_val, v, v_old, ret, coefs.clip_eps);
+  }
+  return terms;
+}
+
+HrlPpo::HrlPpo(model::FlamingoPolicy& policy, model::Adam& adam, PpoConfig config,
+               std::span<const uint8_t> action_mask)
+    : policy_(policy),
+      adam_(adam),
+      config_(config),
+      action_mask_(action_mask.begin(), action_mask.end()) {
+  if (config_.epochs < 1 || config_.minibatch_episodes < 1)
+    throw std::invalid_argument("ppo: epochs and minibatch_episodes must be >= 1");
+}
+
+MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
+  const model::FlamingoConfig& mc = policy_.config();
+  const int64_t L = mc.resampler.num_latents, d = mc.d(), A = mc.heads.num_actions;
+  const int64_t bytes = mc.image_bytes();
+  if (episodes.empty()) throw std::invalid_argument("ppo: empty minibatch");
+  std::vector<int> ks;
+  images_.clear();
+  media_index_.clear();
+  std::vector<int64_t> first_image;
+  for (HrlEpisode* ep : episodes) {
+    const int K = ep->num_subgoals();
+    if (K < 1 || ep->advantages.size() != static_cast<size_t>(K) ||
+        ep->history.decision_positions.size() < static_cast<size_t>(K))
+      throw std::invalid_argument("ppo: episode without subgoals, advantages or decisions");
+    ks.push_back(K);
+    const int64_t M = static_cast<int64_t>(ep->history.media.size());
+    if (static_cast<int64_t>(ep->images.size()) != M * bytes)
+      throw std::invalid_argument("ppo: episode has " + std::to_string(ep->images.size()) +
+                                  " image bytes for " + std::to_string(M) + " images");
+    first_image.push_back(static_cast<int64_t>(media_index_.size()));
+    images_.insert(images_.end(), ep->images.begin(), ep->images.end());
+    for (int64_t m = 0; m < M; ++m) media_index_.push_back(static_cast<int32_t>(m));
+  }
+  const auto weights = eq1_weights(ks);
+  const int64_t N = static_cast<int64_t>(media_index_.size());
+
+  policy_.params().zero_grad();
+  encode_arena_.reset();
+  model::FlamingoEncodePass enc;
+  TensorView latents = policy_.encode_images(enc, images_, media_index_, encode_arena_, true);
+  TensorView dlatents = encode_arena_.alloc_zero({N, L, d});
+  MinibatchStats stats;
+  for (size_t j = 0; j < episodes.size(); ++j) {
+    HrlEpisode& ep = *episodes[j];
+    const int64_t K = ks[j];
+    const int64_t M = static_cast<int64_t>(ep.history.media.size());
+    episode_arena_.reset();
+    model::FlamingoEpisode fe;
+    fe.ids = ep.history.ids;
+    fe.media_locations = ep.history.media_locations;
+    fe.decision_positions =
+        std::span<const int32_t>(ep.history.decision_positions).first(static_cast<size_t>(K));
+    fe.action_mask = action_mask_;
+    TensorView lat(latents.data + first_image[j] * L * d, {M, L, d});
+    TensorView dlat(dlatents.data + first_image[j] * L * d, {M, L, d});
+    model::FlamingoEpisodePass pass;
+    const model::FlamingoOutputs out = policy_.forward(pass, fe, lat, episode_arena_, false);
+    TensorView dlogits = episode_arena_.alloc({K, A});
+    TensorView dvalue = episode_arena_.alloc({K});
+    EpisodeTargets t{ep.actions, ep.logp_old, ep.value_old, ep.advantages, ep.returns};
+    stats.terms += eq1_episode_loss(out.logp, out.entropy, out.value, t, weights[j], config_.loss,
+                                    dlogits, dvalue, episode_arena_);
+    std::vector<float> lp(static_cast<size_t>(K));
+    for (int64_t k = 0; k < K; ++k) lp[k] = out.logp.data[k * A + ep.actions[k]];
+    stats.logp.push_back(std::move(lp));
+    policy_.backward(pass, dlogits, dvalue, dlat, episode_arena_);
+  }
+  policy_.encode_backward(enc, dlatents, encode_arena_);
+  stats.grad_norm = model::clip_grad_norm(policy_.params(), config_.max_grad_norm);
+  adam_.step();
+  return stats;
+}
+
+UpdateStats HrlPpo::update(std::vector<HrlEpisode>& episodes, AgentRng& rng) {
+  const size_t n = episodes.size();
+  const size_t mb = static_cast<size_t>(config_.minibatch_episodes);
+  UpdateStats total;
+  if (n < mb) return total;
+  std::vector<size_t> order(n);
+  for (int epoch = 0; epoch < config_.epochs; ++epoch) {
+    for (size_t i = 0; i < n; ++i) order[i] = i;
+    for (size_t i = n; i > 1; --i) std::swap(order[i - 1], order[rng.below(i)]);
+    for (size_t b = 0; b + mb <= n; b += mb) {
+      std::vector<HrlEpisode*> batch;
+      for (size_t i = b; i < b + mb; ++i) batch.push_back(&episodes[order[i]]);
+      const MinibatchStats s = update_minibatch(batch);
+      total.terms += s.terms;
+      total.grad_norm += s.grad_norm;
+      ++total.minibatches;
+    }
+  }
+  if (total.minibatches > 0) {
+    const double inv = 1.0 / total.minibatches;
+    total.terms.loss *= inv;
+    total.terms.policy *= inv;
+    total.terms.value *= inv;
+    total.terms.entropy *= inv;
+    total.grad_norm *= inv;
+  }
+  return total;
+}
+
+}  // namespace vlmhrl::agent

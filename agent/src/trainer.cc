@@ -1,0 +1,340 @@
+#include "vlmhrl/agent/trainer.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
+#include "vlmhrl/model/safetensors.h"
+
+namespace vlmhrl::agent {
+
+namespace fs = std::filesystem;
+
+namespace {
+
+constexpr const char* kCsvHeader =
+    "frames,return_mean,return_std,success_rate,policy_loss,value_loss,entropy,fps";
+constexpr uint64_t kTrainSeedModulus = 1'000'000'000;
+
+double seconds_since(std::chrono::steady_clock::time_point t0) {
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+std::vector<std::string> subgoal_texts(const env::Level& level) {
+  std::vector<std::string> texts;
+  for (const env::Subgoal& sg : level.subgoals()) texts.push_back(sg.text);
+  return texts;
+}
+
+void write_text_atomically(const fs::path& path, const std::string& text) {
+  const fs::path tmp = path.string() + ".tmp";
+  {
+    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
+    if (!f) throw std::runtime_error("cannot write " + tmp.string());
+    f << text;
+    if (!f.flush()) throw std::runtime_error("cannot write " + tmp.string());
+  }
+  fs::rename(tmp, path);
+}
+
+std::string read_text(const fs::path& path) {
+  std::ifstream f(path, std::ios::binary);
+  std::stringstream ss;
+  ss << f.rdbuf();
+  return ss.str();
+}
+
+const std::string& meta(const std::map<std::string, std::string>& m, const std::string& key,
+                        const fs::path& file) {
+  const auto it = m.find(key);
+  if (it == m.end())
+    throw std::runtime_error("checkpoint " + file.string() + ": __metadata__ has no \"" + key +
+                             "\"");
+  return it->second;
+}
+
+}  // namespace
+
+model::FlamingoConfig hrl_model_config(const HrlTrainConfig& config) {
+  model::FlamingoConfig mc = model::FlamingoConfig::preset(config.lm_preset);
+  mc.lm_mode = config.lm_mode;
+  mc.vision.bn_mode = config.bn_mode;
+  mc.lm.embd_pdrop = mc.lm.resid_pdrop = mc.lm.attn_pdrop = 0.0f;
+  if (config.customize_model) config.customize_model(mc);
+  mc.validate();
+  return mc;
+}
+
+HrlTrainer::HrlTrainer(HrlTrainConfig config, std::unique_ptr<SkillExecutor> executor)
+    : config_(std::move(config)), rng_(mix_seed(config_.seed, 0x7261696e)) {
+  if (config_.episodes_per_iteration < config_.ppo.minibatch_episodes)
+    throw std::invalid_argument(
+        "hrl trainer: episodes_per_iteration " + std::to_string(config_.episodes_per_iteration) +
+        " is smaller than minibatch_episodes " + std::to_string(config_.ppo.minibatch_episodes));
+  tokenizer_ = std::make_shared<const model::BpeTokenizer>(model::BpeTokenizer::from_default_dir());
+  level_ = env::make_level(config_.level);
+  policy_ =
+      model::FlamingoPolicy::create(hrl_model_config(config_), config_.lm_checkpoint, config_.seed);
+  model::AdamConfig ac;
+  ac.lr = config_.lr;
+  adam_ = std::make_unique<model::Adam>(policy_->params(), ac);
+  actions_ = ActionSpace(subgoal_texts(*level_), policy_->config().heads.num_actions);
+  ppo_ = std::make_unique<HrlPpo>(*policy_, *adam_, config_.ppo, actions_.mask());
+  executor_ =
+      executor ? std::move(executor) : make_skill_executor(config_.skills, config_.skills_dir);
+}
+
+HrlTrainer::~HrlTrainer() = default;
+
+IterationStats HrlTrainer::iterate() {
+  IterationStats s;
+  const auto t0 = std::chrono::steady_clock::now();
+  std::vector<HrlEpisode> eps;
+  for (int e = 0; e < config_.episodes_per_iteration; ++e) {
+    const uint64_t env_seed =
+        mix_seed(config_.seed, static_cast<uint64_t>(episodes_)) % kTrainSeedModulus;
+    ++episodes_;
+    eps.push_back(collect_episode(*policy_, *tokenizer_, *level_, env_seed, actions_, *executor_,
+                                  config_.rollout, &rng_, rollout_arena_));
+    HrlEpisode& ep = eps.back();
+    compute_advantages(ep, config_.gamma, config_.lambda);
+    frames_ += ep.frames;
+    s.train_return_mean += ep.raw_return;
+    s.train_success_rate += ep.success ? 1.0 : 0.0;
+    s.subgoals_mean += ep.num_subgoals();
+  }
+  s.episodes = static_cast<int>(eps.size());
+  s.train_return_mean /= s.episodes;
+  s.train_success_rate /= s.episodes;
+  s.subgoals_mean /= s.episodes;
+  s.collect_seconds = seconds_since(t0);
+  const auto t1 = std::chrono::steady_clock::now();
+  s.update = ppo_->update(eps, rng_);
+  s.update_seconds = seconds_since(t1);
+  ++iterations_;
+  s.iteration = iterations_;
+  s.frames = frames_;
+  wall_seconds_ += s.collect_seconds + s.update_seconds;
+  return s;
+}
+
+EvalStats HrlTrainer::evaluate(int episodes) {
+  EvalStats r;
+  r.episodes = episodes;
+  double sum = 0.0, sum2 = 0.0;
+  for (int i = 0; i < episodes; ++i) {
+    const HrlEpisode ep =
+        collect_episode(*policy_, *tokenizer_, *level_, config_.eval_seed_base + i, actions_,
+                        *executor_, config_.rollout, nullptr, rollout_arena_);
+    sum += ep.raw_return;
+    sum2 += ep.raw_return * ep.raw_return;
+    r.success_rate += ep.success ? 1.0 : 0.0;
+    r.subgoals_mean += ep.num_subgoals();
+    r.frames_mean += ep.frames;
+  }
+  if (episodes > 0) {
+    r.return_mean = sum / episodes;
+    r.return_std = std::sqrt(std::max(0.0, sum2 / episodes - r.return_mean * r.return_mean));
+    r.success_rate /= episodes;
+    r.subgoals_mean /= episodes;
+    r.frames_mean /= episodes;
+  }
+  return r;
+}
+
+void HrlTrainer::save_checkpoint(const fs::path& dir) {
+  fs::create_directories(dir);
+  std::map<std::string, std::string> md;
+  md["level"] = config_.level;
+  md["frames"] = std::to_string(frames_);
+  md["iterations"] = std::to_string(iterations_);
+  policy_->save(dir / "policy.safetensors", md);
+  model::SafetensorsWriter w;
+  w.set_metadata("format", "vlmhrl-hrl-train");
+  w.set_metadata("adam_steps", std::to_string(adam_->steps()));
+  w.set_metadata("frames", std::to_string(frames_));
+  w.set_metadata("iterations", std::to_string(iterations_));
+  w.set_metadata("episodes", std::to_string(episodes_));
+  w.set_metadata("next_eval_frames", std::to_string(next_eval_frames_));
+  char buf[64];
+  std::snprintf(buf, sizeof(buf), "%.17g", wall_seconds_);
+  w.set_metadata("wall_seconds", buf);
+  w.set_metadata("level", config_.level);
+  w.set_metadata("seed", std::to_string(config_.seed));
+  const auto st = rng_.state();
+  for (int i = 0; i < 4; ++i) w.set_metadata("rng" + std::to_string(i), std::to_string(st[i]));
+  const size_t n = policy_->params().size();
+  w.add_f32("adam.m", {static_cast<int64_t>(n)}, std::span<const float>(adam_->m(), n));
+  w.add_f32("adam.v", {static_cast<int64_t>(n)}, std::span<const float>(adam_->v(), n));
+  w.write(dir / "train.safetensors");
+}
+
+void HrlTrainer::load_checkpoint(const fs::path& dir) {
+  policy_->load(model::SafetensorsFile::open(dir / "policy.safetensors"));
+  const fs::path tp = dir / "train.safetensors";
+  const model::SafetensorsFile f = model::SafetensorsFile::open(tp);
+  const auto& md = f.metadata();
+  if (meta(md, "format", tp) != "vlmhrl-hrl-train")
+    throw std::runtime_error("checkpoint " + tp.string() + ": not a vlmhrl-hrl-train file");
+  if (meta(md, "level", tp) != config_.level)
+    throw std::runtime_error("checkpoint " + tp.string() + ": trained on level " +
+                             meta(md, "level", tp) + ", this run is " + config_.level);
+  const size_t n = policy_->params().size();
+  const model::TensorEntry& em = f.at("adam.m");
+  const model::TensorEntry& ev = f.at("adam.v");
+  if (em.numel() != static_cast<int64_t>(n) || ev.numel() != static_cast<int64_t>(n))
+    throw std::runtime_error("checkpoint " + tp.string() + ": Adam state has " +
+                             std::to_string(em.numel()) + " entries, the policy " +
+                             std::to_string(n));
+  f.read_f32(em, std::span<float>(adam_->m(), n));
+  f.read_f32(ev, std::span<float>(adam_->v(), n));
+  adam_->set_steps(std::stoll(meta(md, "adam_steps", tp)));
+  frames_ = std::stoll(meta(md, "frames", tp));
+  iterations_ = std::stoll(meta(md, "iterations", tp));
+  episodes_ = std::stoll(meta(md, "episodes", tp));
+  next_eval_frames_ = std::stoll(meta(md, "next_eval_frames", tp));
+  wall_seconds_ = std::stod(meta(md, "wall_seconds", tp));
+  std::array<uint64_t, 4> st{};
+  for (int i = 0; i < 4; ++i) st[i] = std::stoull(meta(md, "rng" + std::to_string(i), tp));
+  rng_.set_state(st);
+}
+
+bool HrlTrainer::resume() {
+  if (config_.out_dir.empty()) return false;
+  const fs::path latest = config_.out_dir / "checkpoints" / "latest";
+  if (!fs::exists(latest)) return false;
+  std::string name = read_text(latest);
+  while (!name.empty() && (name.back() == '\n' || name.back() == ' ')) name.pop_back();
+  load_checkpoint(config_.out_dir / "checkpoints" / name);
+  return true;
+}
+
+std::shared_ptr<const model::FlamingoPolicy> HrlTrainer::snapshot_policy(
+    const fs::path& scratch_file) {
+  policy_->save(scratch_file);
+  return std::shared_ptr<const model::FlamingoPolicy>(
+      model::FlamingoPolicy::from_checkpoint(scratch_file));
+}
+
+EvalStats HrlTrainer::run(const std::atomic<bool>* cancel, HrlProgressListener* listener,
+                          bool print) {
+  const bool files = !config_.out_dir.empty();
+  const fs::path ckdir = config_.out_dir / "checkpoints";
+  const fs::path csv_path = config_.out_dir / "eval.csv";
+  if (files) {
+    fs::create_directories(ckdir);
+    // Keep only the rows the checkpoint already covers (a crash after a row but before the
+    // next checkpoint would otherwise repeat frames).
+    std::string kept = std::string(kCsvHeader) + "\n";
+    if (fs::exists(csv_path)) {
+      std::istringstream in(read_text(csv_path));
+      std::string line;
+      std::getline(in, line);
+      while (std::getline(in, line)) {
+        if (line.empty()) continue;
+        const int64_t f = std::stoll(line.substr(0, line.find(',')));
+        if (iterations_ > 0 && f <= frames_) kept += line + "\n";
+      }
+    }
+    write_text_atomically(csv_path, kept);
+  }
+  auto checkpoint = [&]() {
+    if (!files) return;
+    const std::string name = "iter-" + std::to_string(iterations_);
+    const fs::path tmp = ckdir / (name + ".tmp"), dst = ckdir / name;
+    fs::remove_all(tmp);
+    save_checkpoint(tmp);
+    fs::remove_all(dst);
+    fs::rename(tmp, dst);
+    write_text_atomically(ckdir / "latest", name + "\n");
+    const fs::path pol_tmp = config_.out_dir / "policy.safetensors.tmp";
+    fs::copy_file(dst / "policy.safetensors", pol_tmp, fs::copy_options::overwrite_existing);
+    fs::rename(pol_tmp, config_.out_dir / "policy.safetensors");
+    // Keep the two newest iteration directories.
+    std::vector<std::pair<int64_t, fs::path>> dirs;
+    for (const auto& e : fs::directory_iterator(ckdir)) {
+      const std::string fn = e.path().filename().string();
+      if (e.is_directory() && fn.starts_with("iter-") && !fn.ends_with(".tmp"))
+        dirs.emplace_back(std::stoll(fn.substr(5)), e.path());
+    }
+    std::sort(dirs.begin(), dirs.end());
+    for (size_t i = 0; i + 2 < dirs.size(); ++i) fs::remove_all(dirs[i].second);
+    if (listener) listener->on_checkpoint(config_.out_dir / "policy.safetensors");
+  };
+
+  LossTerms window_terms;
+  int window_iters = 0;
+  int64_t window_frames0 = frames_;
+  double window_wall0 = wall_seconds_;
+  auto last_ckpt = std::chrono::steady_clock::now();
+  EvalStats last_eval;
+  auto do_eval = [&](HrlProgress& p) {
+    last_eval = evaluate(config_.eval_episodes);
+    p.has_eval = true;
+    p.eval = last_eval;
+    const double dw = wall_seconds_ - window_wall0;
+    const double fps = dw > 0 ? static_cast<double>(frames_ - window_frames0) / dw : 0.0;
+    if (files) {
+      const double inv = window_iters > 0 ? 1.0 / window_iters : 0.0;
+      char row[256];
+      std::snprintf(row, sizeof(row), "%lld,%.6f,%.6f,%.4f,%.6f,%.6f,%.6f,%.2f\n",
+                    static_cast<long long>(frames_), last_eval.return_mean, last_eval.return_std,
+                    last_eval.success_rate, window_terms.policy * inv, window_terms.value * inv,
+                    window_terms.entropy * inv, fps);
+      std::ofstream(csv_path, std::ios::app) << row;
+    }
+    if (print)
+      std::fprintf(stderr,
+                   "[hrl] eval at %lld frames: return %.3f +- %.3f, success %.3f, %.1f subgoals, "
+                   "%.1f frames per episode\n",
+                   static_cast<long long>(frames_), last_eval.return_mean, last_eval.return_std,
+                   last_eval.success_rate, last_eval.subgoals_mean, last_eval.frames_mean);
+    window_terms = LossTerms{};
+    window_iters = 0;
+    window_frames0 = frames_;
+    window_wall0 = wall_seconds_;
+    next_eval_frames_ = frames_ + config_.eval_interval_frames;
+  };
+
+  if (frames_ >= next_eval_frames_ && frames_ < config_.frames) {
+    HrlProgress p;
+    do_eval(p);
+    if (listener) listener->on_progress(p);
+  }
+  while (frames_ < config_.frames && !(cancel && cancel->load())) {
+    HrlProgress p;
+    p.iteration = iterate();
+    window_terms += p.iteration.update.terms;
+    ++window_iters;
+    p.fps = wall_seconds_ > window_wall0
+                ? static_cast<double>(frames_ - window_frames0) / (wall_seconds_ - window_wall0)
+                : 0.0;
+    char line[512];
+    const IterationStats& s = p.iteration;
+    std::snprintf(line, sizeof(line),
+                  "[hrl] iter %lld frames %lld/%lld | train return %.3f success %.2f subgoals "
+                  "%.1f | loss %.4f pol %.4f val %.4f ent %.4f gnorm %.3f | %.0f fps "
+                  "(collect %.2fs update %.2fs)",
+                  static_cast<long long>(s.iteration), static_cast<long long>(s.frames),
+                  static_cast<long long>(config_.frames), s.train_return_mean, s.train_success_rate,
+                  s.subgoals_mean, s.update.terms.loss, s.update.terms.policy, s.update.terms.value,
+                  s.update.terms.entropy, s.update.grad_norm, p.fps, s.collect_seconds,
+                  s.update_seconds);
+    p.line = line;
+    if (print) std::fprintf(stderr, "%s\n", line);
+    if (frames_ >= next_eval_frames_ || frames_ >= config_.frames) do_eval(p);
+    if (listener) listener->on_progress(p);
+    if (seconds_since(last_ckpt) >= config_.checkpoint_seconds) {
+      checkpoint();
+      last_ckpt = std::chrono::steady_clock::now();
+    }
+  }
+  checkpoint();
+  if (last_eval.episodes == 0) last_eval = evaluate(config_.eval_episodes);
+  return last_eval;
+}
+
+}  // namespace vlmhrl::agent

@@ -1,0 +1,159 @@
+// vlmhrl-train: trains the high-level policy (hrl) and plots learning curves (plot).
+//   vlmhrl-train hrl --level DiscoverHiddenBallBlueBoxR2 --lm small --lm-mode random-init
+//                    --history abstract --frames 1e6 --seed 1 [--skills oracle|pretrained]
+//                    [--out DIR]
+//   vlmhrl-train plot --csv a.csv b.csv --baseline c.csv --out curve.png
+// Re-running the same hrl command continues from its latest checkpoint.
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+#include <string>
+#include <vector>
+
+#include "vlmhrl/agent/plot.h"
+#include "vlmhrl/agent/trainer.h"
+#include "vlmhrl/model/threads.h"
+
+namespace {
+
+using namespace vlmhrl;
+
+model::LmMode parse_lm_mode_flag(const std::string& s) {
+  if (s == "random-init" || s == "random_init") return model::LmMode::kRandomInit;
+  if (s == "tune-all" || s == "tune_all") return model::LmMode::kTuneAll;
+  if (s == "frozen-all" || s == "frozen_all") return model::LmMode::kFrozenAll;
+  throw std::invalid_argument("--lm-mode: unknown value \"" + s +
+                              "\" (expected random-init, tune-all or frozen-all)");
+}
+
+agent::HistoryMode parse_history(const std::string& s) {
+  if (s == "abstract") return agent::HistoryMode::kAbstract;
+  if (s == "full") return agent::HistoryMode::kFull;
+  throw std::invalid_argument("--history: unknown value \"" + s + "\" (expected abstract or full)");
+}
+
+int run_hrl(agent::HrlTrainConfig cfg, const std::string& history, const std::string& lm_mode,
+            const std::string& style, const std::string& bn, double frames, int threads) {
+  cfg.rollout.history_mode = parse_history(history);
+  cfg.lm_mode = parse_lm_mode_flag(lm_mode);
+  if (style == "paper")
+    cfg.rollout.history_style = agent::HistoryStyle::kPaper;
+  else if (style != "author")
+    throw std::invalid_argument("--style: unknown value \"" + style + "\" (author or paper)");
+  if (bn == "running")
+    cfg.bn_mode = model::BnMode::kRunningStats;
+  else if (bn == "batch")
+    cfg.bn_mode = model::BnMode::kBatchStats;
+  else
+    throw std::invalid_argument("--bn: unknown value \"" + bn + "\" (running or batch)");
+  cfg.frames = static_cast<int64_t>(frames);
+  if (threads > 0) model::set_num_threads(threads);
+  if (cfg.out_dir.empty())
+    cfg.out_dir = "out/hrl-" + cfg.level + "-" + cfg.lm_preset + "-" + lm_mode + "-" + history +
+                  "-" + cfg.skills + "-s" + std::to_string(cfg.seed);
+  agent::HrlTrainer trainer(cfg);
+  if (trainer.resume())
+    std::fprintf(stderr, "[hrl] resumed %s at iteration %lld, %lld frames\n", cfg.out_dir.c_str(),
+                 static_cast<long long>(trainer.iterations()),
+                 static_cast<long long>(trainer.frames()));
+  else
+    std::fprintf(stderr, "[hrl] new run in %s (%lld parameters, %s skills)\n", cfg.out_dir.c_str(),
+                 static_cast<long long>(trainer.policy().params().num_parameters()),
+                 cfg.skills.c_str());
+  const agent::EvalStats e = trainer.run();
+  std::printf("frames %lld return_mean %.4f return_std %.4f success_rate %.4f\n",
+              static_cast<long long>(trainer.frames()), e.return_mean, e.return_std,
+              e.success_rate);
+  return 0;
+}
+
+int run_plot(const std::vector<std::string>& csvs, const std::vector<std::string>& baselines,
+             const std::string& out, const std::string& column, const std::string& label,
+             const std::string& baseline_label, const std::string& title, int points) {
+  std::vector<agent::PlotSeries> series;
+  const auto add = [&](const std::vector<std::string>& files, const std::string& name) {
+    if (files.empty()) return;
+    std::vector<agent::Polyline> curves;
+    for (const auto& f : files) curves.push_back(agent::read_csv_polyline(f, "frames", column));
+    series.push_back({name, agent::average_of_polylines(curves, points)});
+  };
+  add(csvs, label);
+  add(baselines, baseline_label);
+  agent::plot_curves_png(out, series, title, "frames", column);
+  std::printf("%s\n", out.c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"vlmhrl-train: high-level policy training and learning curves"};
+  app.require_subcommand(1);
+
+  agent::HrlTrainConfig cfg;
+  std::string history = "abstract", lm_mode = "random-init", style = "author", bn = "running";
+  std::string out_dir;
+  double frames = 1e6;
+  int threads = 0;
+  CLI::App* hrl = app.add_subcommand("hrl", "train the high-level policy with PPO (Algorithm 1)");
+  hrl->add_option("--level", cfg.level, "testing level")->capture_default_str();
+  hrl->add_option("--lm", cfg.lm_preset, "model preset: small | distilgpt2")->capture_default_str();
+  hrl->add_option("--lm-mode", lm_mode, "random-init | tune-all | frozen-all")
+      ->capture_default_str();
+  hrl->add_option("--lm-checkpoint", cfg.lm_checkpoint, "GPT-2 safetensors for tune/frozen");
+  hrl->add_option("--history", history, "abstract | full")->capture_default_str();
+  hrl->add_option("--style", style, "history text style: author | paper")->capture_default_str();
+  hrl->add_option("--frames", frames, "primitive-step budget")->capture_default_str();
+  hrl->add_option("--seed", cfg.seed, "run seed")->capture_default_str();
+  hrl->add_option("--skills", cfg.skills,
+                  "oracle (privileged expert: upper bound, not the paper) | pretrained")
+      ->capture_default_str();
+  hrl->add_option("--skills-dir", cfg.skills_dir, "pretrained skill checkpoints");
+  hrl->add_option("--out", out_dir, "output folder (default out/hrl-<level>-...-s<seed>)");
+  hrl->add_option("--lr", cfg.lr, "Adam learning rate (fixed)")->capture_default_str();
+  hrl->add_option("--episodes", cfg.episodes_per_iteration, "N episodes per iteration")
+      ->capture_default_str();
+  hrl->add_option("--minibatch", cfg.ppo.minibatch_episodes, "M episodes per minibatch")
+      ->capture_default_str();
+  hrl->add_option("--epochs", cfg.ppo.epochs, "K PPO epochs")->capture_default_str();
+  hrl->add_option("--budget", cfg.rollout.skill_budget, "primitive steps per subgoal")
+      ->capture_default_str();
+  hrl->add_option("--entropy-coef", cfg.ppo.loss.entropy_coef)->capture_default_str();
+  hrl->add_option("--clip-eps", cfg.ppo.loss.clip_eps)->capture_default_str();
+  hrl->add_option("--bn", bn, "BatchNorm: running (our default) | batch (the authors')")
+      ->capture_default_str();
+  hrl->add_option("--eval-interval", cfg.eval_interval_frames, "frames between evaluations")
+      ->capture_default_str();
+  hrl->add_option("--eval-episodes", cfg.eval_episodes, "greedy episodes per evaluation")
+      ->capture_default_str();
+  hrl->add_option("--checkpoint-seconds", cfg.checkpoint_seconds)->capture_default_str();
+  hrl->add_option("--threads", threads, "engine threads (0: default)");
+
+  std::vector<std::string> csvs, baselines;
+  std::string plot_out = "curve.png", column = "return_mean", label = "VLM-HRL",
+              baseline_label = "baseline", title = "learning curve";
+  int points = 200;
+  CLI::App* plot = app.add_subcommand("plot", "merge seeds (Average-of-Polylines) into a PNG");
+  plot->add_option("--csv", csvs, "CSV logs of the runs (one per seed)")->required();
+  plot->add_option("--baseline", baselines, "CSV logs of the baseline runs");
+  plot->add_option("--out", plot_out, "PNG to write")->capture_default_str();
+  plot->add_option("--column", column, "y column")->capture_default_str();
+  plot->add_option("--label", label)->capture_default_str();
+  plot->add_option("--baseline-label", baseline_label)->capture_default_str();
+  plot->add_option("--title", title)->capture_default_str();
+  plot->add_option("--points", points, "grid points")->capture_default_str();
+
+  CLI11_PARSE(app, argc, argv);
+  try {
+    if (*hrl) {
+      cfg.out_dir = out_dir;
+      return run_hrl(cfg, history, lm_mode, style, bn, frames, threads);
+    }
+    if (*plot)
+      return run_plot(csvs, baselines, plot_out, column, label, baseline_label, title, points);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "vlmhrl-train: %s\n", e.what());
+    return 1;
+  }
+  return 1;
+}
