@@ -108,6 +108,10 @@ void check_numel(const char* op, const char* name, const TensorView& t, int64_t 
   }
 }
 
+void fail_arg(const char* op, const std::string& message) {
+  throw std::invalid_argument(std::string(op) + ": " + message);
+}
+
 void check_arg(bool cond, const char* op, const std::string& message) {
   if (!cond) throw std::invalid_argument(std::string(op) + ": " + message);
 }

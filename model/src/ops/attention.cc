@@ -130,8 +130,8 @@ void attn_backward(const Attn& a, Operand q, Operand k, Operand v, Operand dout,
 // Splits [B,T,X] / [T,X] into (B, T, X).
 void bt(const char* op, const char* name, TensorView t, int64_t& B, int64_t& T, int64_t& X) {
   check_present(op, name, t);
-  check_arg(t.ndim == 2 || t.ndim == 3, op,
-            std::string(name) + " must be [B,T,X] or [T,X], got " + t.str());
+  if (!(t.ndim == 2 || t.ndim == 3))
+    fail_arg(op, std::string(name) + " must be [B,T,X] or [T,X], got " + t.str());
   B = t.ndim == 3 ? t.shape[0] : 1;
   T = t.dim(-2);
   X = t.dim(-1);
@@ -154,9 +154,9 @@ CausalDims check_causal(const char* op, TensorView y, TensorView att, TensorView
                         int num_heads) {
   int64_t B, T, C3;
   bt(op, "qkv", qkv, B, T, C3);
-  check_arg(num_heads > 0 && C3 % (3 * num_heads) == 0, op,
-            "qkv width " + std::to_string(C3) + " is not 3 * num_heads(" +
-                std::to_string(num_heads) + ") * head_dim");
+  if (!(num_heads > 0 && C3 % (3 * num_heads) == 0))
+    fail_arg(op, "qkv width " + std::to_string(C3) + " is not 3 * num_heads(" +
+                     std::to_string(num_heads) + ") * head_dim");
   const int64_t C = C3 / 3;
   if (qkv.ndim == 3) {
     check_shape(op, "out/dout", y, {B, T, C});
@@ -206,20 +206,21 @@ CrossDims check_cross(const char* op, TensorView y, TensorView att, TensorView q
   int64_t B, Tq, C, Bk, Tk, C2;
   bt(op, "q", q, B, Tq, C);
   bt(op, "kv", kv, Bk, Tk, C2);
-  check_arg(kv.ndim == q.ndim && Bk == B && C2 == 2 * C, op,
-            "kv " + kv.str() + " must be [B,Tk,2C] for q " + q.str());
-  check_arg(num_heads > 0 && C % num_heads == 0, op,
-            "q width " + std::to_string(C) + " is not a multiple of num_heads " +
-                std::to_string(num_heads));
+  if (!(kv.ndim == q.ndim && Bk == B && C2 == 2 * C))
+    fail_arg(op, "kv " + kv.str() + " must be [B,Tk,2C] for q " + q.str());
+  if (!(num_heads > 0 && C % num_heads == 0))
+    fail_arg(op, "q width " + std::to_string(C) + " is not a multiple of num_heads " +
+                     std::to_string(num_heads));
   check_same_shape(op, "out/dout", y, "q", q);
   check_att(op, att, B, num_heads, Tq, Tk, q.ndim == 3);
-  check_arg(
-      kb.size() == ke.size() && (kb.empty() || static_cast<int64_t>(kb.size()) == B * Tq), op,
-      "key_begin/key_end must both be empty or hold B*Tq = " + std::to_string(B * Tq) + " entries");
+  if (!(kb.size() == ke.size() && (kb.empty() || static_cast<int64_t>(kb.size()) == B * Tq)))
+    fail_arg(op, "key_begin/key_end must both be empty or hold B*Tq = " + std::to_string(B * Tq) +
+                     " entries");
   for (size_t i = 0; i < kb.size(); ++i) {
-    check_arg(kb[i] >= 0 && kb[i] <= ke[i] && ke[i] <= Tk, op,
-              "key range [" + std::to_string(kb[i]) + "," + std::to_string(ke[i]) + ") of row " +
-                  std::to_string(i) + " is outside [0," + std::to_string(Tk) + ")");
+    if (!(kb[i] >= 0 && kb[i] <= ke[i] && ke[i] <= Tk))
+      fail_arg(op, "key range [" + std::to_string(kb[i]) + "," + std::to_string(ke[i]) +
+                       ") of row " + std::to_string(i) + " is outside [0," + std::to_string(Tk) +
+                       ")");
   }
   return {B, Tq, Tk, C, C / num_heads};
 }
@@ -277,18 +278,18 @@ void media_key_ranges(std::span<const uint8_t> media_locations, int64_t batch, i
                       std::span<int32_t> key_begin, std::span<int32_t> key_end) {
   const char* op = "media_key_ranges";
   const auto n = static_cast<size_t>(batch * tokens);
-  check_arg(media_locations.size() == n && key_begin.size() == n && key_end.size() == n, op,
-            "media_locations, key_begin and key_end must hold batch*tokens = " + std::to_string(n) +
-                " entries");
+  if (!(media_locations.size() == n && key_begin.size() == n && key_end.size() == n))
+    fail_arg(op, "media_locations, key_begin and key_end must hold batch*tokens = " +
+                     std::to_string(n) + " entries");
   for (int64_t b = 0; b < batch; ++b) {
     int64_t tau = 0;
     for (int64_t t = 0; t < tokens; ++t) {
       const size_t i = static_cast<size_t>(b * tokens + t);
       if (media_locations[i]) ++tau;
-      check_arg(tau <= num_media, op,
-                "token " + std::to_string(t) + " of row " + std::to_string(b) + " has seen " +
-                    std::to_string(tau) + " media but only " + std::to_string(num_media) +
-                    " were given");
+      if (!(tau <= num_media))
+        fail_arg(op, "token " + std::to_string(t) + " of row " + std::to_string(b) + " has seen " +
+                         std::to_string(tau) + " media but only " + std::to_string(num_media) +
+                         " were given");
       if (tau == 0) {
         key_begin[i] = key_end[i] = 0;
       } else {

@@ -15,7 +15,7 @@ struct BnDims {
 
 BnDims check_bn(const char* op, TensorView x, TensorView y, TensorView weight, TensorView bias) {
   check_present(op, "inp", x);
-  check_arg(x.ndim >= 3, op, "inp must be [N,C,H,W] or [N,C,S], got " + x.str());
+  if (!(x.ndim >= 3)) fail_arg(op, "inp must be [N,C,H,W] or [N,C,S], got " + x.str());
   check_same_shape(op, "out/dout", y, "inp", x);
   const int64_t N = x.shape[0], C = x.shape[1];
   if (!weight.empty()) check_numel(op, "weight", weight, C);
@@ -40,7 +40,7 @@ void batchnorm2d_forward_train(TensorView out, TensorView mean, TensorView rstd,
     check_numel(op, "running_var", running_var, d.C);
   }
   const int64_t m = d.N * d.S;
-  check_arg(m > 1 || !running, op, "needs more than one value per channel, got " + inp.str());
+  if (!(m > 1 || !running)) fail_arg(op, "needs more than one value per channel, got " + inp.str());
   parallel_for(d.C, 1, [&](int64_t c0, int64_t c1) {
     for (int64_t c = c0; c < c1; ++c) {
       double sum = 0.0;

@@ -11,13 +11,13 @@ namespace vlmhrl::model {
 
 namespace {
 void check_actions(const char* op, std::span<const int32_t> actions, int64_t B, int64_t A) {
-  check_arg(static_cast<int64_t>(actions.size()) == B, op,
-            "actions must hold B = " + std::to_string(B) + " entries, got " +
-                std::to_string(actions.size()));
+  if (!(static_cast<int64_t>(actions.size()) == B))
+    fail_arg(op, "actions must hold B = " + std::to_string(B) + " entries, got " +
+                     std::to_string(actions.size()));
   for (size_t b = 0; b < actions.size(); ++b) {
-    check_arg(actions[b] >= 0 && actions[b] < A, op,
-              "action " + std::to_string(actions[b]) + " of row " + std::to_string(b) +
-                  " is outside [0," + std::to_string(A) + ")");
+    if (!(actions[b] >= 0 && actions[b] < A))
+      fail_arg(op, "action " + std::to_string(actions[b]) + " of row " + std::to_string(b) +
+                       " is outside [0," + std::to_string(A) + ")");
   }
 }
 }  // namespace

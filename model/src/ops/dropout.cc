@@ -11,7 +11,7 @@ void dropout_forward(TensorView out, TensorView mask, TensorView inp, float p, u
   check_present(op, "inp", inp);
   check_numel(op, "out", out, inp.numel());
   check_numel(op, "mask", mask, inp.numel());
-  check_arg(p >= 0.0f && p < 1.0f, op, "p must lie in [0, 1), got " + std::to_string(p));
+  if (!(p >= 0.0f && p < 1.0f)) fail_arg(op, "p must lie in [0, 1), got " + std::to_string(p));
   const float keep = 1.0f / (1.0f - p);
   // Compare 24-bit uniforms with p quantised the same way.
   const auto threshold = static_cast<uint64_t>(static_cast<double>(p) * 16777216.0);

@@ -56,7 +56,7 @@ namespace {
 // v [N,C,S...]: returns S (the spatial size) after checking gamma/beta [N,C].
 int64_t check_film(const char* op, TensorView v, TensorView y, TensorView gamma, TensorView beta) {
   check_present(op, "v", v);
-  check_arg(v.ndim >= 3, op, "v must be [N,C,H,W] or [N,C,S], got " + v.str());
+  if (!(v.ndim >= 3)) fail_arg(op, "v must be [N,C,H,W] or [N,C,S], got " + v.str());
   check_same_shape(op, "out/dout", y, "v", v);
   check_shape(op, "gamma", gamma, {v.shape[0], v.shape[1]});
   if (!beta.empty()) check_shape(op, "beta", beta, {v.shape[0], v.shape[1]});

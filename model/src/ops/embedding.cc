@@ -10,14 +10,14 @@ void check_embedding(const char* op, TensorView rows, std::span<const int32_t> i
                      TensorView table) {
   check_shape(op, "table", table, {-1, -1});
   check_present(op, "out/dout", rows);
-  check_arg(rows.cols() == table.shape[1] && rows.rows() == static_cast<int64_t>(ids.size()), op,
-            "out " + rows.str() + " must be [" + std::to_string(ids.size()) + "," +
-                std::to_string(table.shape[1]) + "] for " + std::to_string(ids.size()) +
-                " ids and table " + table.str());
+  if (!(rows.cols() == table.shape[1] && rows.rows() == static_cast<int64_t>(ids.size())))
+    fail_arg(op, "out " + rows.str() + " must be [" + std::to_string(ids.size()) + "," +
+                     std::to_string(table.shape[1]) + "] for " + std::to_string(ids.size()) +
+                     " ids and table " + table.str());
   for (size_t i = 0; i < ids.size(); ++i) {
-    check_arg(ids[i] >= 0 && ids[i] < table.shape[0], op,
-              "id " + std::to_string(ids[i]) + " at position " + std::to_string(i) +
-                  " is outside the table's " + std::to_string(table.shape[0]) + " rows");
+    if (!(ids[i] >= 0 && ids[i] < table.shape[0]))
+      fail_arg(op, "id " + std::to_string(ids[i]) + " at position " + std::to_string(i) +
+                       " is outside the table's " + std::to_string(table.shape[0]) + " rows");
   }
 }
 }  // namespace
@@ -57,15 +57,16 @@ int64_t check_bow(const char* op, TensorView y, std::span<const uint8_t> image, 
   check_shape(op, "table", table, {-1, -1});
   check_shape(op, "out/dout", y, {-1, table.shape[1], -1, -1});
   const int64_t cells = y.shape[0] * y.shape[2] * y.shape[3];
-  check_arg(cells > 0 && static_cast<int64_t>(image.size()) % cells == 0, op,
-            "image holds " + std::to_string(image.size()) + " bytes, not a multiple of N*H*W = " +
-                std::to_string(cells) + " for out " + y.str());
+  if (!(cells > 0 && static_cast<int64_t>(image.size()) % cells == 0))
+    fail_arg(op, "image holds " + std::to_string(image.size()) +
+                     " bytes, not a multiple of N*H*W = " + std::to_string(cells) + " for out " +
+                     y.str());
   const int64_t K = static_cast<int64_t>(image.size()) / cells;
   for (size_t i = 0; i < image.size(); ++i) {
     const int64_t idx = image[i] + static_cast<int64_t>(i % static_cast<size_t>(K)) * max_value;
-    check_arg(image[i] < max_value && idx < table.shape[0], op,
-              "image value " + std::to_string(image[i]) + " at byte " + std::to_string(i) +
-                  " gives row " + std::to_string(idx) + " outside the table " + table.str());
+    if (!(image[i] < max_value && idx < table.shape[0]))
+      fail_arg(op, "image value " + std::to_string(image[i]) + " at byte " + std::to_string(i) +
+                       " gives row " + std::to_string(idx) + " outside the table " + table.str());
   }
   return K;
 }

@@ -21,12 +21,13 @@ LinearDims check_linear(const char* op, TensorView y, TensorView x, TensorView w
   check_shape(op, "weight", weight, {-1, -1});
   const int64_t in = layout == WeightLayout::kOutIn ? weight.shape[1] : weight.shape[0];
   const int64_t out = layout == WeightLayout::kOutIn ? weight.shape[0] : weight.shape[1];
-  const std::string shapes =
-      " (inp " + x.str() + ", weight " + weight.str() + ", out " + y.str() +
-      (layout == WeightLayout::kOutIn ? ", [out,in] layout)" : ", [in,out] layout)");
-  check_arg(x.cols() == in, op, "inp's last dimension does not match the weight" + shapes);
-  check_arg(y.cols() == out && y.rows() == x.rows(), op,
-            "out does not have inp's rows and the weight's outputs" + shapes);
+  auto shapes = [&] {
+    return " (inp " + x.str() + ", weight " + weight.str() + ", out " + y.str() +
+           (layout == WeightLayout::kOutIn ? ", [out,in] layout)" : ", [in,out] layout)");
+  };
+  if (!(x.cols() == in)) fail_arg(op, "inp's last dimension does not match the weight" + shapes());
+  if (!(y.cols() == out && y.rows() == x.rows()))
+    fail_arg(op, "out does not have inp's rows and the weight's outputs" + shapes());
   if (!bias.empty()) check_numel(op, "bias", bias, out);
   return {x.rows(), in, out};
 }

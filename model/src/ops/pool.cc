@@ -10,8 +10,8 @@ void maxpool_global_forward(TensorView out, std::span<int32_t> argmax, TensorVie
   check_shape(op, "inp", inp, {-1, -1, -1, -1});
   const int64_t NC = inp.shape[0] * inp.shape[1], S = inp.shape[2] * inp.shape[3];
   check_shape(op, "out", out, {inp.shape[0], inp.shape[1]});
-  check_arg(static_cast<int64_t>(argmax.size()) == NC && S > 0, op,
-            "argmax must hold N*C = " + std::to_string(NC) + " entries");
+  if (!(static_cast<int64_t>(argmax.size()) == NC && S > 0))
+    fail_arg(op, "argmax must hold N*C = " + std::to_string(NC) + " entries");
   for (int64_t i = 0; i < NC; ++i) {
     const float* x = inp.data + i * S;
     int64_t best = 0;
@@ -29,11 +29,11 @@ void maxpool_global_backward(TensorView dinp, TensorView dout, std::span<const i
   check_shape(op, "dinp", dinp, {-1, -1, -1, -1});
   const int64_t NC = dinp.shape[0] * dinp.shape[1], S = dinp.shape[2] * dinp.shape[3];
   check_shape(op, "dout", dout, {dinp.shape[0], dinp.shape[1]});
-  check_arg(static_cast<int64_t>(argmax.size()) == NC, op,
-            "argmax must hold N*C = " + std::to_string(NC) + " entries");
+  if (!(static_cast<int64_t>(argmax.size()) == NC))
+    fail_arg(op, "argmax must hold N*C = " + std::to_string(NC) + " entries");
   for (int64_t i = 0; i < NC; ++i) {
     const int32_t a = argmax[static_cast<size_t>(i)];
-    check_arg(a >= 0 && a < S, op, "argmax entry " + std::to_string(a) + " out of range");
+    if (!(a >= 0 && a < S)) fail_arg(op, "argmax entry " + std::to_string(a) + " out of range");
     dinp.data[i * S + a] += dout.data[i];
   }
 }

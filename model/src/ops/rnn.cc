@@ -163,12 +163,12 @@ void sequence_last_forward(TensorView out, TensorView seq, std::span<const int32
   check_shape(op, "seq", seq, {-1, -1, -1});
   const int64_t B = seq.shape[0], L = seq.shape[1], H = seq.shape[2];
   check_shape(op, "out", out, {B, H});
-  check_arg(static_cast<int64_t>(lengths.size()) == B, op, "lengths must hold B entries");
+  if (!(static_cast<int64_t>(lengths.size()) == B)) fail_arg(op, "lengths must hold B entries");
   for (int64_t b = 0; b < B; ++b) {
     const int32_t len = lengths[static_cast<size_t>(b)];
-    check_arg(len >= 1 && len <= L, op,
-              "length " + std::to_string(len) + " of row " + std::to_string(b) + " is outside [1," +
-                  std::to_string(L) + "]");
+    if (!(len >= 1 && len <= L))
+      fail_arg(op, "length " + std::to_string(len) + " of row " + std::to_string(b) +
+                       " is outside [1," + std::to_string(L) + "]");
     std::memcpy(out.data + b * H, seq.data + (b * L + len - 1) * H,
                 sizeof(float) * static_cast<size_t>(H));
   }
@@ -180,10 +180,10 @@ void sequence_last_backward(TensorView dseq, TensorView dout, std::span<const in
   check_shape(op, "dseq", dseq, {-1, -1, -1});
   const int64_t B = dseq.shape[0], L = dseq.shape[1], H = dseq.shape[2];
   check_shape(op, "dout", dout, {B, H});
-  check_arg(static_cast<int64_t>(lengths.size()) == B, op, "lengths must hold B entries");
+  if (!(static_cast<int64_t>(lengths.size()) == B)) fail_arg(op, "lengths must hold B entries");
   for (int64_t b = 0; b < B; ++b) {
     const int32_t len = lengths[static_cast<size_t>(b)];
-    check_arg(len >= 1 && len <= L, op, "length " + std::to_string(len) + " out of range");
+    if (!(len >= 1 && len <= L)) fail_arg(op, "length " + std::to_string(len) + " out of range");
     float* dst = dseq.data + (b * L + len - 1) * H;
     for (int64_t j = 0; j < H; ++j) dst[j] += dout.data[b * H + j];
   }

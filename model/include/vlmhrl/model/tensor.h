@@ -47,7 +47,9 @@ void check_present(const char* op, const char* name, const TensorView& t);
 void check_same_shape(const char* op, const char* name_a, const TensorView& a, const char* name_b,
                       const TensorView& b);
 void check_numel(const char* op, const char* name, const TensorView& t, int64_t expected);
-// Throws std::invalid_argument("<op>: <message>") unless cond.
+// Throws std::invalid_argument("<op>: <message>") unless cond. The message is built before
+// the call, so hot paths write `if (!cond) fail_arg(op, ...)` and allocate only on failure.
 void check_arg(bool cond, const char* op, const std::string& message);
+[[noreturn]] void fail_arg(const char* op, const std::string& message);
 
 }  // namespace vlmhrl::model
