@@ -136,7 +136,8 @@ void Gpt2::embed_into(TensorView h, std::span<const int32_t> ids, int64_t pos0) 
 TensorView Gpt2::embed(Gpt2Pass& pass, std::span<const int32_t> ids, Arena& arena,
                        int64_t pos0) const {
   const int64_t T = static_cast<int64_t>(ids.size()), C = config_.n_embd;
-  TensorView h = arena.alloc({std::max<int64_t>(T, 1), C});
+  if (T == 0) throw std::invalid_argument("gpt2: empty token sequence");
+  TensorView h = arena.alloc({T, C});
   embed_into(h, ids, pos0);
   pass.T = T;
   pass.pos0 = pos0;
@@ -369,18 +370,31 @@ TensorView Gpt2::block_cached(int i, Gpt2KvCache& cache, TensorView x, Arena& ar
   return out;
 }
 
-TensorView Gpt2::forward_cached(Gpt2KvCache& cache, std::span<const int32_t> ids,
-                                Arena& arena) const {
-  const int64_t Tn = static_cast<int64_t>(ids.size()), C = config_.n_embd;
-  TensorView h = arena.alloc({std::max<int64_t>(Tn, 1), C});
+TensorView Gpt2::embed_cached(const Gpt2KvCache& cache, std::span<const int32_t> ids,
+                              Arena& arena) const {
+  if (ids.empty()) throw std::invalid_argument("gpt2: empty token sequence");
+  TensorView h = arena.alloc({static_cast<int64_t>(ids.size()), config_.n_embd});
   embed_into(h, ids, cache.length);
-  for (int i = 0; i < config_.n_layer; ++i) h = block_cached(i, cache, h, arena);
-  commit(cache, Tn);
-  TensorView out = arena.alloc({Tn, C});
-  TensorView mean = arena.alloc({Tn}), rstd = arena.alloc({Tn});
-  layernorm_forward(out, mean, rstd, h, value(ids_->lnf_w), value(ids_->lnf_b),
+  return h;
+}
+
+TensorView Gpt2::final_ln_inference(TensorView x, Arena& arena) const {
+  const int64_t C = config_.n_embd;
+  check_arg(x.ndim == 2 && x.dim(1) == C, "gpt2 final_ln_inference",
+            "x must be [T," + std::to_string(C) + "], got " + x.str());
+  const int64_t T = x.dim(0);
+  TensorView out = arena.alloc({T, C}), mean = arena.alloc({T}), rstd = arena.alloc({T});
+  layernorm_forward(out, mean, rstd, x, value(ids_->lnf_w), value(ids_->lnf_b),
                     config_.layer_norm_epsilon);
   return out;
+}
+
+TensorView Gpt2::forward_cached(Gpt2KvCache& cache, std::span<const int32_t> ids,
+                                Arena& arena) const {
+  TensorView h = embed_cached(cache, ids, arena);
+  for (int i = 0; i < config_.n_layer; ++i) h = block_cached(i, cache, h, arena);
+  commit(cache, static_cast<int64_t>(ids.size()));
+  return final_ln_inference(h, arena);
 }
 
 }  // namespace vlmhrl::model

@@ -422,6 +422,38 @@ TEST(Gpt2, KvCacheMatchesFullRecompute) {
   EXPECT_THROW(m.make_kv_cache(65), std::invalid_argument);
 }
 
+// The cached per-block path with a hook between blocks equals the full per-block path with
+// the same hook (the hook here is position-wise, as a cross-attention to fixed media is).
+TEST(Gpt2, KvCachePerBlockWithHookMatchesFullPass) {
+  Gpt2 m(tiny_config());
+  randomize(m, 14);
+  const int T = 12, C = 16;
+  const auto ids = some_ids(T, 50, 21);
+  const auto hook = [&](TensorView h, Arena& arena) {
+    TensorView out = arena.alloc({h.dim(0), C});
+    for (int64_t i = 0; i < h.numel(); ++i) out.data[i] = h.data[i] + 0.25f * std::sin(h.data[i]);
+    return out;
+  };
+  Arena full_arena, arena;
+  Gpt2Pass pass;
+  TensorView h = m.embed(pass, ids, full_arena);
+  for (int i = 0; i < 2; ++i) h = hook(m.block(i, pass, h, full_arena), full_arena);
+  const TensorView full = m.final_ln(pass, h, full_arena);
+  Gpt2KvCache cache = m.make_kv_cache(T);
+  double max_err = 0;
+  for (int begin = 0; begin < T; begin += 4) {
+    arena.reset();
+    const auto chunk = std::span<const int32_t>(ids).subspan(begin, 4);
+    TensorView x = m.embed_cached(cache, chunk, arena);
+    for (int i = 0; i < 2; ++i) x = hook(m.block_cached(i, cache, x, arena), arena);
+    Gpt2::commit(cache, 4);
+    const TensorView out = m.final_ln_inference(x, arena);
+    for (int64_t k = 0; k < out.numel(); ++k)
+      max_err = std::max(max_err, double(std::abs(out.data[k] - full.data[begin * C + k])));
+  }
+  EXPECT_LT(max_err, 1e-5);
+}
+
 TEST(Gpt2, RejectsBadInputs) {
   Gpt2 m(tiny_config());
   Arena arena;

@@ -150,8 +150,13 @@ class Gpt2 {
   // cache; returns their hidden states [Tn,C] after ln_f. Equal (to float rounding) to the
   // corresponding rows of a full forward over all tokens so far.
   TensorView forward_cached(Gpt2KvCache& cache, std::span<const int32_t> ids, Arena& arena) const;
-  // Per-block form: block i on the new tokens' x [Tn,C], attending to the cache plus
-  // themselves. Call for every block in order, then commit(cache, Tn).
+  // Per-block form: embed_cached (positions from cache.length), then block_cached for every
+  // block in order (hooks may run between blocks), then commit(cache, Tn), then
+  // final_ln_inference. None of them keeps caches for a backward pass.
+  TensorView embed_cached(const Gpt2KvCache& cache, std::span<const int32_t> ids,
+                          Arena& arena) const;
+  TensorView final_ln_inference(TensorView x, Arena& arena) const;
+  // Block i on the new tokens' x [Tn,C], attending to the cache plus themselves.
   TensorView block_cached(int i, Gpt2KvCache& cache, TensorView x, Arena& arena) const;
   static void commit(Gpt2KvCache& cache, int64_t tokens) { cache.length += tokens; }
 
