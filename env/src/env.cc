@@ -2,6 +2,14 @@
 
 namespace vlmhrl::env {
 
+double success_reward(int step_count, int max_steps) {
+  const double q = static_cast<double>(step_count) / static_cast<double>(max_steps);
+  // volatile keeps the compiler from contracting 1 - 0.9 * q into one FMA, which rounds once
+  // instead of twice and changes the last bits of the reward.
+  volatile double p = 0.9 * q;
+  return 1.0 - p;
+}
+
 void Env::clear(const RoomLayout& layout) {
   clear(layout.grid_width(), layout.grid_height(), layout);
 }

@@ -259,6 +259,7 @@ Instr Instr::after(const Instr& a, const Instr& b) {
   return out;
 }
 Instr Instr::and_(const Instr& a, const Instr& b) {
+  if (a.empty() || b.empty()) throw std::invalid_argument("and: empty instruction");
   if (!is_leaf(a.root().kind) || !is_leaf(b.root().kind))
     throw std::invalid_argument("and: both parts must be action instructions");
   Instr out;

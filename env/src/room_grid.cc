@@ -144,7 +144,8 @@ Vec2 RoomGrid::place_agent(std::optional<int> i, std::optional<int> j, bool rand
   const int ri = i ? *i : rng().range(0, layout_.num_cols);
   const int rj = j ? *j : rng().range(0, layout_.num_rows);
   Room& r = room(ri, rj);
-  for (;;) {
+  for (int tries = 0;; ++tries) {
+    if (tries > 10000) throw GenReject("place_agent: no start cell facing an empty cell or wall");
     // The agent's previous position is not excluded while it is being placed.
     env_.set_agent({-1, -1}, env_.agent_dir());
     const Vec2 p = place_obj(kNoObj, r.top, r.size, nullptr, 1000);

@@ -209,3 +209,11 @@ TEST(Dynamics, CopiesAreIndependent) {
   EXPECT_EQ(sc.env.carrying(), kNoObj);
   EXPECT_NE(sc.env.cell(4, 3), kNoObj);
 }
+
+TEST(Dynamics, RewardIsRoundedStepByStepNotFused) {
+  // Values where a fused multiply-add would differ in the last bits.
+  EXPECT_EQ(format_reward(success_reward(122, 128)), "0.14218750000000002");
+  EXPECT_EQ(format_reward(success_reward(89, 128)), "0.37421874999999993");
+  EXPECT_EQ(format_reward(success_reward(72, 128)), "0.49375000000000002");
+  EXPECT_EQ(format_reward(success_reward(109, 128)), "0.23359374999999993");
+}

@@ -26,11 +26,9 @@ struct StepResult {
   bool done() const { return terminated || truncated; }
 };
 
-// Success reward 1 - 0.9 * (step_count / max_steps), in this order, in double.
-inline double success_reward(int step_count, int max_steps) {
-  double q = static_cast<double>(step_count) / static_cast<double>(max_steps);
-  return 1.0 - 0.9 * q;
-}
+// Success reward 1 - 0.9 * (step_count / max_steps), in this order, in double, each operation
+// rounded on its own (never a fused multiply-add), so the value is bit-identical everywhere.
+double success_reward(int step_count, int max_steps);
 
 class Env {
  public:
