@@ -302,9 +302,16 @@ Image render_observation(std::span<const std::uint8_t> obs, TileRenderer& tiles)
   return render_cells(kViewSize, kViewSize, obs, 3, 6, 3, flags, tiles);
 }
 
+TileRenderer& shared_tiles(int tile_size) {
+  // One cache per thread and tile size, so the convenience overloads stay cheap per frame.
+  thread_local std::unordered_map<int, TileRenderer> renderers;
+  auto it = renderers.find(tile_size);
+  if (it == renderers.end()) it = renderers.emplace(tile_size, TileRenderer(tile_size)).first;
+  return it->second;
+}
+
 Image render_observation(std::span<const std::uint8_t> obs, int tile_size) {
-  TileRenderer tiles(tile_size);
-  return render_observation(obs, tiles);
+  return render_observation(obs, shared_tiles(tile_size));
 }
 
 Image add_caption(const Image& frame, const std::vector<std::string>& lines) {

@@ -28,8 +28,7 @@ Image render_full(const Env& env, TileRenderer& tiles, bool highlight) {
 }
 
 Image render_full(const Env& env, int tile_size, bool highlight) {
-  TileRenderer tiles(tile_size);
-  return render_full(env, tiles, highlight);
+  return render_full(env, shared_tiles(tile_size), highlight);
 }
 
 Image render_agent_view(const Env& env, TileRenderer& tiles) {
@@ -39,8 +38,7 @@ Image render_agent_view(const Env& env, TileRenderer& tiles) {
 }
 
 Image render_agent_view(const Env& env, int tile_size) {
-  TileRenderer tiles(tile_size);
-  return render_agent_view(env, tiles);
+  return render_agent_view(env, shared_tiles(tile_size));
 }
 
 }  // namespace vlmhrl::env

@@ -1,6 +1,7 @@
 // RGB rendering: exact pixels of a few tiles, frame sizes, the agent's-eye view, and the
 // PNG / GIF / MP4 writers (files written and read back).
 #include <gtest/gtest.h>
+#include <unistd.h>
 
 #include <array>
 #include <cstdint>
@@ -36,7 +37,9 @@ constexpr CellCode kEmptyCell{1, 0, 0};
 constexpr Rgb kBlack{0, 0, 0}, kGrey{100, 100, 100}, kRed{255, 0, 0};
 
 std::string temp_dir() {
-  const auto dir = std::filesystem::temp_directory_path() / "vlmhrl_render_test";
+  // One folder per process: test binaries may run concurrently.
+  const auto dir =
+      std::filesystem::temp_directory_path() / ("vlmhrl_render_test_" + std::to_string(::getpid()));
   std::filesystem::create_directories(dir);
   return dir.string();
 }
@@ -113,6 +116,16 @@ TEST(RenderTiles, HighlightBlendsThirtyPercentTowardWhite) {
   const Image t = tile(kEmptyCell, -1, true);
   EXPECT_EQ(px(t, 5, 5), (Rgb{76, 76, 76}));     // 0 + 255 * 0.3
   EXPECT_EQ(px(t, 0, 5), (Rgb{146, 146, 146}));  // 100 + 155 * 0.3
+}
+
+TEST(RenderTiles, SharedRendererMatchesAFreshOne) {
+  TileRenderer fresh(24);
+  Image a(24, 24), b(24, 24);
+  fresh.draw(a, 0, 0, {7, 3, 0}, 2, true);
+  shared_tiles(24).draw(b, 0, 0, {7, 3, 0}, 2, true);
+  shared_tiles(24).draw(b, 0, 0, {7, 3, 0}, 2, true);  // cached the second time
+  EXPECT_EQ(a.rgb, b.rgb);
+  EXPECT_EQ(&shared_tiles(24), &shared_tiles(24));
 }
 
 TEST(RenderTiles, TileSizeScales) {

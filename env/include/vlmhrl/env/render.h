@@ -61,6 +61,9 @@ class TileRenderer {
   std::unique_ptr<Cache> cache_;
 };
 
+// This thread's cached renderer for a tile size (used by the overloads taking a size).
+TileRenderer& shared_tiles(int tile_size);
+
 // Renders a width x height grid given as cell codes indexed [x][y][c] (the layout of the
 // full-grid encoding, (x*height + y)*3 + c). The agent (at agent_x, agent_y; agent_dir
 // 0..3, or agent_dir -1 for none) is drawn over its cell. `highlight`, when not empty,
