@@ -137,6 +137,7 @@ struct GifWriter::Impl {
   std::string path, temp_path;
   int width = 0, height = 0;
   GifFileType* gif = nullptr;
+  Image prev;  // the last frame written: later frames store only the changed rectangle
 
   [[noreturn]] void fail(const std::string& what, int code) {
     throw std::runtime_error("gif: " + what + " failed for '" + path +
@@ -188,7 +189,26 @@ void GifWriter::add(const Image& frame, int delay_cs) {
     throw std::invalid_argument("gif: frame " + std::to_string(frame.width) + "x" +
                                 std::to_string(frame.height) + " differs from " +
                                 std::to_string(impl_->width) + "x" + std::to_string(impl_->height));
-  const PalettedFrame q = quantize(frame, 256);
+  // The rectangle that differs from the previous frame (the whole frame at first; one
+  // pixel when nothing changed). Earlier pixels stay (disposal "do not dispose").
+  int x0 = 0, y0 = 0, x1 = frame.width - 1, y1 = frame.height - 1;
+  if (!impl_->prev.rgb.empty()) {
+    x0 = frame.width, y0 = frame.height, x1 = -1, y1 = -1;
+    for (int y = 0; y < frame.height; ++y)
+      for (int x = 0; x < frame.width; ++x) {
+        const std::uint8_t* a = frame.at(y, x);
+        const std::uint8_t* b = impl_->prev.at(y, x);
+        if (a[0] == b[0] && a[1] == b[1] && a[2] == b[2]) continue;
+        x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, y), y1 = std::max(y1, y);
+      }
+    if (x1 < 0) x0 = y0 = x1 = y1 = 0;
+  }
+  Image part(y1 - y0 + 1, x1 - x0 + 1);
+  for (int y = 0; y < part.height; ++y)
+    std::copy_n(frame.at(y0 + y, x0), static_cast<std::size_t>(part.width) * 3, part.at(y, 0));
+  impl_->prev = frame;
+
+  const PalettedFrame q = quantize(part, 256);
   int count = static_cast<int>(q.palette.size() / 3);
   int bits = 1;
   while ((1 << bits) < count) ++bits;
@@ -199,7 +219,7 @@ void GifWriter::add(const Image& frame, int delay_cs) {
   if (!map) throw std::runtime_error("gif: colour map allocation failed");
 
   GraphicsControlBlock gcb{};
-  gcb.DisposalMode = DISPOSAL_UNSPECIFIED;
+  gcb.DisposalMode = DISPOSE_DO_NOT;
   gcb.UserInputFlag = false;
   gcb.DelayTime = delay_cs;
   gcb.TransparentColor = NO_TRANSPARENT_COLOR;
@@ -207,12 +227,12 @@ void GifWriter::add(const Image& frame, int delay_cs) {
   const std::size_t ext_len = EGifGCBToExtension(&gcb, ext);
   bool ok = EGifPutExtension(impl_->gif, GRAPHICS_EXT_FUNC_CODE, static_cast<int>(ext_len), ext) !=
                 GIF_ERROR &&
-            EGifPutImageDesc(impl_->gif, 0, 0, frame.width, frame.height, false, map) != GIF_ERROR;
-  std::vector<GifPixelType> row(frame.width);
-  for (int y = 0; ok && y < frame.height; ++y) {
-    std::copy_n(q.indices.begin() + static_cast<std::ptrdiff_t>(y) * frame.width, frame.width,
+            EGifPutImageDesc(impl_->gif, x0, y0, part.width, part.height, false, map) != GIF_ERROR;
+  std::vector<GifPixelType> row(part.width);
+  for (int y = 0; ok && y < part.height; ++y) {
+    std::copy_n(q.indices.begin() + static_cast<std::ptrdiff_t>(y) * part.width, part.width,
                 row.begin());
-    ok = EGifPutLine(impl_->gif, row.data(), frame.width) != GIF_ERROR;
+    ok = EGifPutLine(impl_->gif, row.data(), part.width) != GIF_ERROR;
   }
   GifFreeMapObject(map);
   if (!ok) impl_->fail("write frame", impl_->gif->Error);
@@ -232,7 +252,9 @@ void GifWriter::close() {
   if (ec) throw std::runtime_error("gif: rename to '" + impl_->path + "' failed: " + ec.message());
 }
 
-GifInfo read_gif_info(const std::string& path) {
+namespace {
+// Opens and fully reads a GIF; the caller closes it.
+GifFileType* slurp(const std::string& path) {
   int error = 0;
   GifFileType* gif = DGifOpenFileName(path.c_str(), &error);
   if (!gif) throw std::runtime_error("gif: cannot open '" + path + "': " + GifErrorString(error));
@@ -241,9 +263,45 @@ GifInfo read_gif_info(const std::string& path) {
     DGifCloseFile(gif, &error);
     throw std::runtime_error("gif: cannot read '" + path + "': " + GifErrorString(code));
   }
+  return gif;
+}
+}  // namespace
+
+GifInfo read_gif_info(const std::string& path) {
+  GifFileType* gif = slurp(path);
   GifInfo info{gif->SWidth, gif->SHeight, gif->ImageCount};
+  int error = 0;
   DGifCloseFile(gif, &error);
   return info;
+}
+
+std::vector<Image> read_gif_frames(const std::string& path) {
+  GifFileType* gif = slurp(path);
+  std::vector<Image> frames;
+  Image canvas(gif->SHeight, gif->SWidth);
+  for (int k = 0; k < gif->ImageCount; ++k) {
+    const SavedImage& si = gif->SavedImages[k];
+    const GifImageDesc& d = si.ImageDesc;
+    const ColorMapObject* map = d.ColorMap ? d.ColorMap : gif->SColorMap;
+    if (!map || d.Interlace || d.Left < 0 || d.Top < 0 || d.Left + d.Width > canvas.width ||
+        d.Top + d.Height > canvas.height) {
+      int error = 0;
+      DGifCloseFile(gif, &error);
+      throw std::runtime_error("gif: frame " + std::to_string(k) + " of '" + path +
+                               "' is not one this reader handles");
+    }
+    for (int y = 0; y < d.Height; ++y)
+      for (int x = 0; x < d.Width; ++x) {
+        const int idx = si.RasterBits[static_cast<std::size_t>(y) * d.Width + x];
+        const GifColorType c = map->Colors[idx < map->ColorCount ? idx : 0];
+        std::uint8_t* p = canvas.at(d.Top + y, d.Left + x);
+        p[0] = c.Red, p[1] = c.Green, p[2] = c.Blue;
+      }
+    frames.push_back(canvas);
+  }
+  int error = 0;
+  DGifCloseFile(gif, &error);
+  return frames;
 }
 
 }  // namespace vlmhrl::env

@@ -263,16 +263,27 @@ TEST(RenderFiles, ExpertEpisodeGifReadsBack) {
   std::filesystem::remove(path);
   EpisodeVideo video(path, 4);
   TileRenderer tiles(16);
-  video.add(add_caption(render_full(env, tiles), {env.mission()}));
+  std::vector<Image> shown;
+  shown.push_back(add_caption(render_full(env, tiles), {env.mission()}));
+  video.add(shown.back());
   Expert expert;
   for (;;) {
     const StepResult r = env.step(expert.act(env));
-    video.add(add_caption(render_full(env, tiles), {env.mission()}));
+    shown.push_back(add_caption(render_full(env, tiles), {env.mission()}));
+    video.add(shown.back());
     if (r.done()) break;
   }
+  video.add(shown.back());  // an unchanged frame
   const int frames = video.frames();
   EXPECT_FALSE(std::filesystem::exists(path));  // appears on close
   video.close();
+  // Frames store changed rectangles only; decoded, each equals the frame given, exactly.
+  shown.push_back(shown.back());
+  const std::vector<Image> decoded = read_gif_frames(path);
+  ASSERT_EQ(static_cast<int>(decoded.size()), frames);
+  EXPECT_EQ(decoded.back().rgb, shown.back().rgb);
+  for (std::size_t i = 0; i < decoded.size(); ++i)
+    ASSERT_EQ(decoded[i].rgb, shown[i].rgb) << "frame " << i;
   const GifInfo info = read_gif_info(path);
   EXPECT_EQ(info.frames, frames);
   EXPECT_EQ(info.width, 15 * 16);

@@ -1,6 +1,7 @@
-// A small animated-GIF writer on top of giflib. Each frame gets its own colour table:
-// the exact colours when a frame has at most 256 of them (rendered scenes usually do),
-// otherwise a median-cut palette with nearest-colour mapping.
+// A small animated-GIF writer on top of giflib. Each frame stores only the rectangle that
+// changed since the previous one, with its own colour table: the exact colours when the
+// rectangle has at most 256 of them (rendered scenes usually do), otherwise a median-cut
+// palette with nearest-colour mapping.
 #pragma once
 
 #include <cstdint>
@@ -48,5 +49,8 @@ struct GifInfo {
   int frames = 0;
 };
 GifInfo read_gif_info(const std::string& path);
+// Decodes every frame as shown (each drawn over the previous one), for GIFs as this writer
+// writes them (non-interlaced, frames kept); throws on other GIFs or read errors.
+std::vector<Image> read_gif_frames(const std::string& path);
 
 }  // namespace vlmhrl::env
