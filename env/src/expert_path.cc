@@ -1,7 +1,6 @@
 #include "expert_path.h"
 
 #include <algorithm>
-#include <functional>
 #include <limits>
 
 namespace vlmhrl::env::expert_detail {
@@ -10,6 +9,7 @@ namespace {
 constexpr int kInf = std::numeric_limits<int>::max();
 // Extra cost of taking a key/ball/box out of the way (pickup, and a drop later on).
 constexpr int kBlockerCost = 20;
+static_assert(2 + kBlockerCost < 32, "edge costs must stay below the bucket count");
 
 enum class Enter : std::uint8_t { kNo, kWalk, kDoor, kBlocker };
 
@@ -84,18 +84,6 @@ bool safe_drop_cell(const Env& env, Vec2 p) {
     if (!open_side) return false;
   }
   return true;
-}
-
-void PathPlanner::Heap::push(int cost, int state) {
-  items.push_back((static_cast<std::uint64_t>(cost) << 32) | static_cast<std::uint32_t>(state));
-  std::push_heap(items.begin(), items.end(), std::greater<>());
-}
-
-std::uint64_t PathPlanner::Heap::pop() {
-  std::pop_heap(items.begin(), items.end(), std::greater<>());
-  const std::uint64_t v = items.back();
-  items.pop_back();
-  return v;
 }
 
 void PathPlanner::prepare(std::size_t states) {

@@ -71,13 +71,32 @@ class PathPlanner {
   PathStep pass_exit(const Env& env, Vec2 pos, Dir dir, int rot);
 
  private:
+  // Dial's bucket queue: every edge costs less than kBuckets, so the costs waiting at any
+  // time span fewer than kBuckets values and each bucket holds a single cost.
   struct Heap {
-    std::vector<std::uint64_t> items;
-    void clear() { items.clear(); }
-    bool empty() const { return items.empty(); }
-    void push(int cost, int state);
-    // Returns (cost, state) of the cheapest entry.
-    std::uint64_t pop();
+    static constexpr int kBuckets = 32;
+    std::vector<int> buckets[kBuckets];
+    int current = 0;
+    std::size_t size = 0;
+    void clear() {
+      for (auto& b : buckets) b.clear();
+      current = 0;
+      size = 0;
+    }
+    bool empty() const { return size == 0; }
+    void push(int cost, int state) {
+      buckets[cost % kBuckets].push_back(state);
+      ++size;
+    }
+    // Returns (cost << 32 | state) of a cheapest entry.
+    std::uint64_t pop() {
+      while (buckets[current % kBuckets].empty()) ++current;
+      std::vector<int>& b = buckets[current % kBuckets];
+      const int s = b.back();
+      b.pop_back();
+      --size;
+      return (static_cast<std::uint64_t>(current) << 32) | static_cast<std::uint32_t>(s);
+    }
   };
   void prepare(std::size_t states);
   template <class Goal>

@@ -194,7 +194,7 @@ TEST(Expert, TestingLevelDemosChainTheLevelSubgoals) {
         oracle.select(*sg, env);
         Status st = Status::Continue;
         for (int t = 0; t < 24 && st != Status::Success; ++t) {
-          const Action a = Expert().act(env, oracle.instr());
+          const Action a = Expert().act(env, oracle);
           const StepResult r = env.step(a);
           st = oracle.status(env, a);
           mission_done = mission_done || (r.terminated && r.status == Status::Success);

@@ -20,6 +20,7 @@
 
 #include "vlmhrl/env/env.h"
 #include "vlmhrl/env/instr.h"
+#include "vlmhrl/env/subgoals.h"
 #include "vlmhrl/env/types.h"
 
 namespace vlmhrl::env {
@@ -39,6 +40,8 @@ class Expert {
   Action act(const Env& env, const Instr& instr);
   // Next action toward the env's own mission.
   Action act(const Env& env) { return act(env, env.mission_instr()); }
+  // Next action toward the subgoal an oracle tracks (select() it, then status() each step).
+  Action act(const Env& env, const SubgoalOracle& oracle) { return act(env, oracle.instr()); }
 
   // False when the last act() found the goal impossible from that state (e.g. "drop next to
   // X" with nothing designated, or an unreachable target); it then returned Action::Done.
