@@ -231,7 +231,7 @@ int main(int argc, char** argv) {
         }
         const Timing upd = time_it(min_time, [&] {
           arena.reset();
-          policy.params().zero_grad();
+          policy.zero_grad();  // trainable gradients only (see policy.h)
           FlamingoEncodePass ep;
           TensorView lat = policy.encode_images(ep, all_images, index, arena, true);
           TensorView dlat = arena.alloc_zero({lat.dim(0), lat.dim(1), lat.dim(2)});

@@ -122,9 +122,9 @@ double episode_loss(FlamingoPolicy& p, const TinyEpisode& e, Arena& arena, const
 
 // Fills the parameter gradients of episode_loss.
 void episode_grad(FlamingoPolicy& p, const TinyEpisode& e, Arena& arena, const LossWeights& w,
-                  std::span<const uint8_t> mask = {}) {
+                  std::span<const uint8_t> mask = {}, bool zero = true) {
   arena.reset();
-  p.params().zero_grad();
+  if (zero) p.params().zero_grad();
   FlamingoEncodePass ep;
   const auto index = iota_index(e.M);
   TensorView lat = p.encode_images(ep, e.images, index, arena);
@@ -365,6 +365,35 @@ TEST(FlamingoPolicy, LmModes) {
 
   EXPECT_THROW(FlamingoPolicy::create(tune, {}, 5), std::invalid_argument);
   std::filesystem::remove(ckpt);
+}
+
+TEST(FlamingoPolicy, ZeroGradClearsEveryTrainableGradient) {
+  FlamingoPolicy p(tiny_config(), 29);
+  set_gates(p, 0.5f, 0.5f);
+  const TinyEpisode e = make_episode(12);
+  Arena arena;
+  ParamStore& s = p.params();
+  const auto all_zero = [&] {
+    for (size_t k = 0; k < s.size(); ++k)
+      if (s.grads()[k] != 0.0f) return false;
+    return true;
+  };
+  episode_grad(p, e, arena, LossWeights{});
+  p.zero_grad();  // first call: everything
+  EXPECT_TRUE(all_zero());
+  for (int round = 0; round < 2; ++round) {
+    episode_grad(p, e, arena, LossWeights{}, {}, /*zero=*/false);
+    EXPECT_FALSE(all_zero());
+    p.zero_grad();  // embedding rows of the episode's ids only
+    EXPECT_TRUE(all_zero());
+  }
+  // Gradients written while the LM was trainable, then frozen, then trainable again.
+  episode_grad(p, e, arena, LossWeights{}, {}, false);
+  s.set_frozen_prefix("lm.", true);
+  p.zero_grad();
+  s.set_frozen_prefix("lm.", false);
+  p.zero_grad();
+  EXPECT_TRUE(all_zero());
 }
 
 TEST(FlamingoPolicy, CheckpointRoundTrip) {

@@ -2,6 +2,7 @@
 // incremental path (models.md 3.5, 3.7, 6.4).
 #include "vlmhrl/model/flamingo/policy.h"
 
+#include <algorithm>
 #include <stdexcept>
 
 #include "common.h"
@@ -201,6 +202,31 @@ void FlamingoPolicy::backward(FlamingoEpisodePass& pass, TensorView dlogits, Ten
     dh = lm_->block_backward(i, pass.lm, dh, arena);
   }
   lm_->embed_backward(pass.lm, dh, arena);
+  if (!store_.frozen(store_.at("lm.wte.weight")))
+    wte_rows_.insert(wte_rows_.end(), pass.lm.ids.begin(), pass.lm.ids.end());
+}
+
+void FlamingoPolicy::zero_grad() {
+  const ParamStore::Id wte = store_.at("lm.wte.weight");
+  // A parameter frozen at the previous call may hold stale gradients: clear it in full.
+  if (frozen_at_zero_.size() != store_.count()) frozen_at_zero_.assign(store_.count(), true);
+  for (size_t id = 0; id < store_.count(); ++id) {
+    const auto i = static_cast<ParamStore::Id>(id);
+    TensorView g = store_.grad(i);
+    const bool was_frozen = frozen_at_zero_[id];
+    frozen_at_zero_[id] = g.empty();
+    if (g.empty()) continue;  // frozen
+    if (i == wte && wte_rows_tracked_ && !was_frozen) {
+      const int64_t C = g.cols();
+      std::sort(wte_rows_.begin(), wte_rows_.end());
+      wte_rows_.erase(std::unique(wte_rows_.begin(), wte_rows_.end()), wte_rows_.end());
+      for (const int32_t r : wte_rows_) std::memset(g.data + r * C, 0, sizeof(float) * C);
+    } else {
+      std::memset(g.data, 0, sizeof(float) * static_cast<size_t>(g.numel()));
+    }
+  }
+  wte_rows_.clear();
+  wte_rows_tracked_ = true;
 }
 
 // ---- incremental inference ----------------------------------------------------------------

@@ -131,6 +131,12 @@ class FlamingoPolicy {
   void apply_lm_mode();
   // Parameter counts per part (all parameters, frozen or not).
   int64_t num_parameters(std::string_view prefix) const;
+  // Zeroes the gradients of the trainable parameters only, and of the token embedding only the
+  // rows this policy's backward() wrote since the last call (the first call zeroes everything).
+  // Much cheaper than params().zero_grad() when the LM is frozen or its 50257-row embedding
+  // gradient is sparse. Gradients written by other code into lm.wte must be cleared with
+  // params().zero_grad().
+  void zero_grad();
 
   // ---- images -> latents ------------------------------------------------------------------
   // images: N * config().image_bytes() bytes; media_index[i]: image i's 0-based position in its
@@ -193,6 +199,9 @@ class FlamingoPolicy {
 
   FlamingoConfig config_;
   ParamStore store_;
+  std::vector<int32_t> wte_rows_;     // token ids whose embedding gradient rows were written
+  bool wte_rows_tracked_ = false;     // false until the first zero_grad()
+  std::vector<bool> frozen_at_zero_;  // per parameter, frozen at the last zero_grad()
   std::unique_ptr<Gpt2> lm_;
   flamingo::VisionEncoder vision_;
   flamingo::PerceiverResampler resampler_;
