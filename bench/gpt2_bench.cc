@@ -3,7 +3,9 @@
 //   - forward (hidden states after ln_f; the LM head is not computed) at T = 128 and 512,
 //   - forward + backward (from a fixed d(hidden)) at the same lengths,
 //   - key/value-cached decode: a 256-token prefix, then 16 new tokens one at a time.
-// One sequence per call. Tokens per second = T / (seconds per call).
+// One sequence per call. Tokens per second = T / (wall seconds per call). The process CPU
+// time per call is printed too: on a shared machine it shows how much of the wall time was
+// spent computing (for 1 thread, cpu ~ wall when the machine is otherwise idle).
 //
 //   vlmhrl-bench-gpt2 [--min-time S] [--configs small,distilgpt2] [--threads 1,2]
 #include <algorithm>
@@ -11,6 +13,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <string>
 #include <vector>
 
@@ -34,21 +37,33 @@ std::vector<std::string> split(const std::string& s) {
   return out;
 }
 
-// Runs fn once to warm up, then repeatedly until min_time has passed (at least 2 runs);
-// returns the median seconds per run.
+double cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+struct Timing {
+  double wall, cpu;  // median seconds per run
+};
+
+// Runs fn once to warm up, then repeatedly until min_time has passed (at least 2 runs).
 template <class F>
-double time_it(double min_time, F&& fn) {
+Timing time_it(double min_time, F&& fn) {
   fn();
-  std::vector<double> runs;
+  std::vector<double> wall, cpu;
   const auto start = Clock::now();
   do {
     const auto t0 = Clock::now();
+    const double c0 = cpu_seconds();
     fn();
-    runs.push_back(std::chrono::duration<double>(Clock::now() - t0).count());
-  } while (runs.size() < 2 ||
+    cpu.push_back(cpu_seconds() - c0);
+    wall.push_back(std::chrono::duration<double>(Clock::now() - t0).count());
+  } while (wall.size() < 2 ||
            std::chrono::duration<double>(Clock::now() - start).count() < min_time);
-  std::sort(runs.begin(), runs.end());
-  return runs[runs.size() / 2];
+  std::sort(wall.begin(), wall.end());
+  std::sort(cpu.begin(), cpu.end());
+  return {wall[wall.size() / 2], cpu[cpu.size() / 2]};
 }
 
 }  // namespace
@@ -73,8 +88,8 @@ int main(int argc, char** argv) {
       return 2;
     }
   }
-  std::printf("%-11s %3s %-22s %6s %12s %12s\n", "config", "thr", "workload", "T", "ms/call",
-              "tokens/s");
+  std::printf("%-11s %3s %-22s %5s %10s %10s %10s\n", "config", "thr", "workload", "T", "wall ms",
+              "cpu ms", "tokens/s");
   for (const std::string& name : configs) {
     const Gpt2Config c = Gpt2Config::preset(name);
     Gpt2 model(c);
@@ -88,19 +103,19 @@ int main(int argc, char** argv) {
     Gpt2Pass pass;
     for (const int nt : threads) {
       set_num_threads(nt);
-      const auto row = [&](const char* what, int T, double sec, int tokens) {
-        std::printf("%-11s %3d %-22s %6d %12.3f %12.1f\n", name.c_str(), nt, what, T, sec * 1e3,
-                    tokens / sec);
+      const auto row = [&](const char* what, int T, Timing t, int tokens) {
+        std::printf("%-11s %3d %-22s %5d %10.2f %10.2f %10.1f\n", name.c_str(), nt, what, T,
+                    t.wall * 1e3, t.cpu * 1e3, tokens / t.wall);
         std::fflush(stdout);
       };
       for (const int T : {128, 512}) {
         const std::span<const int32_t> seq(ids.data(), T);
-        const double fwd = time_it(min_time, [&] {
+        const Timing fwd = time_it(min_time, [&] {
           arena.reset();
           model.forward(pass, seq, arena);
         });
         row("forward", T, fwd, T);
-        const double fb = time_it(min_time, [&] {
+        const Timing fb = time_it(min_time, [&] {
           arena.reset();
           model.params().zero_grad();
           model.forward(pass, seq, arena);
@@ -111,13 +126,13 @@ int main(int argc, char** argv) {
       // KV-cached decode: prefix of 256, then 16 tokens one by one.
       Gpt2KvCache cache = model.make_kv_cache(256 + 16);
       const std::span<const int32_t> prefix(ids.data(), 256);
-      const double pre = time_it(min_time, [&] {
+      const Timing pre = time_it(min_time, [&] {
         cache.reset();
         arena.reset();
         model.forward_cached(cache, prefix, arena);
       });
       row("kv prefix (cached)", 256, pre, 256);
-      const double dec = time_it(min_time, [&] {
+      const Timing dec = time_it(min_time, [&] {
         cache.length = 256;  // keep the prefix, redo the 16 new tokens
         for (int k = 0; k < 16; ++k) {
           arena.reset();

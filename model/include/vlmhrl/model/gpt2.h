@@ -123,8 +123,8 @@ class Gpt2 {
   // ---- full-sequence forward and backward ------------------------------------------------
   // hidden [T,C] after ln_f. T <= n_positions; ids in [0, V).
   TensorView forward(Gpt2Pass& pass, std::span<const int32_t> ids, Arena& arena) const;
-  // dhidden [T,C] -> parameter gradients (accumulated into params().grad()). Returns the
-  // gradient of the embedding output (rarely needed).
+  // dhidden [T,C] -> parameter gradients, accumulated (+=) into params().grad(); frozen
+  // parameters are skipped. Zero the gradients first (params().zero_grad()).
   void backward(Gpt2Pass& pass, TensorView dhidden, Arena& arena);
 
   // ---- per-block entry points (Flamingo interleaving) ------------------------------------
