@@ -1,0 +1,178 @@
+#include "vlmhrl/agent/high_level_agent.h"
+
+#include <stdexcept>
+#include <string>
+
+#include "vlmhrl/agent/rng.h"
+#include "vlmhrl/agent/rollout.h"
+#include "vlmhrl/agent/skill_executor.h"
+
+namespace vlmhrl::agent {
+
+model::TensorView encode_images_shared(const model::FlamingoPolicy& policy,
+                                       model::FlamingoEncodePass& pass,
+                                       std::span<const uint8_t> images,
+                                       std::span<const int32_t> media_index, model::Arena& arena) {
+  // encode_images only reads the parameters when it does not update the BatchNorm statistics;
+  // it is non-const because the parameter store's accessors are.
+  return const_cast<model::FlamingoPolicy&>(policy).encode_images(pass, images, media_index, arena,
+                                                                  false);
+}
+
+namespace {
+
+void validate(const EpisodeView& h, int64_t image_bytes) {
+  if (image_bytes != kObservationBytes)
+    throw std::invalid_argument("high-level agent: the policy reads " +
+                                std::to_string(image_bytes) +
+                                "-byte images; histories carry 147-byte symbolic views");
+  if (h.initial_observation.size() != kObservationBytes)
+    throw std::invalid_argument("high-level agent: initial observation has " +
+                                std::to_string(h.initial_observation.size()) +
+                                " bytes, expected 147");
+  for (size_t i = 0; i < h.subgoals.size(); ++i) {
+    const size_t n = h.subgoals[i].observations.size();
+    if (n == 0 || n % kObservationBytes != 0)
+      throw std::invalid_argument("high-level agent: subgoal " + std::to_string(i) + " has " +
+                                  std::to_string(n) +
+                                  " observation bytes, expected a positive multiple of 147");
+  }
+}
+
+int steps_of(const FinishedSubgoal& s) {
+  return static_cast<int>(s.observations.size() / kObservationBytes);
+}
+
+void check_capacity(const model::FlamingoConfig& mc, const TokenizedHistory& h) {
+  if (static_cast<int64_t>(h.ids.size()) > mc.lm.n_positions)
+    throw std::invalid_argument("high-level agent: the history has " +
+                                std::to_string(h.ids.size()) + " tokens, the model reads " +
+                                std::to_string(mc.lm.n_positions));
+  if (static_cast<int64_t>(h.media.size()) > mc.resampler.num_media_embeds)
+    throw std::invalid_argument("high-level agent: the history has " +
+                                std::to_string(h.media.size()) + " images, the model reads " +
+                                std::to_string(mc.resampler.num_media_embeds));
+}
+
+}  // namespace
+
+HighLevelAgent::HighLevelAgent(std::shared_ptr<const model::FlamingoPolicy> policy,
+                               std::shared_ptr<const model::BpeTokenizer> tokenizer,
+                               std::vector<std::string> subgoal_texts, HistoryStyle style)
+    : policy_(std::move(policy)),
+      tokenizer_(std::move(tokenizer)),
+      texts_(std::move(subgoal_texts)),
+      style_(style) {
+  if (!policy_ || !tokenizer_)
+    throw std::invalid_argument("high-level agent: policy and tokenizer are required");
+  actions_ = ActionSpace(texts_, policy_->config().heads.num_actions);
+}
+
+ProposalResult HighLevelAgent::choose(const float* logp_row, float value, bool greedy,
+                                      uint64_t seed) const {
+  ProposalResult r;
+  r.probs = actions_.subgoal_probs(logp_row);
+  if (greedy) {
+    r.subgoal_id = argmax_index(r.probs);
+  } else {
+    AgentRng rng(seed);
+    r.subgoal_id = sample_index(r.probs, rng);
+  }
+  r.value = value;
+  r.log_prob = logp_row[actions_.action(r.subgoal_id)];
+  return r;
+}
+
+ProposalResult HighLevelAgent::propose(const EpisodeView& view, HistoryMode mode, bool greedy,
+                                       uint64_t seed) const {
+  const model::FlamingoConfig& mc = policy_->config();
+  validate(view, mc.image_bytes());
+  HistoryBuilder b(*tokenizer_, mode, style_);
+  b.start(view.goal);
+  std::vector<const uint8_t*> ptrs;
+  for (const FinishedSubgoal& s : view.subgoals) {
+    b.add_subgoal(s.text, steps_of(s), s.outcome);
+    ptrs.push_back(s.observations.data());
+  }
+  const TokenizedHistory& h = b.history();
+  check_capacity(mc, h);
+  std::vector<uint8_t> images;
+  gather_images(h.media, 0, h.media.size(), view.initial_observation.data(), ptrs, images);
+  std::vector<int32_t> index(h.media.size());
+  for (size_t m = 0; m < index.size(); ++m) index[m] = static_cast<int32_t>(m);
+  model::Arena arena;
+  model::FlamingoEncodePass enc;
+  const model::TensorView latents = encode_images_shared(*policy_, enc, images, index, arena);
+  const int32_t decision = h.decision_positions.back();
+  model::FlamingoEpisode fe;
+  fe.ids = h.ids;
+  fe.media_locations = h.media_locations;
+  fe.decision_positions = std::span<const int32_t>(&decision, 1);
+  fe.action_mask = actions_.mask();
+  model::FlamingoEpisodePass pass;
+  const model::FlamingoOutputs out = policy_->forward(pass, fe, latents, arena, false);
+  return choose(out.logp.data, out.value.data[0], greedy, seed);
+}
+
+EpisodeCache::EpisodeCache(const HighLevelAgent& agent, HistoryMode mode)
+    : agent_(agent), mode_(mode), builder_(agent.tokenizer(), mode, agent.style()) {
+  const model::FlamingoConfig& mc = agent_.policy().config();
+  state_ = agent_.policy().make_state(mc.lm.n_positions, mc.resampler.num_media_embeds);
+}
+
+void EpisodeCache::reset(const EpisodeView& view) {
+  state_.reset();
+  builder_.start(view.goal);
+  goal_ = view.goal;
+  initial_ = view.initial_observation;
+  records_.clear();
+  tokens_done_ = media_done_ = 0;
+  started_ = true;
+  last_logp_.clear();
+}
+
+ProposalResult EpisodeCache::propose(const EpisodeView& view, bool greedy, uint64_t seed) {
+  const model::FlamingoPolicy& policy = agent_.policy();
+  const model::FlamingoConfig& mc = policy.config();
+  validate(view, mc.image_bytes());
+  bool hit = started_ && view.goal == goal_ && view.initial_observation == initial_ &&
+             view.subgoals.size() >= records_.size();
+  for (size_t i = 0; hit && i < records_.size(); ++i) hit = view.subgoals[i] == records_[i];
+  if (!hit) reset(view);
+  for (size_t i = records_.size(); i < view.subgoals.size(); ++i) {
+    const FinishedSubgoal& s = view.subgoals[i];
+    builder_.add_subgoal(s.text, steps_of(s), s.outcome);
+    records_.push_back(s);
+  }
+  const TokenizedHistory& h = builder_.history();
+  if (h.ids.size() > tokens_done_) {
+    check_capacity(mc, h);
+    std::vector<const uint8_t*> ptrs;
+    for (const FinishedSubgoal& s : records_) ptrs.push_back(s.observations.data());
+    std::vector<uint8_t> images;
+    gather_images(h.media, media_done_, h.media.size(), initial_.data(), ptrs, images);
+    const size_t m = h.media.size() - media_done_;
+    std::vector<int32_t> index(m);
+    for (size_t k = 0; k < m; ++k) index[k] = static_cast<int32_t>(media_done_ + k);
+    arena_.reset();
+    model::TensorView latents;
+    if (m > 0) {
+      model::FlamingoEncodePass enc;
+      latents = encode_images_shared(policy, enc, images, index, arena_);
+    }
+    const model::FlamingoOutputs out = policy.extend_latents(
+        state_, latents, std::span<const int32_t>(h.ids).subspan(tokens_done_),
+        std::span<const uint8_t>(h.media_locations).subspan(tokens_done_), agent_.actions().mask(),
+        arena_);
+    tokens_done_ = h.ids.size();
+    media_done_ = h.media.size();
+    const int64_t A = mc.heads.num_actions;
+    last_logp_.assign(out.logp.data, out.logp.data + A);
+    last_value_ = out.value.data[0];
+  }
+  ProposalResult r = agent_.choose(last_logp_.data(), last_value_, greedy, seed);
+  r.cache_hit = hit;
+  return r;
+}
+
+}  // namespace vlmhrl::agent

@@ -1,0 +1,191 @@
+// The high-level PPO on a tiny model: rollout log-probabilities equal the epoch-0 update
+// log-probabilities (dropout off, BatchNorm on running statistics), iterations stay finite and
+// move the parameters, a checkpoint round trip reproduces the next iteration exactly, and a run
+// writes the CSV log and resumes.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "tiny_model.h"
+#include "vlmhrl/agent/trainer.h"
+
+namespace vlmhrl::agent {
+namespace {
+
+namespace fs = std::filesystem;
+
+HrlTrainConfig tiny_train_config(uint64_t seed = 7) {
+  HrlTrainConfig c;
+  c.level = "DiscoverHiddenBallBlueBoxR2";
+  c.seed = seed;
+  c.episodes_per_iteration = 2;
+  c.ppo.minibatch_episodes = 2;
+  c.ppo.epochs = 2;
+  c.lr = 1e-3f;
+  c.eval_episodes = 2;
+  c.customize_model = [](model::FlamingoConfig& m) { testing::make_tiny(m); };
+  return c;
+}
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path d = fs::temp_directory_path() / ("vlmhrl_agent_test_" + name);
+  fs::remove_all(d);
+  fs::create_directories(d);
+  return d;
+}
+
+std::vector<float> params_of(model::FlamingoPolicy& p) {
+  return std::vector<float>(p.params().data(), p.params().data() + p.params().size());
+}
+
+TEST(HrlPpo, RolloutLogProbabilitiesEqualEpochZeroUpdate) {
+  HrlTrainer t(tiny_train_config());
+  AgentRng rng(11);
+  model::Arena arena;
+  std::vector<HrlEpisode> eps;
+  OracleSkillExecutor oracle;
+  for (uint64_t s = 0; s < 3; ++s) {
+    eps.push_back(collect_episode(t.policy(), t.tokenizer(), t.level(), 100 + s, t.actions(),
+                                  oracle, HrlTrainConfig{}.rollout, &rng, arena));
+    compute_advantages(eps.back(), 0.99f, 0.99f);
+  }
+  model::Adam adam(t.policy().params(), model::AdamConfig{});
+  HrlPpo ppo(t.policy(), adam, PpoConfig{}, t.actions().mask());
+  std::vector<HrlEpisode*> batch;
+  for (auto& e : eps) batch.push_back(&e);
+  const MinibatchStats s = ppo.update_minibatch(batch);
+  ASSERT_EQ(s.logp.size(), eps.size());
+  int compared = 0;
+  for (size_t j = 0; j < eps.size(); ++j) {
+    ASSERT_EQ(s.logp[j].size(), eps[j].logp_old.size());
+    for (size_t k = 0; k < s.logp[j].size(); ++k, ++compared)
+      EXPECT_NEAR(s.logp[j][k], eps[j].logp_old[k], 1e-4) << "episode " << j << " subgoal " << k;
+  }
+  EXPECT_GT(compared, 3);
+  // At ratio 1 the clipped policy loss is -sum_i w_i A_i.
+  const auto w = eq1_weights(
+      std::vector<int>{eps[0].num_subgoals(), eps[1].num_subgoals(), eps[2].num_subgoals()});
+  double expected = 0;
+  for (size_t j = 0; j < eps.size(); ++j)
+    for (size_t k = 0; k < w[j].size(); ++k) expected -= w[j][k] * eps[j].advantages[k];
+  EXPECT_NEAR(s.terms.policy, expected, 1e-3 * (1 + std::fabs(expected)));
+}
+
+TEST(HrlPpo, EpisodesCarryConsistentRecords) {
+  HrlTrainer t(tiny_train_config());
+  AgentRng rng(3);
+  model::Arena arena;
+  OracleSkillExecutor oracle;
+  const HrlEpisode ep = collect_episode(t.policy(), t.tokenizer(), t.level(), 42, t.actions(),
+                                        oracle, HrlTrainConfig{}.rollout, &rng, arena);
+  const int K = ep.num_subgoals();
+  ASSERT_GT(K, 0);
+  EXPECT_EQ(ep.history.media.size() * kObservationBytes, ep.images.size());
+  EXPECT_EQ(ep.history.media.size(), static_cast<size_t>(1 + 2 * K));  // abstract history
+  int frames = 0;
+  for (int k = 0; k < K; ++k) {
+    frames += ep.steps[k];
+    EXPECT_LE(ep.steps[k], 16);
+    if (ep.outcomes[k] == SubgoalOutcome::kFailure) {
+      EXPECT_EQ(ep.steps[k], 16);
+    }
+    if (k + 1 < K) {
+      EXPECT_EQ(ep.rewards[k], 0.0f);
+    }
+  }
+  EXPECT_EQ(frames, ep.frames);
+  EXPECT_FLOAT_EQ(ep.rewards.back(), 20.0f * static_cast<float>(ep.raw_return));
+  EXPECT_EQ(ep.success, ep.raw_return > 0);
+}
+
+TEST(HrlTrainer, IterationsAreFiniteAndMoveTheParameters) {
+  HrlTrainer t(tiny_train_config());
+  const std::vector<float> before = params_of(t.policy());
+  for (int i = 0; i < 3; ++i) {
+    const IterationStats s = t.iterate();
+    EXPECT_TRUE(std::isfinite(s.update.terms.loss));
+    EXPECT_TRUE(std::isfinite(s.update.grad_norm));
+    EXPECT_EQ(s.update.minibatches, 2);  // 2 epochs x 1 minibatch
+    EXPECT_GT(s.frames, 0);
+  }
+  const std::vector<float> after = params_of(t.policy());
+  double moved = 0;
+  for (size_t i = 0; i < after.size(); ++i) {
+    ASSERT_TRUE(std::isfinite(after[i]));
+    moved += std::fabs(after[i] - before[i]);
+  }
+  EXPECT_GT(moved, 0.0);
+  EXPECT_EQ(t.iterations(), 3);
+  EXPECT_EQ(t.episodes(), 6);
+}
+
+TEST(HrlTrainer, CheckpointRoundTripGivesTheSameNextIteration) {
+  const fs::path dir = temp_dir("ckpt");
+  HrlTrainer a(tiny_train_config());
+  a.iterate();
+  a.save_checkpoint(dir / "c");
+  const int64_t saved_frames = a.frames();
+  const IterationStats sa = a.iterate();
+
+  HrlTrainer b(tiny_train_config());
+  b.load_checkpoint(dir / "c");
+  EXPECT_EQ(b.frames(), saved_frames);
+  EXPECT_EQ(b.iterations(), 1);
+  const IterationStats sb = b.iterate();
+  EXPECT_EQ(sa.frames, sb.frames);
+  EXPECT_EQ(sa.update.terms.loss, sb.update.terms.loss);
+  EXPECT_EQ(params_of(a.policy()), params_of(b.policy()));
+  EXPECT_EQ(a.rng().state(), b.rng().state());
+}
+
+TEST(HrlTrainer, RunWritesTheCsvLogAndResumes) {
+  const fs::path dir = temp_dir("run");
+  HrlTrainConfig c = tiny_train_config();
+  c.out_dir = dir;
+  c.frames = 150;
+  c.eval_interval_frames = 100;
+  int64_t frames_first = 0, iters_first = 0;
+  {
+    HrlTrainer t(c);
+    EXPECT_FALSE(t.resume());
+    t.run(nullptr, nullptr, false);
+    frames_first = t.frames();
+    iters_first = t.iterations();
+    EXPECT_GE(frames_first, 150);
+  }
+  EXPECT_TRUE(fs::exists(dir / "policy.safetensors"));
+  EXPECT_TRUE(fs::exists(dir / "checkpoints" / "latest"));
+  c.frames = frames_first + 100;
+  {
+    HrlTrainer t(c);
+    ASSERT_TRUE(t.resume());
+    EXPECT_EQ(t.frames(), frames_first);
+    EXPECT_EQ(t.iterations(), iters_first);
+    t.run(nullptr, nullptr, false);
+    EXPECT_GT(t.iterations(), iters_first);
+  }
+  std::ifstream f(dir / "eval.csv");
+  std::string line;
+  std::getline(f, line);
+  EXPECT_EQ(line, "frames,return_mean,return_std,success_rate,policy_loss,value_loss,entropy,fps");
+  std::vector<int64_t> frames;
+  while (std::getline(f, line)) {
+    int commas = 0;
+    for (char ch : line) commas += ch == ',';
+    EXPECT_EQ(commas, 7) << line;
+    frames.push_back(std::stoll(line.substr(0, line.find(','))));
+  }
+  ASSERT_GE(frames.size(), 3u);  // frame 0, after the first budget, after the resumed one
+  EXPECT_EQ(frames.front(), 0);
+  for (size_t i = 1; i < frames.size(); ++i) EXPECT_GT(frames[i], frames[i - 1]);
+  // The policy file loads on its own.
+  const auto p = model::FlamingoPolicy::from_checkpoint(dir / "policy.safetensors");
+  EXPECT_EQ(p->config().d(), 32);
+}
+
+}  // namespace
+}  // namespace vlmhrl::agent
