@@ -334,12 +334,37 @@ Image add_caption(const Image& frame, const std::vector<std::string>& lines) {
   return out;
 }
 
+std::vector<std::uint8_t> encode_png(const Image& image) {
+  if (image.width <= 0 || image.height <= 0 ||
+      image.rgb.size() != static_cast<std::size_t>(image.width) * image.height * 3)
+    throw std::invalid_argument("encode_png: image of " + std::to_string(image.width) + "x" +
+                                std::to_string(image.height) + " with " +
+                                std::to_string(image.rgb.size()) + " bytes");
+  std::vector<std::uint8_t> bytes;
+  if (!cv::imencode(".png", to_bgr(image), bytes))
+    throw std::runtime_error("encode_png: PNG encoding failed");
+  return bytes;
+}
+
+Image decode_image(std::span<const std::uint8_t> bytes) {
+  cv::Mat bgr;
+  if (!bytes.empty()) {
+    const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1,
+                      const_cast<std::uint8_t*>(bytes.data()));
+    bgr = cv::imdecode(raw, cv::IMREAD_COLOR);
+  }
+  if (bgr.empty())
+    throw std::invalid_argument("decode_image: " + std::to_string(bytes.size()) +
+                                " bytes are not a PNG or JPEG image");
+  cv::Mat rgb;
+  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
+  return from_mat_rgb(rgb);
+}
+
 void write_png(const std::string& path, const Image& image) {
   if (image.width <= 0 || image.height <= 0)
     throw std::invalid_argument("write_png: empty image for '" + path + "'");
-  std::vector<std::uint8_t> bytes;
-  if (!cv::imencode(".png", to_bgr(image), bytes))
-    throw std::runtime_error("write_png: PNG encoding failed for '" + path + "'");
+  const std::vector<std::uint8_t> bytes = encode_png(image);
   const std::string temp = temp_path_for(path);
   {
     std::ofstream f(temp, std::ios::binary);

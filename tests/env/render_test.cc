@@ -224,6 +224,23 @@ TEST(RenderFiles, PngRoundTrip) {
   EXPECT_THROW(read_png(temp_dir() + "/missing.png"), std::runtime_error);
 }
 
+TEST(RenderFiles, PngBytesForImageObservations) {
+  const auto level = make_level("GoToBallNeighborOpenRoomR2");
+  Env env;
+  level->reset(env, 4);
+  const Image view = render_agent_view(env, 16);
+  const std::vector<std::uint8_t> png = encode_png(view);
+  ASSERT_GT(png.size(), 8u);
+  EXPECT_EQ(png[1], 'P');
+  EXPECT_EQ(png[2], 'N');
+  EXPECT_EQ(png[3], 'G');
+  const Image back = decode_image(png);
+  EXPECT_EQ(back.width, 7 * 16);
+  EXPECT_EQ(back.rgb, view.rgb);
+  const std::vector<std::uint8_t> junk(20, 7);
+  EXPECT_THROW(decode_image(junk), std::invalid_argument);
+}
+
 TEST(RenderFiles, QuantizeIsExactForFewColours) {
   const auto level = make_level("MoveToNeighborClosedRoomR2");
   Env env;

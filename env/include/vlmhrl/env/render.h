@@ -96,6 +96,10 @@ Image add_caption(const Image& frame, const std::vector<std::string>& lines);
 // std::runtime_error naming the path on failure.
 void write_png(const std::string& path, const Image& image);
 Image read_png(const std::string& path);
+// In-memory forms, for images sent as observations: PNG bytes of an image, and the image
+// of PNG or JPEG bytes (throws std::invalid_argument when they do not decode).
+std::vector<std::uint8_t> encode_png(const Image& image);
+Image decode_image(std::span<const std::uint8_t> bytes);
 
 // Writes an episode as a video: ".gif" through our giflib writer, ".mp4"/".avi" through
 // OpenCV's VideoWriter (fourcc mp4v). Every frame must have the first frame's size.
