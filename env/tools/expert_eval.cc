@@ -33,10 +33,13 @@ void register_expert_eval_command(CLI::App& app) {
       names = level_names();
     else
       names.push_back(opts->level);
+    std::vector<std::unique_ptr<Level>> levels;  // unknown names fail before any output
+    for (const std::string& name : names) levels.push_back(make_level(name));
     std::printf("%-30s %9s %9s %12s %11s\n", "level", "episodes", "success%", "mean_return",
                 "mean_steps");
-    for (const std::string& name : names) {
-      const auto level = make_level(name);
+    for (std::size_t li = 0; li < levels.size(); ++li) {
+      const std::string& name = names[li];
+      const auto& level = levels[li];
       Expert expert;
       Env env;
       long successes = 0, steps = 0;
