@@ -10,6 +10,7 @@
 #include "vlmhrl/model/gemm.h"
 
 #include <algorithm>
+#include <cstdint>
 #include <cstring>
 #include <stdexcept>
 
@@ -77,6 +78,33 @@ void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_
   }
 }
 
+// In-place transpose of a 16x16 tile held in 16 registers: afterwards r[i] holds column i.
+inline void transpose16(__m512 r[16]) {
+  __m512 t[16];
+  for (int i = 0; i < 8; ++i) {
+    t[2 * i] = _mm512_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm512_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  for (int i = 0; i < 4; ++i) {
+    r[4 * i + 0] = _mm512_shuffle_ps(t[4 * i + 0], t[4 * i + 2], _MM_SHUFFLE(1, 0, 1, 0));
+    r[4 * i + 1] = _mm512_shuffle_ps(t[4 * i + 0], t[4 * i + 2], _MM_SHUFFLE(3, 2, 3, 2));
+    r[4 * i + 2] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], _MM_SHUFFLE(1, 0, 1, 0));
+    r[4 * i + 3] = _mm512_shuffle_ps(t[4 * i + 1], t[4 * i + 3], _MM_SHUFFLE(3, 2, 3, 2));
+  }
+  for (int i = 0; i < 4; ++i) {
+    t[i] = _mm512_shuffle_f32x4(r[i], r[i + 4], 0x88);
+    t[i + 4] = _mm512_shuffle_f32x4(r[i], r[i + 4], 0xdd);
+    t[i + 8] = _mm512_shuffle_f32x4(r[i + 8], r[i + 12], 0x88);
+    t[i + 12] = _mm512_shuffle_f32x4(r[i + 8], r[i + 12], 0xdd);
+  }
+  for (int i = 0; i < 4; ++i) {
+    r[i] = _mm512_shuffle_f32x4(t[i], t[i + 8], 0x88);
+    r[i + 4] = _mm512_shuffle_f32x4(t[i + 4], t[i + 12], 0x88);
+    r[i + 8] = _mm512_shuffle_f32x4(t[i], t[i + 8], 0xdd);
+    r[i + 12] = _mm512_shuffle_f32x4(t[i + 4], t[i + 12], 0xdd);
+  }
+}
+
 // Packs op(B)[k0:k0+kc, j0:j0+nc] into panels of kNR columns: panel q holds, for each k, the
 // kNR values of columns q*kNR.. (zero beyond nc).
 void pack_b(bool tb, const float* B, int64_t ldb, int64_t k0, int64_t kc, int64_t j0, int64_t nc,
@@ -99,7 +127,23 @@ void pack_b(bool tb, const float* B, int64_t ldb, int64_t k0, int64_t kc, int64_
           for (int64_t c = cols; c < kNR; ++c) o[c] = 0.0f;
         }
       }
-    } else {  // B stored [N, K]: transpose 16 k at a time through a small tile
+    } else if (cols == kNR) {
+      // B stored [N, K]: transpose 16x16 tiles in registers (16 rows, 16 k at a time).
+      int64_t k = 0;
+      for (; k + 16 <= kc; k += 16) {
+        for (int64_t h = 0; h < 2; ++h) {
+          __m512 r[16];
+          const float* s = B + (j0 + q + 16 * h) * ldb + k0 + k;
+          for (int c = 0; c < 16; ++c) r[c] = _mm512_loadu_ps(s + c * ldb);
+          transpose16(r);
+          for (int kk = 0; kk < 16; ++kk) _mm512_store_ps(d + (k + kk) * kNR + 16 * h, r[kk]);
+        }
+      }
+      for (int64_t c = 0; c < kNR; ++c) {
+        const float* s = B + (j0 + q + c) * ldb + k0;
+        for (int64_t kk = k; kk < kc; ++kk) d[kk * kNR + c] = s[kk];
+      }
+    } else {
       for (int64_t c = 0; c < kNR; ++c) {
         if (c >= cols) {
           for (int64_t k = 0; k < kc; ++k) d[k * kNR + c] = 0.0f;
@@ -176,6 +220,30 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, 
   Buffers& buf = buffers();
   float* bp = buf.get_b(static_cast<size_t>(kc_max * ((std::min(n, kNC) + kNR - 1) / kNR * kNR)));
   float* ap = buf.get_a(static_cast<size_t>(kc_max * ((std::min(m, kMC) + kMR - 1) / kMR * kMR)));
+  auto masks = [](int64_t cols, __mmask16& m0, __mmask16& m1) {
+    m0 = static_cast<__mmask16>(cols >= 16 ? 0xFFFF : (1u << cols) - 1);
+    m1 = static_cast<__mmask16>(cols >= 32 ? 0xFFFF : (cols <= 16 ? 0 : (1u << (cols - 16)) - 1));
+  };
+  if (m <= kMC) {
+    // All rows fit one packed A block: pack each B panel right before its use, so it goes
+    // from the source straight into L1 (no round trip of a large packed B block via L3).
+    for (int64_t pc = 0; pc < K; pc += kc_max) {
+      const int64_t kc = std::min(kc_max, K - pc);
+      const int mode = pc > 0 ? 1 : (beta == 0.0f ? 0 : (beta == 1.0f ? 1 : 2));
+      pack_a(ta, A, lda, 0, m, pc, kc, ap);
+      for (int64_t jr = 0; jr < n; jr += kNR) {
+        const int64_t cols = std::min(kNR, n - jr);
+        __mmask16 m0, m1;
+        masks(cols, m0, m1);
+        pack_b(tb, B, ldb, pc, kc, jr, cols, bp);
+        for (int64_t ir = 0; ir < m; ir += kMR) {
+          const int64_t rows = std::min(kMR, m - ir);
+          kKernels[rows](kc, ap + ir * kc, bp, C + ir * ldc + jr, ldc, m0, m1, alpha, mode, beta);
+        }
+      }
+    }
+    return;
+  }
   for (int64_t jc = 0; jc < n; jc += kNC) {
     const int64_t nc = std::min(kNC, n - jc);
     for (int64_t pc = 0; pc < K; pc += kc_max) {
@@ -187,9 +255,8 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, 
         pack_a(ta, A, lda, ic, mc, pc, kc, ap);
         for (int64_t jr = 0; jr < nc; jr += kNR) {
           const int64_t cols = std::min(kNR, nc - jr);
-          const auto m0 = static_cast<__mmask16>(cols >= 16 ? 0xFFFF : (1u << cols) - 1);
-          const auto m1 = static_cast<__mmask16>(
-              cols >= 32 ? 0xFFFF : (cols <= 16 ? 0 : (1u << (cols - 16)) - 1));
+          __mmask16 m0, m1;
+          masks(cols, m0, m1);
           for (int64_t ir = 0; ir < mc; ir += kMR) {
             const int64_t rows = std::min(kMR, mc - ir);
             kKernels[rows](kc, ap + ir * kc, bp + jr * kc, C + (ic + ir) * ldc + jc + jr, ldc, m0,
