@@ -31,7 +31,21 @@ function(vlmhrl_test)
   add_executable(${ARG_NAME} ${ARG_SOURCES})
   target_link_libraries(${ARG_NAME} PRIVATE ${ARG_DEPS} GTest::gtest GTest::gtest_main)
   target_compile_options(${ARG_NAME} PRIVATE ${VLMHRL_WARNINGS})
-  gtest_discover_tests(${ARG_NAME} DISCOVERY_TIMEOUT 120
+  # CTest names carry the binary's name (env_grid_test.Grid.Walls), so `ctest -R env_`
+  # selects one module's tests.
+  gtest_discover_tests(${ARG_NAME} TEST_PREFIX ${ARG_NAME}. DISCOVERY_TIMEOUT 120
                        PROPERTIES TIMEOUT ${ARG_TIMEOUT}
                        WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+endfunction()
+
+# vlmhrl_module_tests(MODULE name DEPS ...)
+# Every *_test.cc in the calling folder becomes one test binary <module>_<file stem>.
+function(vlmhrl_module_tests)
+  cmake_parse_arguments(ARG "" "MODULE;TIMEOUT" "DEPS" ${ARGN})
+  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
+  foreach(source ${sources})
+    get_filename_component(stem ${source} NAME_WE)
+    vlmhrl_test(NAME ${ARG_MODULE}_${stem} SOURCES ${source} DEPS ${ARG_DEPS}
+                TIMEOUT ${ARG_TIMEOUT})
+  endforeach()
 endfunction()

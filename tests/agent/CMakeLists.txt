@@ -1,9 +1,3 @@
-if(NOT TARGET vlmhrl_agent)
-  return()
+if(TARGET vlmhrl_agent)
+  vlmhrl_module_tests(MODULE agent DEPS vlmhrl_agent)
 endif()
-# Every *_test.cc here is one GoogleTest binary linked against vlmhrl_agent.
-file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
-foreach(source ${test_sources})
-  get_filename_component(name ${source} NAME_WE)
-  vlmhrl_test(NAME agent_${name} SOURCES ${source} DEPS vlmhrl_agent)
-endforeach()

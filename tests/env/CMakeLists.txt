@@ -1,9 +1,3 @@
-if(NOT TARGET vlmhrl_env)
-  return()
+if(TARGET vlmhrl_env)
+  vlmhrl_module_tests(MODULE env DEPS vlmhrl_env)
 endif()
-# Every *_test.cc here is one GoogleTest binary linked against vlmhrl_env.
-file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
-foreach(source ${test_sources})
-  get_filename_component(name ${source} NAME_WE)
-  vlmhrl_test(NAME env_${name} SOURCES ${source} DEPS vlmhrl_env)
-endforeach()

@@ -1,9 +1,3 @@
-if(NOT TARGET vlmhrl_model)
-  return()
+if(TARGET vlmhrl_model)
+  vlmhrl_module_tests(MODULE model DEPS vlmhrl_model)
 endif()
-# Every *_test.cc here is one GoogleTest binary linked against vlmhrl_model.
-file(GLOB test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
-foreach(source ${test_sources})
-  get_filename_component(name ${source} NAME_WE)
-  vlmhrl_test(NAME model_${name} SOURCES ${source} DEPS vlmhrl_model)
-endforeach()
