@@ -53,10 +53,12 @@ struct Timing {
   double cpu = 0.0;   // process CPU seconds per run (all threads), mean
 };
 
-// One warm-up run, then runs until min_time has passed (at least 2). The CPU time shows the
-// work done when other processes share the cores (wall time then includes waiting).
+// Two warm-up runs (the second is the first on a merged arena, which touches its pages), then
+// runs until min_time has passed (at least 2). The CPU time shows the work done when other
+// processes share the cores (wall time then includes waiting).
 template <class F>
 Timing time_it(double min_time, F&& fn) {
+  fn();
   fn();
   std::vector<double> runs;
   const auto start = Clock::now();

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
+#include <thread>
 #include <vector>
 
 #include "gradcheck.h"
@@ -242,6 +243,41 @@ TEST_P(FlamingoIncremental, EqualsFullRecompute) {
   EXPECT_THROW(p.extend(small, {}, std::span<const int32_t>(e.ids.data(), 9),
                         std::span<const uint8_t>(e.ml.data(), 9), {}, arena),
                std::invalid_argument);
+}
+
+// Serving: several threads extend their own episode states through one const policy.
+TEST(FlamingoPolicy, ConcurrentIncrementalCallsMatchSequentialOnes) {
+  FlamingoConfig c = tiny_config();
+  c.vision.bn_mode = BnMode::kRunningStats;
+  const FlamingoPolicy p(c, 31);
+  const_cast<FlamingoPolicy&>(p).params().value(p.xattn()[0].attn_gate()).data[0] = 0.6f;
+  const int kEpisodes = 4;
+  std::vector<TinyEpisode> eps;
+  for (int k = 0; k < kEpisodes; ++k) eps.push_back(make_episode(40 + k));
+  const auto run = [&](const TinyEpisode& e, std::vector<float>& out) {
+    Arena arena;
+    FlamingoEpisodeState st = p.make_state(64, 8);
+    size_t t0 = 0;
+    int64_t m0 = 0;
+    for (const size_t t1 : e.segment_end) {
+      std::span<const uint8_t> ml(e.ml.data() + t0, t1 - t0);
+      const int64_t m = std::count(ml.begin(), ml.end(), 1);
+      arena.reset();
+      const FlamingoOutputs o =
+          p.extend(st, {e.images.data() + m0 * 147, static_cast<size_t>(m * 147)},
+                   {e.ids.data() + t0, t1 - t0}, ml, {}, arena);
+      out.insert(out.end(), o.logp.data, o.logp.data + 6);
+      out.push_back(o.value.data[0]);
+      t0 = t1;
+      m0 += m;
+    }
+  };
+  std::vector<std::vector<float>> seq(kEpisodes), par(kEpisodes);
+  for (int k = 0; k < kEpisodes; ++k) run(eps[k], seq[k]);
+  std::vector<std::thread> threads;
+  for (int k = 0; k < kEpisodes; ++k) threads.emplace_back([&, k] { run(eps[k], par[k]); });
+  for (auto& t : threads) t.join();
+  for (int k = 0; k < kEpisodes; ++k) EXPECT_EQ(seq[k], par[k]) << k;
 }
 
 INSTANTIATE_TEST_SUITE_P(Modes, FlamingoIncremental,

@@ -81,7 +81,7 @@ int64_t FlamingoPolicy::num_parameters(std::string_view prefix) const {
 
 TensorView FlamingoPolicy::encode_images(FlamingoEncodePass& pass, std::span<const uint8_t> images,
                                          std::span<const int32_t> media_index, Arena& arena,
-                                         bool update_bn_stats) {
+                                         bool update_bn_stats) const {
   const int64_t N = static_cast<int64_t>(media_index.size());
   TensorView tokens =
       vision_.forward(pass.vision, images, N, config_.vision.bn_mode == BnMode::kBatchStats,
@@ -250,7 +250,7 @@ FlamingoOutputs FlamingoPolicy::extend(FlamingoEpisodeState& state,
                                        std::span<const uint8_t> new_images,
                                        std::span<const int32_t> new_ids,
                                        std::span<const uint8_t> new_media_locations,
-                                       std::span<const uint8_t> action_mask, Arena& arena) {
+                                       std::span<const uint8_t> action_mask, Arena& arena) const {
   const int64_t m = count_ones(new_media_locations);
   if (static_cast<int64_t>(new_images.size()) != m * config_.image_bytes())
     throw std::invalid_argument("flamingo extend: " + std::to_string(new_images.size()) +

@@ -75,7 +75,7 @@ int64_t VisionEncoder::image_bytes() const {
 }
 
 TensorView VisionEncoder::forward(Pass& p, std::span<const uint8_t> images, int64_t N,
-                                  bool batch_stats, bool update_running_stats, Arena& arena) {
+                                  bool batch_stats, bool update_running_stats, Arena& arena) const {
   const int64_t W = cfg_.width;
   if (N <= 0 || static_cast<int64_t>(images.size()) != N * image_bytes())
     throw std::invalid_argument("flamingo vision: " + std::to_string(images.size()) +

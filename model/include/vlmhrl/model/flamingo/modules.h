@@ -194,14 +194,16 @@ class VisionEncoder {
   };
   // images: N * image_bytes. batch_stats: normalise with the batch statistics (else the
   // running statistics). update_running_stats: after the forward, move the running statistics
-  // toward this batch's statistics (momentum), in either mode.
+  // toward this batch's statistics (momentum), in either mode. Without it the call only reads
+  // the encoder, so concurrent calls (each with its own pass and arena) are safe; with it the
+  // running statistics change (a training pass: do not run it concurrently with others).
   TensorView forward(Pass& p, std::span<const uint8_t> images, int64_t N, bool batch_stats,
-                     bool update_running_stats, Arena& arena);
+                     bool update_running_stats, Arena& arena) const;
   void backward(const Pass& p, TensorView dout, Arena& arena) const;
   int64_t image_bytes() const;
   // BatchNorm running statistics of layer k (0, 1): [W] each. Not parameters; saved with them.
-  TensorView running_mean(int k) { return TensorView(run_mean_[k].data(), {cfg_.width}); }
-  TensorView running_var(int k) { return TensorView(run_var_[k].data(), {cfg_.width}); }
+  TensorView running_mean(int k) const { return TensorView(run_mean_[k].data(), {cfg_.width}); }
+  TensorView running_var(int k) const { return TensorView(run_var_[k].data(), {cfg_.width}); }
 
  private:
   struct ConvBn {
@@ -212,7 +214,8 @@ class VisionEncoder {
   FlamingoVisionConfig cfg_;
   ParamStore::Id bow_ = -1, patch_w_ = -1, patch_b_ = -1, proj_ = -1;
   ConvBn layer_[2];
-  FloatBuffer run_mean_[2], run_var_[2];
+  // Statistics, not parameters: updated by training forwards (update_running_stats).
+  mutable FloatBuffer run_mean_[2], run_var_[2];
 };
 
 // Actor Linear(d,h)-tanh-Linear(h,A) and critic Linear(d,h)-tanh-Linear(h,1), with biases,

@@ -143,9 +143,10 @@ class FlamingoPolicy {
   // episode (its media_pos_emb row; must be < num_media_embeds). Returns latents [N,L,d].
   // BatchNorm follows config().vision.bn_mode; update_bn_stats moves the running statistics
   // toward this batch (use it in training passes only).
+  // Without update_bn_stats the call is read-only (safe to run concurrently).
   TensorView encode_images(FlamingoEncodePass& pass, std::span<const uint8_t> images,
                            std::span<const int32_t> media_index, Arena& arena,
-                           bool update_bn_stats = false);
+                           bool update_bn_stats = false) const;
   // dlatents [N,L,d] -> resampler and vision parameter gradients.
   void encode_backward(FlamingoEncodePass& pass, TensorView dlatents, Arena& arena);
 
@@ -169,10 +170,12 @@ class FlamingoPolicy {
   // Encodes new_images (count = ones in new_media_locations, in order; BatchNorm as in
   // encode_images without updating statistics), then runs new_ids through the model and
   // returns the heads' outputs at the last new token ([1,A], [1], [1]).
+  // Read-only on the policy: several threads may extend different states concurrently, each
+  // with its own arena.
   FlamingoOutputs extend(FlamingoEpisodeState& state, std::span<const uint8_t> new_images,
                          std::span<const int32_t> new_ids,
                          std::span<const uint8_t> new_media_locations,
-                         std::span<const uint8_t> action_mask, Arena& arena);
+                         std::span<const uint8_t> action_mask, Arena& arena) const;
   // The same from latents computed elsewhere (e.g. cached per image): new_latents [m,L,d].
   FlamingoOutputs extend_latents(FlamingoEpisodeState& state, TensorView new_latents,
                                  std::span<const int32_t> new_ids,
