@@ -95,15 +95,8 @@ void SubgoalOracle::select(const Subgoal& sg, const Env& env) {
   sg_ = sg;
   instr_ = subgoal_instr(sg);
   instr_.reset(env);
-  // "drop the X" designates the carried object only when it is an X.
-  if (sg.skill == Skill::DropNextNothing && env.carrying() != kNoObj) {
-    const Object& c = env.object(env.carrying());
-    if (c.type != sg.type || c.color != sg.color) {
-      InstrNode& n = instr_.mutable_nodes()[instr_.root_index()];
-      n.carried_obj = kNoObj;
-      n.pre = kNoObj;
-    }
-  }
+  // Drop subgoals designate whatever is carried now, even for "drop the X" while carrying
+  // something else (the authors' agent does the same; only the drop site is checked).
   text_ = subgoal_runtime_text(sg, env);
   active_ = true;
 }

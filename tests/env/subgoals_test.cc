@@ -91,7 +91,7 @@ TEST(Oracle, DropNextToRewriteAndDesignation) {
   EXPECT_EQ(psi.status(later.env, Action::Drop), Status::Continue);
 }
 
-TEST(Oracle, DropNothingOnlyForTheNamedObject) {
+TEST(Oracle, DropNothingDesignatesWhateverIsCarried) {
   const auto& v7 = seven_skill_vocabulary();
   const Subgoal* red_ball = nullptr;
   const Subgoal* blue_key = nullptr;
@@ -106,9 +106,17 @@ TEST(Oracle, DropNothingOnlyForTheNamedObject) {
   psi.select(*red_ball, a.env);
   a.env.step(Action::Drop);
   EXPECT_EQ(psi.status(a.env, Action::Drop), Status::Success);
+  // As in the authors' agent: the carried object is designated even when it is not the named
+  // one; the drop site decides.
   psi.select(*blue_key, b);
   b.step(Action::Drop);
-  EXPECT_EQ(psi.status(b, Action::Drop), Status::Continue);
+  EXPECT_EQ(psi.status(b, Action::Drop), Status::Success);
+  // A drop beside another object does not succeed.
+  Scene c = load(R"({"x": 5, "y": 3, "type": "key", "color": "green"})", 3, 3, 0, "null",
+                 R"({"type": "ball", "color": "red"})");
+  psi.select(*red_ball, c.env);
+  c.env.step(Action::Drop);
+  EXPECT_EQ(psi.status(c.env, Action::Drop), Status::Continue);
 }
 
 TEST(Oracle, InactiveUntilSelected) {
