@@ -241,11 +241,8 @@ int main(int argc, char** argv) {
           int64_t row0 = 0;
           for (size_t e = 0; e < episodes.size(); ++e) {
             const History& x = episodes[e];
-            const int64_t L = lat.dim(1);
-            const TensorView le =
-                lat.row_range(row0 * L, (row0 + x.M) * L).reshape({x.M, L, lat.dim(2)});
-            const TensorView de =
-                dlat.row_range(row0 * L, (row0 + x.M) * L).reshape({x.M, L, lat.dim(2)});
+            const TensorView le = latents_slice(lat, row0, x.M);
+            const TensorView de = latents_slice(dlat, row0, x.M);
             const FlamingoEpisode ex{x.ids, x.ml, {x.decisions.data(), x.decisions.size() - 1}, {}};
             const FlamingoOutputs o = policy.forward(passes[e], ex, le, arena);
             const int64_t K = o.logp.dim(0);

@@ -403,6 +403,63 @@ TEST(FlamingoPolicy, LmModes) {
   std::filesystem::remove(ckpt);
 }
 
+// A minibatch encoded in one call and sliced per episode gives each episode's outputs, and its
+// gradient is the sum of the episodes' gradients (running statistics: images independent).
+TEST(FlamingoPolicy, MinibatchSlicesMatchSeparateEpisodes) {
+  FlamingoConfig c = tiny_config();
+  c.vision.bn_mode = BnMode::kRunningStats;
+  FlamingoPolicy p(c, 37);
+  set_gates(p, 0.5f, -0.3f);
+  const TinyEpisode e0 = make_episode(51), e1 = make_episode(52);
+  const LossWeights w;
+  ParamStore& s = p.params();
+  Arena arena;
+  episode_grad(p, e0, arena, w);
+  std::vector<float> sum(s.grads(), s.grads() + s.size());
+  episode_grad(p, e1, arena, w);
+  for (size_t k = 0; k < sum.size(); ++k) sum[k] += s.grads()[k];
+  std::vector<float> separate_logp;
+  for (const TinyEpisode* e : {&e0, &e1}) {
+    arena.reset();
+    FlamingoEncodePass ep;
+    FlamingoEpisodePass pass;
+    const FlamingoOutputs o =
+        p.forward(pass, e->view(), p.encode_images(ep, e->images, iota_index(e->M), arena), arena);
+    separate_logp.insert(separate_logp.end(), o.logp.data, o.logp.data + o.logp.numel());
+  }
+  arena.reset();
+  s.zero_grad();
+  std::vector<uint8_t> images = e0.images;
+  images.insert(images.end(), e1.images.begin(), e1.images.end());
+  std::vector<int32_t> index = iota_index(e0.M);
+  const auto i1 = iota_index(e1.M);
+  index.insert(index.end(), i1.begin(), i1.end());
+  FlamingoEncodePass enc;
+  TensorView lat = p.encode_images(enc, images, index, arena);
+  TensorView dlat = arena.alloc_zero({lat.dim(0), lat.dim(1), lat.dim(2)});
+  FlamingoEpisodePass passes[2];
+  int64_t r = 0, k = 0;
+  for (int e = 0; e < 2; ++e) {
+    const TinyEpisode& x = e == 0 ? e0 : e1;
+    const FlamingoOutputs o = p.forward(passes[e], x.view(), latents_slice(lat, r, x.M), arena);
+    for (int64_t j = 0; j < o.logp.numel(); ++j, ++k)
+      EXPECT_NEAR(o.logp.data[j], separate_logp[k], 1e-5);
+    TensorView dlogits = arena.alloc_zero({o.logp.dim(0), o.logp.dim(1)});
+    flamingo::categorical_logits_grad(dlogits, w.cl, w.ch, o.logp, o.entropy, w.actions);
+    std::vector<float> dv = w.cv;
+    p.backward(passes[e], dlogits, TensorView(dv.data(), {3}), latents_slice(dlat, r, x.M), arena);
+    r += x.M;
+  }
+  p.encode_backward(enc, dlat, arena);
+  double max_err = 0.0, max_ref = 0.0;
+  for (size_t j = 0; j < sum.size(); ++j) {
+    max_err = std::max(max_err, double(std::abs(s.grads()[j] - sum[j])));
+    max_ref = std::max(max_ref, double(std::abs(sum[j])));
+  }
+  EXPECT_GT(max_ref, 0.0);
+  EXPECT_LT(max_err, 1e-4 * max_ref);
+}
+
 TEST(FlamingoPolicy, ZeroGradClearsEveryTrainableGradient) {
   FlamingoPolicy p(tiny_config(), 29);
   set_gates(p, 0.5f, 0.5f);

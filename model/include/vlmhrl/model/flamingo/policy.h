@@ -15,6 +15,20 @@
 //    value cache and every gated block's media keys/values; extend() encodes only the new
 //    images and runs only the new tokens. Equal to a full recompute up to float rounding.
 //
+// A PPO update over a minibatch, in outline (every pass and the arena stay alive until the
+// episode's backward is done):
+//   FlamingoEncodePass enc;
+//   TensorView lat = policy.encode_images(enc, images_of_all_episodes, media_index, arena,
+//                                         /*update_bn_stats=*/true);
+//   TensorView dlat = arena.alloc_zero({lat.dim(0), lat.dim(1), lat.dim(2)});
+//   for each episode e, whose images are rows [r, r + M) of lat:
+//     FlamingoOutputs o = policy.forward(pass[e], episode[e], latents_slice(lat, r, M), arena);
+//     // PPO terms (ops/ppo.h) give dlogp(a_k), dH_k and dV_k per decision k; then
+//     flamingo::categorical_logits_grad(dlogits, dlogp, dH, o.logp, o.entropy, actions);
+//     policy.backward(pass[e], dlogits, dV, latents_slice(dlat, r, M), arena);
+//   policy.encode_backward(enc, dlat, arena);
+//   clip_grad_norm(policy.params(), 0.5); adam.step(); policy.zero_grad();
+//
 // Action space: the actor covers heads.num_actions subgoals (84 = the full set, models.md 6.1).
 // A task with a smaller subgoal set passes an action mask (one byte per action, nonzero =
 // allowed): masked actions get probability exactly 0 and no gradient. An empty mask allows
@@ -81,6 +95,12 @@ struct FlamingoEpisodePass {
   flamingo::ActorCriticHeads::Pass heads;
   FlamingoOutputs out;
 };
+
+// Images [first, first + count) of latents [N,L,d] (a view of the same data).
+inline TensorView latents_slice(TensorView latents, int64_t first, int64_t count) {
+  const int64_t L = latents.dim(1);
+  return latents.row_range(first * L, (first + count) * L).reshape({count, L, latents.dim(2)});
+}
 
 // Per-episode state for incremental inference.
 struct FlamingoEpisodeState {
