@@ -1,0 +1,140 @@
+// The BabyAI 1.1 ACModel used by every skill (models.md 1): arch "bow_endpool_res",
+// GRU instruction encoder (128), two FiLM blocks with residuals, global max-pool, LSTMCell
+// memory (128), actor and critic heads. 1,270,536 trainable parameters.
+//
+// Activations are kept channel-last ([B, 49 cells, 128 channels], cell = view_x * 7 + view_y)
+// so that the 3x3 convolutions are one im2col + matrix product with no transposes. The
+// parameters keep the PyTorch shapes of the reference (conv weights [O, C, 3, 3]); a permuted
+// copy of each conv weight is refreshed by params_changed().
+//
+// One forward call is one time step for B samples. Training unrolls R steps (BPTT) by keeping
+// one StepCache per step and calling backward() from the last step to the first, passing the
+// memory gradient from step t+1 into step t. Not thread-safe: one call at a time per model.
+#pragma once
+
+#include <array>
+#include <cstdint>
+#include <vector>
+
+#include "vlmhrl/model/params.h"
+
+namespace vlmhrl::skills {
+
+inline constexpr int kChannels = 128;     // image_dim = instr_dim = memory_dim
+inline constexpr int kCells = 49;         // 7x7 view
+inline constexpr int kObsBytes = 147;     // 7x7x3
+inline constexpr int kBowMaxValue = 147;  // BOW offsets 0 / 147 / 294
+inline constexpr int kWordRows = 100;     // word embedding rows
+inline constexpr int kMemorySize = 256;   // [h | c]
+inline constexpr int kHeadHidden = 64;
+inline constexpr int kNumActions = 7;
+inline constexpr int64_t kNumParameters = 1270536;
+
+// Inputs of one step for B samples.
+struct StepInput {
+  int batch = 0;
+  const uint8_t* obs = nullptr;        // [B,147], flat (vx*7 + vy)*3 + c
+  const int32_t* instr = nullptr;      // [B,L] word ids, right-padded with 0
+  const int32_t* instr_len = nullptr;  // [B], number of words, each in [1, L]
+  int instr_max_len = 0;               // L
+  const float* memory = nullptr;       // [B,256] or null (zeros)
+  const float* mask = nullptr;         // [B] or null (ones); the model reads memory * mask
+};
+
+// Everything one forward step keeps for its backward; outputs included. Buffers only grow,
+// so a cache reused at the same batch size allocates nothing.
+struct StepCache {
+  int B = 0, L = 0;
+  bool train = true;
+  std::vector<int32_t> bow_idx;           // [B*49*3] rows of the BOW table
+  std::vector<int32_t> words;             // [B*L]
+  std::vector<int32_t> lens;              // [B]
+  std::vector<float> mask;                // [B]
+  std::vector<float> x0, c1, a1, c2, a2;  // [B*49*128] BOW, conv1, relu(bn1), conv2, relu(bn2)
+  struct Film {
+    std::vector<float> f1, u, v, w, o, out;  // [B*49*128]
+    std::vector<float> gamma, beta;          // [B*128]
+  };
+  std::array<Film, 2> film;
+  std::array<std::vector<float>, 6> bn_mean, bn_rstd;  // [128] each (train mode)
+  std::vector<int32_t> argmax;                         // [B*128] winning cell per channel
+  std::vector<float> pooled;                           // [B*128] relu(maxpool)
+  std::vector<float> wemb, gru_h, gru_gates;           // [B*L*128], [B*L*128], [B*L*512]
+  std::vector<float> instr_emb;                        // [B*128]
+  std::vector<float> h_in, c_in;                       // [B*128] memory * mask
+  std::vector<float> lstm_gates, tanh_c;               // [B*512] i,f,g,o activated; [B*128]
+  std::vector<float> actor_h, critic_h;                // [B*64] after tanh
+  // Outputs.
+  std::vector<float> logits;      // [B*7] raw actor output (log_softmax gives log pi)
+  std::vector<float> value;       // [B]
+  std::vector<float> memory_out;  // [B*256] = [h' | c']
+};
+
+class ACModel {
+ public:
+  // Creates and initialises the parameters (models.md 1.5) from seed.
+  explicit ACModel(uint64_t seed = 1);
+  ACModel(const ACModel&) = delete;
+  ACModel& operator=(const ACModel&) = delete;
+
+  model::ParamStore& params() { return params_; }
+  // BatchNorm running statistics (not trained): "<bn>.running_mean", "<bn>.running_var".
+  model::ParamStore& buffers() { return buffers_; }
+  int64_t num_parameters() const { return params_.num_parameters(); }
+
+  // Re-initialises every parameter and buffer from seed.
+  void init(uint64_t seed);
+  // Copies parameters and buffers from another model.
+  void copy_from(ACModel& other);
+  // Must be called after parameters change other than through the trainer's optimiser
+  // (which calls it): initialisation, loading, finite-difference perturbation.
+  void params_changed();
+
+  // One step. train = BatchNorm on batch statistics, updating the running statistics
+  // (momentum 0.1); otherwise running statistics.
+  void forward(const StepInput& in, StepCache& cache, bool train);
+  // Backpropagates one step, adding (+=) into the parameter gradients. dlogits [B,7],
+  // dvalue [B], dmem_out [B,256] (the gradient arriving at this step's memory output) may each
+  // be null. dmem_in [B,256], if not null, receives (+=) the gradient of the step's memory
+  // input, already multiplied by the mask.
+  void backward(StepCache& cache, const float* dlogits, const float* dvalue, const float* dmem_out,
+                float* dmem_in);
+
+ private:
+  struct ConvIds {
+    model::ParamStore::Id w, b;
+  };
+  struct BnIds {
+    model::ParamStore::Id w, b, rm, rv;
+  };
+  struct LinIds {
+    model::ParamStore::Id w, b;
+  };
+
+  float* P(model::ParamStore::Id id) { return params_.value(id).data; }
+  float* G(model::ParamStore::Id id) { return params_.grad(id).data; }
+  float* Buf(model::ParamStore::Id id) { return buffers_.value(id).data; }
+
+  void conv_forward(int k, const float* x, float* out, int B);
+  void conv_backward(int k, const float* x, const float* dy, float* dx, int B);
+  void bn_forward(int k, const float* x, float* out, int B, bool train, StepCache& c);
+  void bn_backward(int k, const float* x, const float* dy, float* dx, int B, StepCache& c);
+
+  model::ParamStore params_, buffers_;
+  model::ParamStore::Id bow_, word_;
+  model::ParamStore::Id gru_wih_, gru_whh_, gru_bih_, gru_bhh_;
+  model::ParamStore::Id lstm_wih_, lstm_whh_, lstm_bih_, lstm_bhh_;
+  std::array<ConvIds, 6> conv_;  // trunk 1, trunk 2, film0 conv1, film0 conv2, film1 ...
+  std::array<BnIds, 6> bn_;      // same order as conv_
+  std::array<LinIds, 2> film_gamma_, film_beta_;
+  LinIds actor0_, actor2_, critic0_, critic2_;
+
+  std::array<std::vector<float>, 6> wperm_;  // [128, 9*128] conv weights, column (u*3+v)*C+c
+  // Scratch (grow-only).
+  std::vector<float> cols_, dcols_, dwperm_;
+  std::vector<float> dx_, dt1_, dt2_, dt3_, dt4_;
+  std::vector<float> gi_, gh_, dgi_, dgh_, hprev_, dh_, dh2_;
+  std::vector<float> dlstm_, dpooled_, dh1_, dc1_, dmh_, dmc_, dhead_, dhead2_, de_, dinemb_;
+};
+
+}  // namespace vlmhrl::skills

@@ -1,0 +1,29 @@
+// Evaluation of a skill network on a level the way the HRL agent runs skills: eval-mode
+// BatchNorm (running statistics), argmax actions, the level's mission as the instruction,
+// many episodes in lock-step batches. Episode i uses seed eval_seed(seed, i), a stream kept
+// apart from the training seeds.
+#pragma once
+
+#include <cstdint>
+#include <string_view>
+
+#include "vlmhrl/skills/acmodel.h"
+#include "vlmhrl/skills/vocab.h"
+
+namespace vlmhrl::skills {
+
+struct EvalResult {
+  int episodes = 0;
+  double success_rate = 0.0;  // raw return > 0
+  double return_mean = 0.0, return_std = 0.0;
+  double steps_mean = 0.0;
+};
+
+uint64_t eval_seed(uint64_t seed, int episode);
+
+// vocab grows if the level uses words the skill has never seen (their embeddings are
+// untrained rows). batch = concurrent episodes.
+EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level, int episodes,
+                    uint64_t seed, int batch = 64);
+
+}  // namespace vlmhrl::skills

@@ -1,0 +1,44 @@
+// The resumable training driver behind `vlmhrl-skills train` and `vlmhrl-baseline train`:
+// runs Trainer updates until the frame budget (or the success target) is reached, prints a
+// progress line per update on stderr, evaluates periodically (eval mode, argmax), appends
+// one CSV row per evaluation, keeps the best weights, and checkpoints the full training
+// state every few minutes. Re-running the same job continues from the checkpoint.
+//
+// Files in out_dir: state.safetensors (weights, running stats, vocab, Adam, counters),
+// best.safetensors (weights of the best evaluation), final.safetensors (weights when the job
+// finished: the best), eval.csv (frames,return_mean,return_std,success_rate,policy_loss,
+// value_loss,entropy,fps).
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+
+#include "vlmhrl/skills/trainer.h"
+
+namespace vlmhrl::skills {
+
+struct TrainJob {
+  std::string name;   // recorded in the checkpoints ("GoTo", "baseline", ...)
+  std::string skill;  // skill name for skill checkpoints; empty for the baseline
+  TrainConfig config;
+  int64_t frames = 10'000'000;  // total budget, imitation included
+  std::filesystem::path out_dir;
+  int eval_every = 20;      // updates between evaluations
+  int eval_episodes = 200;  // per periodic evaluation
+  // Failing episodes run to max_steps, so early evaluations are costly: a periodic evaluation
+  // runs only when the last update's training episodes succeeded at least this often, or at
+  // every fourth evaluation slot.
+  double eval_gate = 0.8;
+  // Stop early once a periodic evaluation and a confirmation run of confirm_episodes both
+  // reach target_success (0 = never stop early).
+  double target_success = 0.0;
+  int confirm_episodes = 1000;
+  double checkpoint_seconds = 180.0;
+  int log_every = 1;  // updates between progress lines
+};
+
+// Returns 0 when the job finished (budget or target), throws on errors.
+int run_training(const TrainJob& job);
+
+}  // namespace vlmhrl::skills

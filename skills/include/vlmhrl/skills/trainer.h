@@ -1,0 +1,120 @@
+// Skill training on one level with P parallel environments (models.md 2): each update
+// collects P x T frames, then runs K epochs of recurrence-length BPTT minibatches.
+//
+// Two losses share the collection and the minibatch machinery:
+// - Imitation (while frames < bc_frames): cross-entropy on the expert's action at every
+//   visited state (DAgger: the expert labels the learner's own states). The envs are driven
+//   by the expert with probability beta, by the learner's sampled action otherwise; beta
+//   decays linearly from 1 to 0 over bc_expert_frames. The critic is trained at the same time
+//   on the collected returns, so PPO fine-tuning starts from a useful value function.
+// - BabyAI PPO (models.md 2.2-2.8): clipped policy and value losses, entropy bonus, GAE, no
+//   advantage normalisation, Adam, global grad-norm clipping; training reward = 20 x reward.
+// The model stays in train mode (BatchNorm on batch statistics) for collection and updates.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "vlmhrl/env/env.h"
+#include "vlmhrl/env/expert.h"
+#include "vlmhrl/env/levels.h"
+#include "vlmhrl/model/optim.h"
+#include "vlmhrl/model/rng.h"
+#include "vlmhrl/skills/acmodel.h"
+#include "vlmhrl/skills/vocab.h"
+
+namespace vlmhrl::skills {
+
+inline constexpr int kMaxWords = 16;  // longest mission stored per frame
+
+struct TrainConfig {
+  std::string level = "GoToLocalR2";
+  uint64_t seed = 1;
+  // PPO, paper Table 2 (models.md 2.1).
+  int procs = 16;
+  int frames_per_proc = 40;
+  int recurrence = 20;
+  int batch_size = 640;  // frames per minibatch
+  int epochs = 4;
+  double lr = 1e-4;
+  double entropy_coef = 0.01;
+  double value_loss_coef = 0.5;
+  double max_grad_norm = 0.5;
+  double clip_eps = 0.2;
+  double discount = 0.99;
+  double gae_lambda = 0.99;
+  double reward_scale = 20.0;
+  double adam_eps = 1e-5;
+  // Imitation warm start (0 = pure PPO).
+  int64_t bc_frames = 0;
+  int64_t bc_expert_frames = 0;  // beta decays 1 -> 0 over these frames (0: bc_frames / 4)
+  double bc_lr = 5e-4;
+  int bc_epochs = 1;        // fresh DAgger data beats re-use per unit of compute
+  int bc_batch_size = 320;  // frames per minibatch during imitation
+  double bc_value_coef = 0.5;
+};
+
+struct UpdateStats {
+  int64_t frames = 0;  // total after this update
+  int64_t updates = 0;
+  bool imitation = false;
+  double beta = 0.0;  // share of expert-driven steps in this collection
+  // Episodes that ended during this collection.
+  int episodes = 0;
+  double return_sum = 0.0, return_sq_sum = 0.0;
+  int successes = 0;
+  // Averages over the gradient steps of this update.
+  double policy_loss = 0.0, value_loss = 0.0, entropy = 0.0, grad_norm = 0.0;
+  double bc_loss = 0.0, bc_accuracy = 0.0;  // imitation only
+  double collect_seconds = 0.0, update_seconds = 0.0;
+};
+
+class Trainer {
+ public:
+  // model and vocab are used in place (the vocabulary grows with new mission words).
+  Trainer(const TrainConfig& config, ACModel& model, Vocab& vocab);
+  ~Trainer();
+
+  // One collection plus one optimisation phase.
+  UpdateStats update();
+
+  const TrainConfig& config() const { return config_; }
+  int64_t frames() const { return frames_; }
+  int64_t updates() const { return updates_; }
+  bool imitation_phase() const { return frames_ < config_.bc_frames; }
+  model::Adam& adam() { return adam_; }
+  // Resume: sets the counters (the environments start fresh episodes).
+  void set_progress(int64_t frames, int64_t updates);
+
+ private:
+  struct Batch;
+  void collect(bool imitation, UpdateStats& st);
+  void compute_advantages();
+  void optimise(bool imitation, UpdateStats& st);
+  void reset_env(int p);
+
+  TrainConfig config_;
+  ACModel& model_;
+  Vocab& vocab_;
+  model::Adam adam_;
+  model::Rng rng_;
+  std::unique_ptr<env::Level> level_;
+  std::vector<env::Env> envs_;
+  std::vector<env::Expert> experts_;
+  std::vector<uint64_t> episode_counter_;
+  std::vector<double> episode_return_;
+  // Current per-env state carried across updates.
+  std::vector<uint8_t> obs_;        // [P,147]
+  std::vector<int32_t> instr_;      // [P,kMaxWords]
+  std::vector<int32_t> instr_len_;  // [P]
+  std::vector<float> memory_;       // [P,256]
+  std::vector<float> mask_;         // [P]
+  std::unique_ptr<Batch> batch_;
+  std::vector<StepCache> caches_;
+  StepCache collect_cache_;
+  int64_t frames_ = 0, updates_ = 0;
+};
+
+}  // namespace vlmhrl::skills

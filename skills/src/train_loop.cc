@@ -1,0 +1,196 @@
+#include "vlmhrl/skills/train_loop.h"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <string>
+
+#include "vlmhrl/model/threads.h"
+#include "vlmhrl/skills/checkpoint.h"
+#include "vlmhrl/skills/evaluate.h"
+
+namespace vlmhrl::skills {
+
+namespace {
+
+std::string fmt(double v, int prec = 4) {
+  char buf[64];
+  std::snprintf(buf, sizeof buf, "%.*f", prec, v);
+  return buf;
+}
+
+double meta_double(const Metadata& m, const std::string& k, double def) {
+  auto it = m.find(k);
+  return it == m.end() ? def : std::stod(it->second);
+}
+
+}  // namespace
+
+int run_training(const TrainJob& job) {
+  namespace fs = std::filesystem;
+  fs::create_directories(job.out_dir);
+  const fs::path state_path = job.out_dir / "state.safetensors";
+  const fs::path best_path = job.out_dir / "best.safetensors";
+  const fs::path final_path = job.out_dir / "final.safetensors";
+  const fs::path csv_path = job.out_dir / "eval.csv";
+
+  ACModel model(job.config.seed);
+  Vocab vocab;
+  Trainer trainer(job.config, model, vocab);
+  double wall = 0.0, best_success = -1.0, best_return = 0.0;
+  int64_t best_frames = 0;
+  std::string status = "training";
+  if (fs::exists(state_path)) {
+    const Metadata m = load_checkpoint(state_path, model, vocab, &trainer.adam());
+    const auto frames = static_cast<int64_t>(meta_double(m, "frames", 0));
+    const auto updates = static_cast<int64_t>(meta_double(m, "updates", 0));
+    trainer.set_progress(frames, updates);
+    wall = meta_double(m, "wall_seconds", 0);
+    best_success = meta_double(m, "best_success", -1);
+    best_return = meta_double(m, "best_return", 0);
+    best_frames = static_cast<int64_t>(meta_double(m, "best_frames", 0));
+    status = m.count("status") ? m.at("status") : "training";
+    std::fprintf(stderr, "[%s] resumed from %s at %lld frames (%.0f s so far, best success %.3f)\n",
+                 job.name.c_str(), state_path.c_str(), static_cast<long long>(frames), wall,
+                 best_success);
+    if (status == "done" &&
+        (job.target_success > 0.0 ? best_success >= job.target_success : frames >= job.frames)) {
+      std::fprintf(stderr, "[%s] already finished: %s\n", job.name.c_str(), final_path.c_str());
+      return 0;
+    }
+  }
+  const bool new_csv = !fs::exists(csv_path);
+  std::ofstream csv(csv_path, std::ios::app);
+  if (new_csv)
+    csv << "frames,return_mean,return_std,success_rate,policy_loss,value_loss,entropy,fps\n";
+
+  auto base_meta = [&]() {
+    Metadata m;
+    m["name"] = job.name;
+    if (!job.skill.empty()) m["skill"] = job.skill;
+    m["level"] = job.config.level;
+    m["seed"] = std::to_string(job.config.seed);
+    m["frames"] = std::to_string(trainer.frames());
+    m["updates"] = std::to_string(trainer.updates());
+    m["bc_frames"] = std::to_string(job.config.bc_frames);
+    m["wall_seconds"] = fmt(wall, 1);
+    return m;
+  };
+  auto save_state = [&]() {
+    Metadata m = base_meta();
+    m["status"] = status;
+    m["best_success"] = fmt(best_success, 4);
+    m["best_return"] = fmt(best_return, 4);
+    m["best_frames"] = std::to_string(best_frames);
+    save_checkpoint(state_path, model, vocab, m, &trainer.adam());
+  };
+
+  auto last_ckpt = std::chrono::steady_clock::now();
+  auto seg_start = std::chrono::steady_clock::now();
+  double wall_at_seg = wall;
+  int64_t frames_at_eval = trainer.frames();
+  double secs_at_eval = wall;
+  double pol = 0, val = 0, ent = 0;
+  int since_eval = 0;
+  while (trainer.frames() < job.frames) {
+    const UpdateStats st = trainer.update();
+    wall = wall_at_seg +
+           std::chrono::duration<double>(std::chrono::steady_clock::now() - seg_start).count();
+    pol += st.policy_loss, val += st.value_loss, ent += st.entropy, ++since_eval;
+    if (job.log_every > 0 && st.updates % job.log_every == 0) {
+      const double fps = (st.collect_seconds + st.update_seconds) > 0
+                             ? job.config.procs * job.config.frames_per_proc /
+                                   (st.collect_seconds + st.update_seconds)
+                             : 0;
+      std::string line = "[" + job.name + (st.imitation ? " bc" : " ppo") + "] frames " +
+                         std::to_string(st.frames) + " upd " + std::to_string(st.updates) +
+                         " fps " + fmt(fps, 0) + " wall " + fmt(wall, 0) + "s | ep " +
+                         std::to_string(st.episodes);
+      if (st.episodes > 0) {
+        line += " ret " + fmt(st.return_sum / st.episodes, 3) + " succ " +
+                fmt(static_cast<double>(st.successes) / st.episodes, 3);
+      }
+      if (st.imitation) {
+        line += " | ce " + fmt(st.bc_loss, 4) + " acc " + fmt(st.bc_accuracy, 3) + " beta " +
+                fmt(st.beta, 2);
+      } else {
+        line += " | pol " + fmt(st.policy_loss, 4);
+      }
+      line += " val " + fmt(st.value_loss, 4) + " ent " + fmt(st.entropy, 3) + " gn " +
+              fmt(st.grad_norm, 3);
+      std::fprintf(stderr, "%s\n", line.c_str());
+    }
+    const bool last = trainer.frames() >= job.frames;
+    const double train_success =
+        st.episodes > 0 ? static_cast<double>(st.successes) / st.episodes : 0.0;
+    const bool slot = st.updates % job.eval_every == 0;
+    const bool gated = train_success >= job.eval_gate || st.updates % (4 * job.eval_every) == 0;
+    if ((slot && gated) || last) {
+      const EvalResult ev =
+          evaluate(model, vocab, job.config.level, job.eval_episodes, job.config.seed);
+      const double fps = (trainer.frames() - frames_at_eval) / std::max(1e-9, wall - secs_at_eval);
+      csv << trainer.frames() << ',' << fmt(ev.return_mean, 5) << ',' << fmt(ev.return_std, 5)
+          << ',' << fmt(ev.success_rate, 4) << ',' << fmt(pol / since_eval, 5) << ','
+          << fmt(val / since_eval, 5) << ',' << fmt(ent / since_eval, 5) << ',' << fmt(fps, 1)
+          << '\n';
+      csv.flush();
+      pol = val = ent = 0;
+      since_eval = 0;
+      frames_at_eval = trainer.frames();
+      secs_at_eval = wall;
+      std::fprintf(stderr, "[%s eval] frames %lld success %.3f return %.3f +- %.3f steps %.1f\n",
+                   job.name.c_str(), static_cast<long long>(trainer.frames()), ev.success_rate,
+                   ev.return_mean, ev.return_std, ev.steps_mean);
+      if (ev.success_rate > best_success ||
+          (ev.success_rate == best_success && ev.return_mean > best_return)) {
+        best_success = ev.success_rate;
+        best_return = ev.return_mean;
+        best_frames = trainer.frames();
+        Metadata m = base_meta();
+        m["eval_success"] = fmt(ev.success_rate, 4);
+        m["eval_return"] = fmt(ev.return_mean, 4);
+        m["eval_episodes"] = std::to_string(ev.episodes);
+        save_checkpoint(best_path, model, vocab, m);
+      }
+      if (job.target_success > 0.0 && ev.success_rate >= job.target_success) {
+        const EvalResult conf =
+            evaluate(model, vocab, job.config.level, job.confirm_episodes, job.config.seed + 1000);
+        std::fprintf(stderr, "[%s confirm] %d episodes: success %.4f return %.4f\n",
+                     job.name.c_str(), conf.episodes, conf.success_rate, conf.return_mean);
+        if (conf.success_rate >= job.target_success) {
+          best_success = conf.success_rate;
+          best_return = conf.return_mean;
+          best_frames = trainer.frames();
+          Metadata m = base_meta();
+          m["eval_success"] = fmt(conf.success_rate, 4);
+          m["eval_return"] = fmt(conf.return_mean, 4);
+          m["eval_episodes"] = std::to_string(conf.episodes);
+          save_checkpoint(best_path, model, vocab, m);
+          save_checkpoint(final_path, model, vocab, m);
+          status = "done";
+          save_state();
+          std::fprintf(stderr, "[%s] target reached: %s\n", job.name.c_str(), final_path.c_str());
+          return 0;
+        }
+      }
+    }
+    if (std::chrono::duration<double>(std::chrono::steady_clock::now() - last_ckpt).count() >=
+        job.checkpoint_seconds) {
+      save_state();
+      last_ckpt = std::chrono::steady_clock::now();
+    }
+  }
+  status = "done";
+  save_state();
+  if (std::filesystem::exists(best_path)) {
+    const fs::path tmp = final_path.string() + ".tmp";
+    fs::copy_file(best_path, tmp, fs::copy_options::overwrite_existing);
+    fs::rename(tmp, final_path);
+  }
+  std::fprintf(stderr, "[%s] frame budget spent; best success %.3f at %lld frames\n",
+               job.name.c_str(), best_success, static_cast<long long>(best_frames));
+  return 0;
+}
+
+}  // namespace vlmhrl::skills

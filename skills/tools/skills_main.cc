@@ -1,0 +1,103 @@
+// vlmhrl-skills: train and evaluate the skill networks.
+//   vlmhrl-skills train --skill GoTo [--frames N] [--bc-frames N] [--out DIR] ...
+//   vlmhrl-skills eval --skill GoTo [--weights FILE] [--episodes 1000]
+#include <CLI/CLI.hpp>
+#include <cstdio>
+#include <exception>
+#include <string>
+
+#include "vlmhrl/model/threads.h"
+#include "vlmhrl/skills/checkpoint.h"
+#include "vlmhrl/skills/evaluate.h"
+#include "vlmhrl/skills/skill_levels.h"
+#include "vlmhrl/skills/train_loop.h"
+
+using namespace vlmhrl;
+
+int main(int argc, char** argv) {
+  CLI::App app{"vlmhrl-skills: BabyAI ACModel skills (training, evaluation)"};
+  app.require_subcommand(1);
+  int threads = 0;
+  app.add_option("--threads", threads, "worker threads (default: VLMHRL_THREADS or 2)");
+
+  auto* train = app.add_subcommand("train", "imitation warm start, then PPO; resumable");
+  std::string skill_name;
+  double frames = 1e6, bc_frames = 1e6;
+  std::string out_dir;
+  skills::TrainJob job;
+  job.eval_every = 25;
+  job.eval_episodes = 100;
+  train->add_option("--skill", skill_name, "GoTo, Pickup, DropNextTo, OpenBox, OpenDoor, PassDoor")
+      ->required();
+  train->add_option("--frames", frames, "total frame budget (imitation included)");
+  train->add_option("--bc-frames", bc_frames, "frames of imitation (DAgger) before PPO");
+  train->add_option("--bc-expert-frames", job.config.bc_expert_frames,
+                    "frames over which the expert's share of acting decays to 0 (0: bc/4)");
+  train->add_option("--bc-lr", job.config.bc_lr, "Adam learning rate during imitation");
+  train->add_option("--bc-epochs", job.config.bc_epochs, "epochs per update during imitation");
+  train->add_option("--bc-batch-size", job.config.bc_batch_size,
+                    "frames per minibatch during imitation");
+  train->add_option("--eval-gate", job.eval_gate,
+                    "training success needed before a periodic evaluation");
+  train->add_option("--lr", job.config.lr, "Adam learning rate during PPO");
+  train->add_option("--procs", job.config.procs, "parallel environments");
+  train->add_option("--frames-per-proc", job.config.frames_per_proc, "steps per env per update");
+  train->add_option("--recurrence", job.config.recurrence, "BPTT length");
+  train->add_option("--batch-size", job.config.batch_size, "frames per minibatch");
+  train->add_option("--epochs", job.config.epochs, "epochs per update");
+  train->add_option("--seed", job.config.seed, "seed");
+  train->add_option("--out", out_dir, "output folder (default out/skills/<skill>)");
+  train->add_option("--eval-every", job.eval_every, "updates between evaluations");
+  train->add_option("--eval-episodes", job.eval_episodes, "episodes per periodic evaluation");
+  train->add_option("--target", job.target_success, "stop once success reaches this (0: never)")
+      ->default_val(0.96);
+  train->add_option("--confirm-episodes", job.confirm_episodes, "episodes of the stop check");
+  train->add_option("--checkpoint-seconds", job.checkpoint_seconds, "seconds between checkpoints");
+
+  auto* ev = app.add_subcommand("eval", "success rate and mean return in eval mode (argmax)");
+  std::string weights, level;
+  int episodes = 1000, batch = 64;
+  uint64_t eval_seed = 7;
+  ev->add_option("--skill", skill_name, "skill (its basic level and default weights)")->required();
+  ev->add_option("--weights", weights,
+                 "checkpoint (default skills/pretrained/<skill>.safetensors)");
+  ev->add_option("--level", level, "level (default: the skill's basic level)");
+  ev->add_option("--episodes", episodes, "episodes");
+  ev->add_option("--batch", batch, "concurrent episodes");
+  ev->add_option("--seed", eval_seed, "evaluation seed");
+
+  CLI11_PARSE(app, argc, argv);
+  try {
+    if (threads > 0) model::set_num_threads(threads);
+    const env::Skill skill = skills::parse_skill_or_throw(skill_name);
+    const std::string sname(env::skill_name(skill));
+    if (*train) {
+      job.name = sname;
+      job.skill = sname;
+      job.config.level = std::string(skills::basic_level(skill));
+      job.frames = static_cast<int64_t>(frames);
+      job.config.bc_frames = static_cast<int64_t>(bc_frames);
+      job.out_dir = out_dir.empty() ? "out/skills/" + sname : out_dir;
+      return skills::run_training(job);
+    }
+    if (*ev) {
+      if (weights.empty())
+        weights = std::string(VLMHRL_SKILLS_PRETRAINED) + "/" + sname + ".safetensors";
+      if (level.empty()) level = std::string(skills::basic_level(skill));
+      skills::ACModel net;
+      skills::Vocab vocab;
+      skills::load_checkpoint(weights, net, vocab);
+      const auto r = skills::evaluate(net, vocab, level, episodes, eval_seed, batch);
+      std::printf(
+          "skill %s level %s episodes %d success_rate %.4f return_mean %.4f return_std %.4f "
+          "steps_mean %.2f\n",
+          sname.c_str(), level.c_str(), r.episodes, r.success_rate, r.return_mean, r.return_std,
+          r.steps_mean);
+      return 0;
+    }
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "vlmhrl-skills: %s\n", e.what());
+    return 1;
+  }
+  return 0;
+}
