@@ -436,7 +436,11 @@ int run_cli(const std::vector<std::string>& args, CliIo io) {
         return 0;
       }
       io.out << "vlmhrl " << si.version() << " (" << si.source_revision() << ")  policy v"
-             << si.policy_version() << " (" << si.model().preset() << ")"
+             << si.policy_version() << "  model "
+             << (si.model().preset().empty()
+                     ? std::string("none (baseline policy)")
+                     : si.model().preset() + ", " + std::to_string(si.model().parameters()) +
+                           " parameters")
              << (si.admin_token_required() ? "  admin token required" : "") << "\n";
       for (const auto& t : si.tasks()) {
         io.out << "task " << t.name() << "  policy v" << t.policy_version() << "\n";

@@ -129,6 +129,10 @@ void ProposalBatcher::answer(std::vector<Item>& batch) {
         r.error = error;
       } else {
         r.proposal = std::move(answers[i]);
+        if (!r.proposal.rejected.empty()) {
+          r.outcome = Outcome::kRejected;
+          r.error = r.proposal.rejected;
+        }
       }
       items[i]->done(std::move(r));
     }

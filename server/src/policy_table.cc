@@ -37,6 +37,9 @@ void PolicyTable::validate(const SubgoalPolicy& policy, const TaskSpec& task) {
                                 " proposals for " + std::to_string(probe.size()) + " queries");
   }
   for (const Proposal& p : answers) {
+    if (!p.rejected.empty()) {
+      throw std::invalid_argument(where + "rejected the probe history: " + p.rejected);
+    }
     if (p.subgoal_id >= task.subgoals.size()) {
       throw std::invalid_argument(where + "subgoal_id " + std::to_string(p.subgoal_id) +
                                   " out of range");

@@ -3,6 +3,7 @@
 #include <google/protobuf/io/coded_stream.h>
 #include <google/protobuf/io/zero_copy_stream_impl_lite.h>
 #include <spdlog/spdlog.h>
+#include <algorithm>
 
 namespace vlmhrl::server {
 namespace {
@@ -173,6 +174,10 @@ grpc::ServerUnaryReactor* SubgoalServiceImpl::ProposeSubgoal(
           case ProposalBatcher::Outcome::kDeadlineExceeded:
             s.metrics.limit_hit("deadline");
             status = grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, r.error);
+            break;
+          case ProposalBatcher::Outcome::kRejected:
+            status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                  "history: the policy cannot serve it: " + r.error);
             break;
           case ProposalBatcher::Outcome::kPolicyError:
             status = grpc::Status(grpc::StatusCode::INTERNAL, r.error);
@@ -359,11 +364,21 @@ grpc::Status SubgoalServiceImpl::GetServerInfo(grpc::ServerContext* /*context*/,
     }
     v1::ModelInfo* m = info->mutable_model();
     PolicyPtr policy = s_.policies.get("");
-    m->set_preset(policy ? policy->describe() : "");
+    const ModelSummary summary = policy ? policy->model() : ModelSummary{};
+    m->set_preset(summary.preset);
+    m->set_parameters(summary.parameters);
+    if (!summary.preset.empty()) {
+      m->set_lm_mode(summary.lm_mode == LmMode::kTuneAll     ? v1::LM_MODE_TUNE_ALL
+                     : summary.lm_mode == LmMode::kFrozenAll ? v1::LM_MODE_FROZEN_ALL
+                                                             : v1::LM_MODE_RANDOM_INIT);
+    }
+    m->set_max_tokens(summary.max_tokens);
     m->set_history_mode(s_.config.default_history_mode == HistoryMode::kFull
                             ? v1::HISTORY_MODE_FULL
                             : v1::HISTORY_MODE_ABSTRACT);
-    m->set_max_images(s_.config.max_observations);
+    m->set_max_images(summary.max_images != 0
+                          ? std::min(summary.max_images, s_.config.max_observations)
+                          : s_.config.max_observations);
     v1::Limits* l = info->mutable_limits();
     l->set_max_receive_message_bytes(s_.config.max_receive_message_bytes);
     l->set_max_send_message_bytes(s_.config.max_send_message_bytes);

@@ -241,11 +241,11 @@ TEST_F(ServerTest, OverloadAnswersResourceExhausted) {
   config.batch_workers = 1;
   config.max_batch_delay_us = 0;
   ServerComponents comp;
-  comp.policy = std::make_shared<SlowPolicy>(1, 150);
+  comp.policy = std::make_shared<SlowPolicy>(1, 300);
   Running r(config, comp);
   std::atomic<int> ok{0}, exhausted{0}, other{0};
   std::vector<std::thread> agents;
-  for (int i = 0; i < 12; ++i) {
+  for (int i = 0; i < 16; ++i) {
     agents.emplace_back([&, i] {
       v1::ProposeSubgoalResponse resp;
       const grpc::Status st = propose(r, propose_request("ep-" + std::to_string(i)), &resp, 10000);
@@ -260,7 +260,7 @@ TEST_F(ServerTest, OverloadAnswersResourceExhausted) {
   }
   for (auto& t : agents) t.join();
   EXPECT_GE(ok.load(), 1);
-  EXPECT_GE(exhausted.load(), 1) << "12 concurrent requests, one worker, a queue of 1";
+  EXPECT_GE(exhausted.load(), 1) << "16 concurrent requests, one worker, a queue of 1";
   EXPECT_EQ(other.load(), 0);
   EXPECT_NE(r.server->metrics().scrape().find("vlmhrl_limit_hits_total{limit=\"queue_depth\"}"),
             std::string::npos);
@@ -276,7 +276,7 @@ TEST_F(ServerTest, QueuedPastItsDeadline) {
   Running r(config, comp);
   std::atomic<int> deadline{0};
   std::vector<std::thread> agents;
-  for (int i = 0; i < 4; ++i) {
+  for (int i = 0; i < 8; ++i) {
     agents.emplace_back([&, i] {
       v1::ProposeSubgoalResponse resp;
       const grpc::Status st = propose(r, propose_request("d" + std::to_string(i)), &resp, 5000);
@@ -364,7 +364,8 @@ TEST_F(ServerTest, PolicySwapUnderConcurrentProposalsFailsNothing) {
   std::vector<std::thread> agents;
   for (int a = 0; a < 6; ++a) {
     agents.emplace_back([&, a] {
-      for (int i = 0; i < 400 && !stop.load(); ++i) {
+      // Until the publisher is done, and at least 30 requests each (bounded).
+      for (int i = 0; i < 2000 && (i < 30 || !stop.load()); ++i) {
         v1::ProposeSubgoalResponse resp;
         auto req = propose_request("agent-" + std::to_string(a) + "-" + std::to_string(i));
         const grpc::Status st = propose(r, req, &resp);
@@ -388,7 +389,7 @@ TEST_F(ServerTest, PolicySwapUnderConcurrentProposalsFailsNothing) {
   stop = true;
   for (auto& t : agents) t.join();
   EXPECT_EQ(failed.load(), 0);
-  EXPECT_GT(ok.load(), 100);
+  EXPECT_GE(ok.load(), 180);
   EXPECT_GE(max_seen.load(), 2U) << "requests saw the new versions";
   EXPECT_EQ(r.server->policies().version(testing::kTask), 21U);
   EXPECT_EQ(r.server->policies().version(""), 20U);
@@ -457,7 +458,11 @@ class ThrowingPolicy final : public SubgoalPolicy {
  public:
   std::vector<Proposal> propose_batch(const std::vector<ProposalQuery>& qs) const override {
     if (qs.size() == 1 && qs[0].history.goal == "boom") throw std::runtime_error("kaboom");
-    return UniformRandomPolicy(1).propose_batch(qs);
+    auto out = UniformRandomPolicy(1).propose_batch(qs);
+    for (std::size_t i = 0; i < qs.size(); ++i) {
+      if (qs[i].history.goal == "too long for me") out[i].rejected = "exceeds 512 tokens";
+    }
+    return out;
   }
   std::uint64_t version() const override { return 1; }
   std::string describe() const override { return "throws on goal \"boom\" (test)"; }
@@ -477,6 +482,11 @@ TEST_F(ServerTest, APolicyExceptionIsInternalAndTheServerLivesOn) {
   EXPECT_NE(st.error_message().find("kaboom"), std::string::npos);
   EXPECT_TRUE(propose(r, propose_request(), &resp).ok());
   EXPECT_EQ(health_status(r, ""), 1);
+  // A query the policy rejects is the client's error, not the server's.
+  req.mutable_history()->set_goal("too long for me");
+  const grpc::Status rejected = propose(r, req, &resp);
+  EXPECT_EQ(rejected.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(rejected.error_message().find("exceeds 512 tokens"), std::string::npos);
 }
 
 TEST_F(ServerTest, AdminCallsRequireTheBearerToken) {
@@ -535,7 +545,8 @@ TEST_F(ServerTest, ServerInfoDescribesTasksAndLimits) {
   EXPECT_EQ(info.limits().max_queue_depth(), 77U);
   EXPECT_EQ(info.limits().max_receive_message_bytes(), 64ULL << 20);
   EXPECT_FALSE(info.admin_token_required());
-  EXPECT_EQ(info.model().preset(), "uniform-random baseline");
+  EXPECT_EQ(info.model().preset(), "") << "the baseline has no model preset";
+  EXPECT_EQ(info.model().max_images(), test_config(dir).max_observations);
   for (const auto& t : info.tasks()) {
     if (t.name() == "MoveToNeighborClosedRoomR2") {
       ASSERT_EQ(t.subgoals_size(), 5);

@@ -22,7 +22,7 @@ class ProposalBatcher {
  public:
   using Clock = std::chrono::steady_clock;
 
-  enum class Outcome { kOk, kNoPolicy, kDeadlineExceeded, kPolicyError };
+  enum class Outcome { kOk, kNoPolicy, kDeadlineExceeded, kPolicyError, kRejected };
   struct Result {
     Outcome outcome = Outcome::kOk;
     Proposal proposal;

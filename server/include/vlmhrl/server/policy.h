@@ -34,6 +34,19 @@ struct Proposal {
   std::vector<float> probs;  // one per subgoal of the task, summing to 1
   std::uint64_t policy_version = 0;
   bool cache_hit = false;
+  // Non-empty: this one query cannot be served (e.g. its history exceeds the model's token
+  // or image capacity, or holds images a symbolic model cannot read). The server answers it
+  // INVALID_ARGUMENT with this message; the batch's other answers stand.
+  std::string rejected;
+};
+
+// What GetServerInfo reports about the model behind a policy (zero/empty: not applicable).
+struct ModelSummary {
+  std::string preset;  // "small" or "distilgpt2"
+  std::uint64_t parameters = 0;
+  LmMode lm_mode = LmMode::kRandomInit;
+  std::uint32_t max_images = 0;  // 0: the server's max_observations applies
+  std::uint32_t max_tokens = 0;
 };
 
 // A high-level policy. Immutable once published: the server shares one instance between
@@ -45,15 +58,19 @@ class SubgoalPolicy {
 
   // Answers a batch of queries (from different episodes, possibly different tasks), one
   // Proposal per query in the same order. Must be a pure function of (query.task,
-  // query.history, query.history_mode, query.greedy, query.seed) and version(). Throws
-  // std::exception on failure; the server answers the whole batch INTERNAL.
+  // query.history, query.history_mode, query.greedy, query.seed) and version(). A query the
+  // policy cannot serve is marked with Proposal::rejected; throwing std::exception is for
+  // real failures, and the server answers the whole batch INTERNAL.
   virtual std::vector<Proposal> propose_batch(const std::vector<ProposalQuery>& queries) const = 0;
 
   // Version stamped on every answer; strictly increases with each published policy.
   virtual std::uint64_t version() const = 0;
 
-  // Short human-readable description, e.g. "uniform-random baseline".
+  // Short human-readable description, e.g. "uniform-random baseline" (logs).
   virtual std::string describe() const = 0;
+
+  // The model behind it; the default describes no model (a baseline).
+  virtual ModelSummary model() const { return {}; }
 };
 
 using PolicyPtr = std::shared_ptr<const SubgoalPolicy>;

@@ -17,7 +17,6 @@ namespace vlmhrl::server {
 
 enum class TrainTarget { kHighLevel = 1, kSkill = 2, kBaseline = 3 };
 enum class ExperienceSource { kSimulated = 1, kReported = 2 };
-enum class LmMode { kRandomInit = 1, kTuneAll = 2, kFrozenAll = 3 };
 
 // A job's configuration with the defaults of its target filled in.
 struct TrainConfig {

@@ -39,6 +39,7 @@ struct Observation {
 };
 
 enum class HistoryMode { kFull = 1, kAbstract = 2 };
+enum class LmMode { kRandomInit = 1, kTuneAll = 2, kFrozenAll = 3 };
 enum class SubgoalStatus { kInProgress = 1, kSuccess = 2, kFailure = 3 };
 
 // One finished (or interrupted) subgoal of an episode.
