@@ -4,12 +4,15 @@
 // kernels) and in a child process started with OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE unset
 // (OpenBLAS picks its kernels for the real CPU). Our GEMM does not read either variable.
 //
-//   vlmhrl-bench-gemm [--min-time S] [--threads 1,2] [--openblas-only]
+//   vlmhrl-bench-gemm [--min-time S] [--threads 1,2] [--thread-clock] [--openblas-only]
+// --thread-clock times with the calling thread's CPU time (use with --threads 1 on a busy
+// machine); the default is wall-clock time.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <map>
 #include <string>
 #include <tuple>
@@ -31,11 +34,12 @@ char* openblas_get_corename(void);
 
 namespace {
 
-constexpr int kRowMajor = 101, kNoTrans = 111;
+constexpr int kRowMajor = 101, kNoTrans = 111, kTrans = 112;
 
 struct Shape {
   int m, k, n;
   const char* name;
+  bool trans_b = false;  // B stored [N,K] (nn.Linear weight layout): C = A B^T
 };
 
 // [M x K] x [K x N]: activations times weights (pytorch-yardstick/roofline.py and the brief).
@@ -50,9 +54,20 @@ const Shape kShapes[] = {
     {4480, 768, 3072, "perceiver FF up, 70 x 64"},
     {64, 128, 512, "small-LM FF up"},
     {1024, 1024, 1024, "square"},
+    {64, 768, 2304, "same, B^T (nn.Linear layout)", true},
+    {4480, 768, 1536, "same, B^T (nn.Linear layout)", true},
 };
 
+// Thread CPU time excludes time this thread was descheduled, which makes single-thread
+// numbers usable on a busy machine; wall time is what a multi-thread run must be judged by.
+bool g_thread_clock = false;
+
 double now() {
+  if (g_thread_clock) {
+    timespec t;
+    clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+    return static_cast<double>(t.tv_sec) + 1e-9 * static_cast<double>(t.tv_nsec);
+  }
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
 }
 
@@ -79,7 +94,7 @@ struct Data {
   std::vector<float> a, b, c;
   explicit Data(const Shape& s) {
     vlmhrl::model::Rng rng(1);
-    a.resize(static_cast<size_t>(s.m) * s.k);
+    a.resize(static_cast<size_t>(s.m) * s.k);  // b is [K,N], or [N,K] for trans_b
     b.resize(static_cast<size_t>(s.k) * s.n);
     c.assign(static_cast<size_t>(s.m) * s.n, 0.0f);
     for (float& x : a) x = rng.uniform(-1.0f, 1.0f);
@@ -107,8 +122,9 @@ double run_ours(const Shape& s, int threads, double min_time) {
   vlmhrl::model::set_num_threads(threads);
   return gflops(s, bench(
                        [&] {
-                         vlmhrl::model::gemm(false, false, s.m, s.n, s.k, 1.0f, d.a.data(), s.k,
-                                             d.b.data(), s.n, 0.0f, d.c.data(), s.n);
+                         vlmhrl::model::gemm(false, s.trans_b, s.m, s.n, s.k, 1.0f, d.a.data(), s.k,
+                                             d.b.data(), s.trans_b ? s.k : s.n, 0.0f, d.c.data(),
+                                             s.n);
                        },
                        min_time));
 }
@@ -133,6 +149,8 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--openblas-only") {
       openblas_only = true;
+    } else if (a == "--thread-clock") {
+      g_thread_clock = true;
     } else if (a == "--min-time" && i + 1 < argc) {
       min_time = std::atof(argv[++i]);
     } else if (a == "--threads" && i + 1 < argc) {
@@ -143,7 +161,9 @@ int main(int argc, char** argv) {
         if (*p == ',') ++p;
       }
     } else {
-      std::fprintf(stderr, "usage: %s [--min-time S] [--threads 1,2] [--openblas-only]\n", argv[0]);
+      std::fprintf(stderr,
+                   "usage: %s [--min-time S] [--threads 1,2] [--thread-clock] [--openblas-only]\n",
+                   argv[0]);
       return 2;
     }
   }
@@ -157,7 +177,8 @@ int main(int argc, char** argv) {
     std::printf("core %s\n", openblas_get_corename());
     for (const Shape& s : kShapes) {
       for (int t : threads) {
-        std::printf("%d %d %d %d %.3f\n", s.m, s.k, s.n, t, run_openblas(s, t, min_time));
+        std::printf("%d %d %d %d %.3f\n", s.m, s.k, s.trans_b ? -s.n : s.n, t,
+                    run_openblas(s, t, min_time));
       }
     }
     return 0;
@@ -169,7 +190,8 @@ int main(int argc, char** argv) {
   {
     const std::string cmd = "env -u OPENBLAS_CORETYPE -u OPENBLAS_L2_SIZE /proc/" +
                             std::to_string(getpid()) + "/exe --openblas-only --min-time " +
-                            std::to_string(min_time) + " --threads " + tlist;
+                            std::to_string(min_time) + " --threads " + tlist +
+                            (g_thread_clock ? " --thread-clock" : "");
     FILE* p = popen(cmd.c_str(), "r");
     char line[256];
     while (p && std::fgets(line, sizeof(line), p)) {
@@ -189,17 +211,19 @@ int main(int argc, char** argv) {
   std::printf("GEMM C[M,N] = A[M,K] B[K,N], float32, row-major; GFLOP/s (median)\n");
   std::printf("OpenBLAS as-is: OPENBLAS_CORETYPE=%s -> core %s; unset: core %s\n",
               env_core ? env_core : "(unset)", openblas_get_corename(), unset_core.c_str());
-  std::printf("load average at start: %s\n\n", loadavg().c_str());
+  std::printf("clock: %s; load average at start: %s\n\n",
+              g_thread_clock ? "thread CPU time" : "wall", loadavg().c_str());
   std::printf("%-22s %-30s %3s %8s %9s %9s %9s %9s\n", "shape [MxK]x[KxN]", "where", "thr", "ours",
               "OB as-is", "OB unset", "ours/is", "ours/uns");
   for (const Shape& s : kShapes) {
     for (int t : threads) {
       const double ours = run_ours(s, t, min_time);
       const double ob = run_openblas(s, t, min_time);
-      const auto it = unset.find({s.m, s.k, s.n, t});
+      const auto it = unset.find({s.m, s.k, s.trans_b ? -s.n : s.n, t});
       const double obu = it == unset.end() ? 0.0 : it->second;
       char shape[64];
-      std::snprintf(shape, sizeof(shape), "[%dx%d]x[%dx%d]", s.m, s.k, s.k, s.n);
+      std::snprintf(shape, sizeof(shape), s.trans_b ? "[%dx%d]x[%dx%d]^T" : "[%dx%d]x[%dx%d]", s.m,
+                    s.k, s.trans_b ? s.n : s.k, s.trans_b ? s.k : s.n);
       std::printf("%-22s %-30s %3d %8.1f %9.1f %9.1f %8.0f%% %8.0f%%\n", shape, s.name, t, ours, ob,
                   obu, 100.0 * ours / ob, obu > 0 ? 100.0 * ours / obu : 0.0);
       std::fflush(stdout);

@@ -163,7 +163,9 @@ void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict
                   int64_t ldc, __mmask16 m0, __mmask16 m1, float alpha, int beta_mode, float beta) {
   __m512 acc0[R], acc1[R];
 #pragma GCC unroll 12
-  for (int r = 0; r < R; ++r) {
+  for (int r = 0; r < R; ++r) {  // the C tile is read or written after the k loop
+    _mm_prefetch(reinterpret_cast<const char*>(c + r * ldc), _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(c + r * ldc + 16), _MM_HINT_T0);
     acc0[r] = _mm512_setzero_ps();
     acc1[r] = _mm512_setzero_ps();
   }
