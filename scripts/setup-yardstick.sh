@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Optional: the PyTorch CPU yardstick our speed targets are measured against
+# (../shared/bench/pytorch-yardstick). Benchmarks only; the build and tests never need it.
+set -euo pipefail
+PACKAGES=(python3-torch python3-numpy libopenblas0-openmp libjemalloc2)
+missing=()
+for p in "${PACKAGES[@]}"; do
+  dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+done
+[ ${#missing[@]} -eq 0 ] && { echo "setup-yardstick: all present"; exit 0; }
+[ "$(id -u)" -eq 0 ] || { echo "setup-yardstick: run as root to install ${missing[*]}" >&2; exit 1; }
+export DEBIAN_FRONTEND=noninteractive
+apt-get update -qq
+apt-get install -y -qq --no-install-recommends "${missing[@]}"
+echo "setup-yardstick: done"
