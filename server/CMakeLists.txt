@@ -18,5 +18,18 @@ endif()
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/server.cc PROPERTIES
   COMPILE_DEFINITIONS "VLMHRL_VERSION=\"${PROJECT_VERSION}\";VLMHRL_SOURCE_REVISION=\"${VLMHRL_SOURCE_REVISION}\"")
 
+# server/app/: the glue that serves the Flamingo high-level policy (agent/, model/) through
+# the generic server's seams and trains it in jobs. Built only when agent/ is.
+set(server_app_deps)
+if(TARGET vlmhrl_agent)
+  file(GLOB server_app_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/app/src/*.cc)
+  add_library(vlmhrl_server_app STATIC ${server_app_sources})
+  target_include_directories(vlmhrl_server_app PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/app/include)
+  target_link_libraries(vlmhrl_server_app PUBLIC vlmhrl_server vlmhrl_agent)
+  target_compile_options(vlmhrl_server_app PRIVATE ${VLMHRL_WARNINGS})
+  target_compile_definitions(vlmhrl_server_app PUBLIC VLMHRL_HAVE_SERVER_APP=1)
+  set(server_app_deps vlmhrl_server_app)
+endif()
+
 vlmhrl_executable(NAME vlmhrl-server SOURCES tools/vlmhrl_server.cc
-                  DEPS vlmhrl_server spdlog::spdlog CLI11::CLI11)
+                  DEPS vlmhrl_server ${server_app_deps} spdlog::spdlog CLI11::CLI11)

@@ -74,7 +74,9 @@ HrlTrainer::HrlTrainer(HrlTrainConfig config, std::unique_ptr<SkillExecutor> exe
     throw std::invalid_argument(
         "hrl trainer: episodes_per_iteration " + std::to_string(config_.episodes_per_iteration) +
         " is smaller than minibatch_episodes " + std::to_string(config_.ppo.minibatch_episodes));
-  tokenizer_ = std::make_shared<const model::BpeTokenizer>(model::BpeTokenizer::from_default_dir());
+  tokenizer_ = std::make_shared<const model::BpeTokenizer>(
+      config_.tokenizer_dir.empty() ? model::BpeTokenizer::from_default_dir()
+                                    : model::BpeTokenizer::from_dir(config_.tokenizer_dir));
   level_ = env::make_level(config_.level);
   policy_ =
       model::FlamingoPolicy::create(hrl_model_config(config_), config_.lm_checkpoint, config_.seed);

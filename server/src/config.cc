@@ -67,6 +67,16 @@ void apply_config_json(const std::string& json_text, ServerConfig& c) {
       read_string(v, key, c.checkpoint_dir);
     } else if (key == "policy") {
       read_string(v, key, c.policy);
+    } else if (key == "model_preset") {
+      read_string(v, key, c.model_preset);
+    } else if (key == "model_seed") {
+      read_uint(v, key, c.model_seed);
+    } else if (key == "model_checkpoint") {
+      read_string(v, key, c.model_checkpoint);
+    } else if (key == "assets_dir") {
+      read_string(v, key, c.assets_dir);
+    } else if (key == "policy_cache_episodes") {
+      read_uint(v, key, c.policy_cache_episodes);
     } else if (key == "max_queue_depth") {
       read_uint(v, key, c.max_queue_depth);
     } else if (key == "max_batch_size") {
@@ -154,6 +164,11 @@ std::string config_to_json(const ServerConfig& c) {
   j["db_path"] = c.db_path;
   j["checkpoint_dir"] = c.checkpoint_dir;
   j["policy"] = c.policy;
+  j["model_preset"] = c.model_preset;
+  j["model_seed"] = c.model_seed;
+  j["model_checkpoint"] = c.model_checkpoint;
+  j["assets_dir"] = c.assets_dir;
+  j["policy_cache_episodes"] = c.policy_cache_episodes;
   j["max_queue_depth"] = c.max_queue_depth;
   j["max_batch_size"] = c.max_batch_size;
   j["max_batch_delay_us"] = c.max_batch_delay_us;
@@ -184,8 +199,10 @@ void validate_config(const ServerConfig& c) {
     if (!ok) throw std::invalid_argument("config." + msg);
   };
   require(!c.listen.empty(), "listen: must not be empty");
-  require(c.policy == "uniform-random" || c.policy == "none",
-          "policy: \"" + c.policy + "\" is not \"uniform-random\" or \"none\"");
+  require(c.policy == "uniform-random" || c.policy == "flamingo" || c.policy == "none",
+          "policy: \"" + c.policy + "\" is not \"uniform-random\", \"flamingo\" or \"none\"");
+  require(c.model_preset == "small" || c.model_preset == "distilgpt2",
+          "model_preset: \"" + c.model_preset + "\" is not \"small\" or \"distilgpt2\"");
   require(c.max_receive_message_bytes >= 1024 && c.max_receive_message_bytes <= (1ULL << 31) - 1,
           "max_receive_message_bytes: must be in [1024, 2^31-1]");
   require(c.max_send_message_bytes >= 1024 && c.max_send_message_bytes <= (1ULL << 31) - 1,

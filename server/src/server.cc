@@ -85,6 +85,15 @@ Server::Server(ServerConfig config, ServerComponents components)
   if (!initial && m.config.policy == "uniform-random") {
     initial = std::make_shared<UniformRandomPolicy>(floor + 1);
   }
+  if (!initial && m.config.policy != "uniform-random" && m.config.policy != "none" &&
+      m.components.make_policy) {
+    initial = m.components.make_policy(floor + 1);
+  }
+  if (!initial && m.config.policy == "flamingo") {
+    throw std::invalid_argument(
+        "config.policy: \"flamingo\" needs the Flamingo adapter (server/app/), which this "
+        "program does not link (ServerComponents::make_policy)");
+  }
   if (initial) {
     m.policies.publish("", initial);
     m.store.set_counter("max_policy_version", std::max(floor, initial->version()));

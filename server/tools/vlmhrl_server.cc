@@ -7,6 +7,7 @@
 
 #include <pthread.h>
 #include <CLI/CLI.hpp>
+#include <chrono>
 #include <csignal>
 #include <cstdio>
 #include <fstream>
@@ -15,6 +16,10 @@
 
 #include "vlmhrl/server/config.h"
 #include "vlmhrl/server/server.h"
+#ifdef VLMHRL_HAVE_SERVER_APP
+#include "vlmhrl/server_app/flamingo_policy.h"
+#include "vlmhrl/server_app/hrl_backend.h"
+#endif
 
 namespace {
 
@@ -22,6 +27,48 @@ template <typename T>
 void add(CLI::App& app, const std::string& name, std::optional<T>& slot, const std::string& help) {
   app.add_option_function<T>(
       name, [&slot](const T& v) { slot = v; }, help);
+}
+
+// The model-backed components: the Flamingo policy (when config.policy is "flamingo") and the
+// HIGH_LEVEL training backend, or nothing when this binary was built without agent/.
+vlmhrl::server::ServerComponents make_components(const vlmhrl::server::ServerConfig& c,
+                                                 const std::string& skills,
+                                                 const std::string& skills_dir) {
+  vlmhrl::server::ServerComponents comp;
+#ifdef VLMHRL_HAVE_SERVER_APP
+  namespace app = vlmhrl::server_app;
+  auto tokenizer = app::load_tokenizer(c.assets_dir);
+  app::EpisodeCacheOptions cache;
+  cache.max_episodes = c.policy_cache_episodes;
+  cache.idle_timeout = std::chrono::seconds(c.episode_idle_timeout_s);
+  if (c.policy == "flamingo") {
+    comp.make_policy = [c, tokenizer, cache](std::uint64_t version) -> vlmhrl::server::PolicyPtr {
+      if (!c.model_checkpoint.empty()) {
+        std::shared_ptr<const vlmhrl::model::FlamingoPolicy> m(
+            vlmhrl::model::FlamingoPolicy::from_checkpoint(c.model_checkpoint));
+        return std::make_shared<app::FlamingoSubgoalPolicy>(m, tokenizer, version, c.model_preset,
+                                                            c.model_checkpoint, cache);
+      }
+      return std::make_shared<app::FlamingoSubgoalPolicy>(
+          app::make_untrained_flamingo(c.model_preset, c.model_seed), tokenizer, version,
+          c.model_preset, "untrained, seed " + std::to_string(c.model_seed), cache);
+    };
+  }
+  app::HrlBackendOptions hrl;
+  hrl.skills = skills;
+  hrl.skills_dir = skills_dir;
+  hrl.assets_dir = c.assets_dir;
+  hrl.cache = cache;
+  comp.backends[vlmhrl::server::TrainTarget::kHighLevel] =
+      std::make_shared<app::HrlTrainingBackend>(tokenizer, hrl);
+#else
+  (void)skills;
+  (void)skills_dir;
+  if (c.policy == "flamingo") {
+    throw std::invalid_argument("--policy flamingo: this build has no agent/ module");
+  }
+#endif
+  return comp;
 }
 
 }  // namespace
@@ -43,7 +90,22 @@ int main(int argc, char** argv) {
   add(app, "--checkpoint-dir", checkpoint_dir, "where training jobs write checkpoints");
   add(app, "--admin-token", admin_token, "bearer token required by Train and CancelTrainJob");
   add(app, "--admin-token-file", admin_token_file, "read the admin token from this file");
-  add(app, "--policy", policy, "initial policy: uniform-random (baseline) or none");
+  add(app, "--policy", policy,
+      "initial policy: flamingo (the high-level model), uniform-random (baseline) or none");
+  std::optional<std::string> model_preset, model_checkpoint, assets_dir;
+  std::optional<std::uint64_t> model_seed;
+  std::optional<std::uint32_t> cache_episodes;
+  std::string skills = "oracle", skills_dir;
+  add(app, "--model-preset", model_preset, "flamingo model size: small (default) or distilgpt2");
+  add(app, "--model-seed", model_seed, "seed of the untrained flamingo model (default 1)");
+  add(app, "--model-checkpoint", model_checkpoint, "serve this policy.safetensors instead");
+  add(app, "--assets-dir", assets_dir, "GPT-2 tokenizer files (default: the build's)");
+  add(app, "--policy-cache-episodes", cache_episodes,
+      "episodes whose model state the cache keeps (0 = off; about 16 MiB each for small)");
+  app.add_option("--skills", skills,
+                 "skills of simulated training: oracle (privileged expert) or pretrained")
+      ->capture_default_str();
+  app.add_option("--skills-dir", skills_dir, "pretrained skill checkpoints");
   add(app, "--default-history-mode", history_mode, "full or abstract");
   add(app, "--max-receive-bytes", max_receive, "largest request accepted (default 64 MiB)");
   add(app, "--max-send-bytes", max_send, "largest reply sent (default 16 MiB)");
@@ -60,6 +122,9 @@ int main(int argc, char** argv) {
   CLI11_PARSE(app, argc, argv);
 
   ServerConfig c = vlmhrl::server::default_config();
+#ifdef VLMHRL_HAVE_SERVER_APP
+  c.policy = "flamingo";  // this binary serves the high-level model unless told otherwise
+#endif
   try {
     if (!config_file.empty()) vlmhrl::server::apply_config_file(config_file, c);
     if (listen) c.listen = *listen;
@@ -73,6 +138,11 @@ int main(int argc, char** argv) {
       std::getline(in, c.admin_token);
     }
     if (policy) c.policy = *policy;
+    if (model_preset) c.model_preset = *model_preset;
+    if (model_seed) c.model_seed = *model_seed;
+    if (model_checkpoint) c.model_checkpoint = *model_checkpoint;
+    if (assets_dir) c.assets_dir = *assets_dir;
+    if (cache_episodes) c.policy_cache_episodes = *cache_episodes;
     if (history_mode) {
       vlmhrl::server::apply_config_json("{\"default_history_mode\":\"" + *history_mode + "\"}", c);
     }
@@ -109,7 +179,7 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
 
   try {
-    vlmhrl::server::Server server(c);
+    vlmhrl::server::Server server(c, make_components(c, skills, skills_dir));
     server.start();
     int sig = 0;
     sigwait(&stop_signals, &sig);

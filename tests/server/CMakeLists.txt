@@ -14,3 +14,17 @@ foreach(source ${test_sources})
   gtest_discover_tests(${target} TEST_PREFIX ${target}. DISCOVERY_TIMEOUT 120
                        PROPERTIES TIMEOUT 120 WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 endforeach()
+
+# app/: the Flamingo adapter and the HIGH_LEVEL backend (server/app/), when agent/ is built.
+if(TARGET vlmhrl_server_app)
+  file(GLOB app_test_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/app/*_test.cc)
+  foreach(source ${app_test_sources})
+    get_filename_component(name ${source} NAME_WE)
+    set(target server_app_${name})
+    add_executable(${target} ${source})
+    target_link_libraries(${target} PRIVATE vlmhrl_server_app GTest::gtest GTest::gtest_main)
+    target_compile_options(${target} PRIVATE ${VLMHRL_WARNINGS})
+    gtest_discover_tests(${target} TEST_PREFIX ${target}. DISCOVERY_TIMEOUT 120
+                         PROPERTIES TIMEOUT 300 WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+  endforeach()
+endif()

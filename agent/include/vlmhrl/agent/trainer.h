@@ -58,6 +58,8 @@ struct HrlTrainConfig {
   uint64_t eval_seed_base = 1'000'000'000;
   double checkpoint_seconds = 180.0;
   std::filesystem::path out_dir;  // empty: no files
+  // GPT-2 tokenizer files (encoder.json, vocab.bpe); empty: BpeTokenizer::default_dir().
+  std::filesystem::path tokenizer_dir;
   // Overrides the preset (tests use tiny models); applied after lm_preset.
   std::function<void(model::FlamingoConfig&)> customize_model;
 };

@@ -22,7 +22,18 @@ struct ServerConfig {
   std::string checkpoint_dir = "checkpoints";
 
   // Serving.
-  std::string policy = "uniform-random";  // "uniform-random" (baseline) or "none"
+  // "uniform-random" (baseline), "flamingo" (the high-level model; the binary must link the
+  // Flamingo adapter, server/app/) or "none".
+  std::string policy = "uniform-random";
+  // For policy "flamingo": the size preset of a fresh (untrained) model, its seed, an optional
+  // policy checkpoint to serve instead, the GPT-2 tokenizer assets ("" = the build's
+  // model/assets/gpt2) and how many episodes' model state the per-episode cache keeps (0 turns
+  // it off; each entry of the small model holds about 16 MiB).
+  std::string model_preset = "small";
+  std::uint64_t model_seed = 1;
+  std::string model_checkpoint;
+  std::string assets_dir;
+  std::uint32_t policy_cache_episodes = 32;
   std::uint32_t max_queue_depth = 1024;
   std::uint32_t max_batch_size = 32;
   std::uint32_t max_batch_delay_us = 2000;

@@ -3,6 +3,8 @@
 // skill library).
 #pragma once
 
+#include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 
@@ -21,6 +23,10 @@ class Store;
 // What the binary (or a test) links in. A null policy means config.policy decides.
 struct ServerComponents {
   PolicyPtr policy;
+  // When `policy` is null and config.policy is neither "uniform-random" nor "none": builds
+  // the initial default policy, which must carry `version` (above every version the
+  // database has seen, so versions are never reused across restarts).
+  std::function<PolicyPtr(std::uint64_t version)> make_policy;
   std::map<TrainTarget, std::shared_ptr<TrainingBackend>> backends;
   std::shared_ptr<const SkillRunner> skills;
 };

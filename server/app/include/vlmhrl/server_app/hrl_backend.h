@@ -1,0 +1,48 @@
+// The HIGH_LEVEL training backend: `vlmhrl-train hrl` (agent::HrlTrainer, Algorithm 1) run
+// inside the server as a job.
+//
+// Source SIMULATED: the server runs BabyAI episodes of the level itself with the skills it has
+// ("oracle" = the env's privileged expert planner acting on each subgoal, an upper bound and
+// NOT the paper's learned skills; "pretrained" once skills/pretrained/ holds trained skills).
+// Source REPORTED (PPO from remote agents' reports) is not implemented: such a job fails with
+// a message that says so.
+//
+// Files: the job's checkpoint_dir is the trainer's out_dir (eval.csv, checkpoints/, and
+// policy.safetensors, all written atomically by the trainer), so a job interrupted by a
+// shutdown resumes from its latest checkpoint. Every published policy is a copy of the
+// trainer's weights read back from a file (load, validate, swap happen in the PolicyTable).
+#pragma once
+
+#include <memory>
+#include <string>
+
+#include "vlmhrl/model/bpe_tokenizer.h"
+#include "vlmhrl/server/training.h"
+#include "vlmhrl/server_app/flamingo_policy.h"
+
+namespace vlmhrl::server_app {
+
+struct HrlBackendOptions {
+  std::string skills = "oracle";  // "oracle" | "pretrained"
+  std::string skills_dir;         // pretrained skills ("" = skills/pretrained)
+  std::string assets_dir;         // GPT-2 tokenizer files ("" = the build's model/assets/gpt2)
+  EpisodeCacheOptions cache;      // for the policies it publishes
+  double checkpoint_seconds = 60.0;
+};
+
+class HrlTrainingBackend final : public server::TrainingBackend {
+ public:
+  HrlTrainingBackend(std::shared_ptr<const model::BpeTokenizer> tokenizer,
+                     HrlBackendOptions options = {});
+
+  server::TrainResult run(const server::TrainConfig& config, server::ProgressSink& sink,
+                          const std::atomic<bool>& cancel) override;
+  server::PolicyPtr load_policy(const std::string& checkpoint, std::uint64_t version) override;
+  std::string describe() const override;
+
+ private:
+  std::shared_ptr<const model::BpeTokenizer> tokenizer_;
+  HrlBackendOptions options_;
+};
+
+}  // namespace vlmhrl::server_app

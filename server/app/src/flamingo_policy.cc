@@ -1,0 +1,258 @@
+#include "vlmhrl/server_app/flamingo_policy.h"
+
+#include <stdexcept>
+
+#include "vlmhrl/agent/trainer.h"
+#include "vlmhrl/model/bpe_tokenizer.h"
+
+namespace vlmhrl::server_app {
+
+struct FlamingoSubgoalPolicy::Entry {
+  Entry(const agent::HighLevelAgent& agent, agent::HistoryMode mode) : cache(agent, mode) {}
+  std::mutex mu;  // one thread at a time uses `cache`
+  agent::EpisodeCache cache;
+  std::chrono::steady_clock::time_point last_used = std::chrono::steady_clock::now();
+};
+
+namespace {
+
+agent::HistoryMode to_agent(server::HistoryMode m) {
+  return m == server::HistoryMode::kAbstract ? agent::HistoryMode::kAbstract
+                                             : agent::HistoryMode::kFull;
+}
+
+agent::SubgoalOutcome to_agent(server::SubgoalStatus s) {
+  switch (s) {
+    case server::SubgoalStatus::kSuccess:
+      return agent::SubgoalOutcome::kSuccess;
+    case server::SubgoalStatus::kFailure:
+      return agent::SubgoalOutcome::kFailure;
+    case server::SubgoalStatus::kInProgress:
+      break;
+  }
+  return agent::SubgoalOutcome::kInProgress;
+}
+
+void append_symbolic(const server::Observation& o, const std::string& where,
+                     std::vector<uint8_t>& out) {
+  if (o.kind != server::Observation::Kind::kSymbolic) {
+    throw std::invalid_argument(where +
+                                ": this policy reads BabyAI symbolic observations, not images");
+  }
+  out.insert(out.end(), o.grid.begin(), o.grid.end());
+}
+
+// The model's view of a validated history; throws std::invalid_argument for what the model
+// cannot read (images, a subgoal without observations).
+agent::EpisodeView to_view(const server::EpisodeHistory& h) {
+  agent::EpisodeView v;
+  v.goal = h.goal;
+  append_symbolic(h.initial_observation, "history.initial_observation", v.initial_observation);
+  v.subgoals.reserve(h.subgoals.size());
+  for (std::size_t i = 0; i < h.subgoals.size(); ++i) {
+    const server::SubgoalRecord& r = h.subgoals[i];
+    const std::string where = "history.subgoals[" + std::to_string(i) + "]";
+    if (r.observations.empty()) {
+      throw std::invalid_argument(where + ".observations: the model needs at least one");
+    }
+    agent::FinishedSubgoal s;
+    s.text = r.subgoal_text;
+    s.outcome = to_agent(r.status);
+    s.observations.reserve(r.observations.size() * agent::kObservationBytes);
+    for (const server::Observation& o : r.observations) {
+      append_symbolic(o, where + ".observations", s.observations);
+    }
+    v.subgoals.push_back(std::move(s));
+  }
+  return v;
+}
+
+std::string task_key(const server::TaskSpec& task) {
+  std::string key;
+  for (const server::SubgoalSpec& s : task.subgoals) {
+    key += s.text;
+    key += '\n';
+  }
+  return key;
+}
+
+server::LmMode to_server(model::LmMode m) {
+  switch (m) {
+    case model::LmMode::kTuneAll:
+      return server::LmMode::kTuneAll;
+    case model::LmMode::kFrozenAll:
+      return server::LmMode::kFrozenAll;
+    case model::LmMode::kRandomInit:
+      break;
+  }
+  return server::LmMode::kRandomInit;
+}
+
+}  // namespace
+
+FlamingoSubgoalPolicy::FlamingoSubgoalPolicy(std::shared_ptr<const model::FlamingoPolicy> policy,
+                                             std::shared_ptr<const model::BpeTokenizer> tokenizer,
+                                             std::uint64_t version, std::string preset,
+                                             std::string origin, EpisodeCacheOptions cache)
+    : policy_(std::move(policy)),
+      tokenizer_(std::move(tokenizer)),
+      version_(version),
+      preset_(std::move(preset)),
+      origin_(std::move(origin)),
+      cache_options_(cache) {
+  if (!policy_ || !tokenizer_) {
+    throw std::invalid_argument("flamingo policy: a model and a tokenizer are required");
+  }
+  if (policy_->config().image_bytes() != agent::kObservationBytes) {
+    throw std::invalid_argument("flamingo policy: the model reads " +
+                                std::to_string(policy_->config().image_bytes()) +
+                                "-byte images; the server serves 147-byte symbolic views");
+  }
+}
+
+std::string FlamingoSubgoalPolicy::describe() const {
+  return "flamingo " + preset_ + " (" + origin_ + ", version " + std::to_string(version_) + ")";
+}
+
+server::ModelSummary FlamingoSubgoalPolicy::model() const {
+  const model::FlamingoConfig& c = policy_->config();
+  server::ModelSummary m;
+  m.preset = preset_;
+  m.parameters = static_cast<std::uint64_t>(policy_->num_parameters(""));
+  m.lm_mode = to_server(c.lm_mode);
+  m.max_images = static_cast<std::uint32_t>(c.resampler.num_media_embeds);
+  m.max_tokens = static_cast<std::uint32_t>(c.lm.n_positions);
+  return m;
+}
+
+const agent::HighLevelAgent& FlamingoSubgoalPolicy::agent_for(const server::TaskSpec& task) const {
+  const std::string key = task_key(task);
+  std::lock_guard lock(agents_mu_);
+  auto it = agents_.find(key);
+  if (it != agents_.end()) return *it->second;
+  std::vector<std::string> texts;
+  for (const server::SubgoalSpec& s : task.subgoals) texts.push_back(s.text);
+  auto agent = std::make_unique<agent::HighLevelAgent>(policy_, tokenizer_, std::move(texts));
+  return *agents_.emplace(key, std::move(agent)).first->second;
+}
+
+std::shared_ptr<FlamingoSubgoalPolicy::Entry> FlamingoSubgoalPolicy::entry_for(
+    const std::string& key, const agent::HighLevelAgent& agent, agent::HistoryMode mode) const {
+  if (cache_options_.max_episodes == 0) return nullptr;
+  const auto now = std::chrono::steady_clock::now();
+  std::lock_guard lock(cache_mu_);
+  // Expire idle entries from the least recently used end.
+  while (!lru_.empty()) {
+    auto it = cache_.find(lru_.back());
+    if (now - it->second.first->last_used < cache_options_.idle_timeout) break;
+    cache_.erase(it);
+    lru_.pop_back();
+    ++stats_.expired;
+  }
+  auto it = cache_.find(key);
+  if (it != cache_.end()) {
+    lru_.splice(lru_.begin(), lru_, it->second.second);
+    it->second.first->last_used = now;
+    stats_.entries = cache_.size();
+    return it->second.first;
+  }
+  while (cache_.size() >= cache_options_.max_episodes && !lru_.empty()) {
+    cache_.erase(lru_.back());
+    lru_.pop_back();
+    ++stats_.evicted;
+  }
+  auto entry = std::make_shared<Entry>(agent, mode);
+  lru_.push_front(key);
+  cache_.emplace(key, std::make_pair(entry, lru_.begin()));
+  stats_.entries = cache_.size();
+  return entry;
+}
+
+void FlamingoSubgoalPolicy::drop_entry(const std::string& key) const {
+  std::lock_guard lock(cache_mu_);
+  auto it = cache_.find(key);
+  if (it == cache_.end()) return;
+  lru_.erase(it->second.second);
+  cache_.erase(it);
+  stats_.entries = cache_.size();
+}
+
+CacheStats FlamingoSubgoalPolicy::cache_stats() const {
+  std::lock_guard lock(cache_mu_);
+  CacheStats s = stats_;
+  s.entries = cache_.size();
+  return s;
+}
+
+server::Proposal FlamingoSubgoalPolicy::propose_one(const server::ProposalQuery& q) const {
+  server::Proposal p;
+  p.policy_version = version_;
+  agent::ProposalResult r;
+  try {
+    const agent::EpisodeView view = to_view(q.history);
+    const agent::HighLevelAgent& agent = agent_for(*q.task);
+    const agent::HistoryMode mode = to_agent(q.history_mode);
+    // One entry per (episode, history mode, subgoal set): the cached state depends on all
+    // three. The entry belongs to this policy instance, so a newly published version starts
+    // with an empty cache.
+    const std::string key = q.episode_key + '\0' + (mode == agent::HistoryMode::kFull ? 'F' : 'A') +
+                            '\0' + task_key(*q.task);
+    std::shared_ptr<Entry> entry = q.episode_key.empty() ? nullptr : entry_for(key, agent, mode);
+    std::unique_lock<std::mutex> lock;
+    if (entry) lock = std::unique_lock<std::mutex>(entry->mu, std::try_to_lock);
+    if (entry && lock.owns_lock()) {
+      try {
+        r = entry->cache.propose(view, q.greedy, q.seed);
+      } catch (...) {
+        lock.unlock();
+        drop_entry(key);  // its state may be half-extended
+        throw;
+      }
+      std::lock_guard slock(cache_mu_);
+      ++(r.cache_hit ? stats_.hits : stats_.misses);
+    } else {
+      // No cache, or another thread is extending this episode's state right now (two
+      // concurrent requests for one episode): the stateless path gives the same answer.
+      r = agent.propose(view, mode, q.greedy, q.seed);
+      r.cache_hit = false;
+      std::lock_guard slock(cache_mu_);
+      ++stats_.bypassed;
+    }
+  } catch (const std::invalid_argument& e) {
+    p.rejected = e.what();
+    return p;
+  }
+  const server::SubgoalSpec& chosen = q.task->subgoals.at(static_cast<std::size_t>(r.subgoal_id));
+  p.subgoal_id = static_cast<std::uint32_t>(r.subgoal_id);
+  p.text = chosen.text;
+  p.skill = chosen.skill;
+  p.value = r.value;
+  p.log_prob = r.log_prob;
+  p.probs = std::move(r.probs);
+  p.cache_hit = r.cache_hit;
+  return p;
+}
+
+std::vector<server::Proposal> FlamingoSubgoalPolicy::propose_batch(
+    const std::vector<server::ProposalQuery>& queries) const {
+  std::vector<server::Proposal> out;
+  out.reserve(queries.size());
+  for (const server::ProposalQuery& q : queries) out.push_back(propose_one(q));
+  return out;
+}
+
+std::shared_ptr<const model::FlamingoPolicy> make_untrained_flamingo(const std::string& preset,
+                                                                     std::uint64_t seed) {
+  agent::HrlTrainConfig c;
+  c.lm_preset = preset;
+  return std::shared_ptr<const model::FlamingoPolicy>(
+      model::FlamingoPolicy::create(agent::hrl_model_config(c), "", seed));
+}
+
+std::shared_ptr<const model::BpeTokenizer> load_tokenizer(const std::string& assets_dir) {
+  return std::make_shared<const model::BpeTokenizer>(
+      assets_dir.empty() ? model::BpeTokenizer::from_default_dir()
+                         : model::BpeTokenizer::from_dir(assets_dir));
+}
+
+}  // namespace vlmhrl::server_app
