@@ -597,8 +597,8 @@ void ACModel::backward(StepCache& c, const float* dlogits, const float* dvalue,
     linear_back(dhead2_.data(), G(critic2_.w), G(critic2_.b), dvalue, c.critic_h.data(),
                 P(critic2_.w), B, 1, kHeadHidden);
     for (size_t i = 0; i < BH; ++i) dhead2_[i] *= 1.0f - c.critic_h[i] * c.critic_h[i];
-    linear_back(dh1_.data(), G(critic0_.w), G(critic0_.b), dhead2_.data(), h1.data(), P(critic0_.w),
-                B, kHeadHidden, C);
+    linear_back(critic_trunk_gradient_ ? dh1_.data() : nullptr, G(critic0_.w), G(critic0_.b),
+                dhead2_.data(), h1.data(), P(critic0_.w), B, kHeadHidden, C);
   }
 
   // 12. LSTMCell (models.md 5.9).

@@ -167,6 +167,31 @@ UpdateStats Trainer::update() {
   return st;
 }
 
+UpdateStats Trainer::collect_only(bool imitation) {
+  UpdateStats st;
+  st.imitation = imitation;
+  collect(imitation, st);
+  compute_advantages();
+  st.frames = frames_;
+  st.updates = updates_;
+  return st;
+}
+
+UpdateStats Trainer::refit() {
+  UpdateStats st;
+  st.imitation = true;
+  adam_.config().lr = static_cast<float>(config_.bc_lr);
+  optimise(true, st);
+  return st;
+}
+
+UpdateStats Trainer::measure_imitation(bool swap_instructions) {
+  UpdateStats st;
+  st.imitation = true;
+  optimise(true, st, /*step=*/false, swap_instructions);
+  return st;
+}
+
 void Trainer::collect(bool imitation, UpdateStats& st) {
   const int P = config_.procs, T = config_.frames_per_proc;
   Batch& b = *batch_;
@@ -296,12 +321,12 @@ void Trainer::compute_advantages() {
   }
 }
 
-void Trainer::optimise(bool imitation, UpdateStats& st) {
+void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_instr) {
   Batch& b = *batch_;
   const int R = config_.recurrence;
   const int64_t N = b.n;
   const int per_batch = (imitation ? config_.bc_batch_size : config_.batch_size) / R;
-  const int epochs = imitation ? config_.bc_epochs : config_.epochs;
+  const int epochs = !step ? 1 : imitation ? config_.bc_epochs : config_.epochs;
   std::vector<int64_t> starts;
   for (int64_t s = 0; s < N; s += R) starts.push_back(s);
   const int n_max = per_batch;
@@ -316,6 +341,7 @@ void Trainer::optimise(bool imitation, UpdateStats& st) {
   const double c_h = config_.entropy_coef;
   const double c_v = imitation ? config_.bc_value_coef : config_.value_loss_coef;
   const double eps = config_.clip_eps;
+  model_.set_critic_trunk_gradient(!(imitation && config_.bc_critic_detached));
   int steps = 0;
   int64_t labelled = 0, correct = 0;
   for (int epoch = 0; epoch < epochs; ++epoch) {
@@ -339,10 +365,13 @@ void Trainer::optimise(bool imitation, UpdateStats& st) {
         }
         for (int j = 0; j < n; ++j) {
           const int64_t k = starts[g0 + j] + i;
+          // Diagnostic only: the instruction of the next sequence of the minibatch.
+          const int64_t ki = swap_instr ? starts[g0 + (j + 1) % n] + i : k;
           std::memcpy(obs.data() + static_cast<size_t>(j) * kObsBytes, b.obs.data() + k * kObsBytes,
                       kObsBytes);
-          std::copy_n(b.instr.data() + k * kMaxWords, L, instr.data() + static_cast<size_t>(j) * L);
-          lens[j] = b.instr_len[k];
+          std::copy_n(b.instr.data() + ki * kMaxWords, L,
+                      instr.data() + static_cast<size_t>(j) * L);
+          lens[j] = b.instr_len[ki];
           mask[j] = b.mask[k];
         }
         StepInput in;
@@ -397,6 +426,13 @@ void Trainer::optimise(bool imitation, UpdateStats& st) {
           }
         }
       }
+      const double denom = static_cast<double>(R) * n;
+      st.policy_loss += pol_sum / denom;
+      st.value_loss += val_sum / denom;
+      st.entropy += ent_sum / denom;
+      st.bc_loss += bc_sum / denom;
+      ++steps;
+      if (!step) continue;
       model_.params().zero_grad();
       std::fill(dmem_a.begin(), dmem_a.begin() + static_cast<size_t>(n) * kMemorySize, 0.0f);
       for (int i = R - 1; i >= 0; --i) {
@@ -408,12 +444,6 @@ void Trainer::optimise(bool imitation, UpdateStats& st) {
       st.grad_norm += model::clip_grad_norm(model_.params(), config_.max_grad_norm);
       adam_.step();
       model_.params_changed();
-      ++steps;
-      const double denom = static_cast<double>(R) * n;
-      st.policy_loss += pol_sum / denom;
-      st.value_loss += val_sum / denom;
-      st.entropy += ent_sum / denom;
-      st.bc_loss += bc_sum / denom;
     }
   }
   if (steps > 0) {
@@ -423,6 +453,7 @@ void Trainer::optimise(bool imitation, UpdateStats& st) {
     st.bc_loss /= steps;
     st.grad_norm /= steps;
   }
+  model_.set_critic_trunk_gradient(true);
   st.bc_accuracy = labelled > 0 ? static_cast<double>(correct) / labelled : 0.0;
 }
 

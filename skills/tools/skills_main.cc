@@ -11,6 +11,7 @@
 #include "vlmhrl/skills/evaluate.h"
 #include "vlmhrl/skills/skill_levels.h"
 #include "vlmhrl/skills/train_loop.h"
+#include "vlmhrl/skills/trainer.h"
 
 using namespace vlmhrl;
 
@@ -37,6 +38,9 @@ int main(int argc, char** argv) {
   train->add_option("--bc-epochs", job.config.bc_epochs, "epochs per update during imitation");
   train->add_option("--bc-batch-size", job.config.bc_batch_size,
                     "frames per minibatch during imitation");
+  bool critic_shared = false;
+  train->add_flag("--bc-critic-shared", critic_shared,
+                  "during imitation let the value loss train the shared trunk too");
   train->add_option("--eval-gate", job.eval_gate,
                     "training success needed before a periodic evaluation");
   train->add_option("--lr", job.config.lr, "Adam learning rate during PPO");
@@ -66,6 +70,20 @@ int main(int argc, char** argv) {
   ev->add_option("--batch", batch, "concurrent episodes");
   ev->add_option("--seed", eval_seed, "evaluation seed");
 
+  auto* probe = app.add_subcommand(
+      "probe", "imitation diagnostics: expert-driven batches, held-out accuracy, refits");
+  int probe_rounds = 1, probe_epochs = 50;
+  skills::TrainConfig pcfg;
+  pcfg.bc_lr = 1e-4;
+  probe->add_option("--skill", skill_name, "skill")->required();
+  probe->add_option("--procs", pcfg.procs, "parallel environments (frames = procs x 40)");
+  probe->add_option("--rounds", probe_rounds, "fresh batches");
+  probe->add_option("--epochs", probe_epochs, "refits per batch");
+  probe->add_option("--bc-lr", pcfg.bc_lr, "Adam learning rate");
+  probe->add_option("--bc-batch-size", pcfg.bc_batch_size, "frames per minibatch");
+  probe->add_option("--seed", pcfg.seed, "seed");
+  probe->add_flag("--bc-critic-shared", critic_shared, "value loss trains the trunk too");
+
   CLI11_PARSE(app, argc, argv);
   try {
     if (threads > 0) model::set_num_threads(threads);
@@ -77,8 +95,36 @@ int main(int argc, char** argv) {
       job.config.level = std::string(skills::basic_level(skill));
       job.frames = static_cast<int64_t>(frames);
       job.config.bc_frames = static_cast<int64_t>(bc_frames);
+      job.config.bc_critic_detached = !critic_shared;
       job.out_dir = out_dir.empty() ? "out/skills/" + sname : out_dir;
       return skills::run_training(job);
+    }
+    if (*probe) {
+      pcfg.level = std::string(skills::basic_level(skill));
+      pcfg.bc_critic_detached = !critic_shared;
+      pcfg.bc_frames = int64_t{1} << 40;         // imitation throughout
+      pcfg.bc_expert_frames = int64_t{1} << 40;  // beta = 1: the expert drives
+      skills::ACModel net(pcfg.seed);
+      skills::Vocab vocab;
+      skills::Trainer tr(pcfg, net, vocab);
+      for (int r = 0; r < probe_rounds; ++r) {
+        tr.collect_only(true);
+        const auto own = tr.measure_imitation(false), other = tr.measure_imitation(true);
+        std::printf(
+            "round %d held-out: ce %.4f acc %.4f | swapped instructions: ce %.4f acc %.4f\n", r,
+            own.bc_loss, own.bc_accuracy, other.bc_loss, other.bc_accuracy);
+        for (int e = 0; e < probe_epochs; ++e) {
+          const auto st = tr.refit();
+          if (e % 10 == 9 || e + 1 == probe_epochs)
+            std::printf("round %d epoch %d: train ce %.4f acc %.4f\n", r, e + 1, st.bc_loss,
+                        st.bc_accuracy);
+        }
+        const auto fit = tr.measure_imitation(false), fsw = tr.measure_imitation(true);
+        std::printf("round %d fitted batch: ce %.4f acc %.4f | swapped: ce %.4f acc %.4f\n", r,
+                    fit.bc_loss, fit.bc_accuracy, fsw.bc_loss, fsw.bc_accuracy);
+        std::fflush(stdout);
+      }
+      return 0;
     }
     if (*ev) {
       if (weights.empty())

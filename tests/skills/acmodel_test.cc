@@ -283,5 +283,48 @@ TEST(ACModel, MaskZeroEqualsZeroMemoryAndEvalIsBatchIndependent) {
   }
 }
 
+// set_critic_trunk_gradient(false): the value gradient trains the critic head only. With a
+// value-only loss every parameter outside critic.* gets zero gradient, the critic head gets
+// exactly the full-backward gradient, and the policy-only gradient is unchanged.
+TEST(ACModel, DetachedCriticTrainsTheCriticHeadOnly) {
+  ACModel m(8);
+  Fixture f;
+  StepCache c;
+  auto& ps = m.params();
+  auto grads_of = [&](bool attached, bool with_logits, bool with_value) {
+    m.set_critic_trunk_gradient(attached);
+    m.forward(f.input(0, f.mem0.data()), c, /*train=*/true);
+    ps.zero_grad();
+    m.backward(c, with_logits ? f.wl[0].data() : nullptr, with_value ? f.wv[0].data() : nullptr,
+               nullptr, nullptr);
+    m.set_critic_trunk_gradient(true);
+    return std::vector<float>(ps.grads(), ps.grads() + ps.size());
+  };
+  const auto full_v = grads_of(true, false, true);
+  const auto head_v = grads_of(false, false, true);
+  const auto full_pv = grads_of(true, true, true);
+  const auto head_pv = grads_of(false, true, true);
+  const auto pol = grads_of(true, true, false);
+  int64_t trunk_nonzero = 0, head_params = 0;
+  for (const auto& info : ps.infos()) {
+    const bool head = info.name.rfind("critic.", 0) == 0;
+    for (int64_t i = 0; i < info.numel; ++i) {
+      const size_t k = static_cast<size_t>(info.offset + i);
+      if (head) {
+        ++head_params;
+        EXPECT_EQ(head_v[k], full_v[k]) << info.name;
+      } else {
+        EXPECT_EQ(head_v[k], 0.0f) << info.name;
+        trunk_nonzero += full_v[k] != 0.0f;
+        // Policy + detached value == policy alone outside the critic head.
+        EXPECT_NEAR(head_pv[k], pol[k], 1e-6f + 1e-5f * std::abs(pol[k])) << info.name;
+      }
+    }
+  }
+  EXPECT_EQ(head_params, 64 * 128 + 64 + 64 + 1);
+  EXPECT_GT(trunk_nonzero, 100000);  // attached, the value loss reaches the trunk
+  EXPECT_NE(full_pv, head_pv);
+}
+
 }  // namespace
 }  // namespace vlmhrl::skills

@@ -99,6 +99,11 @@ class ACModel {
   // input, already multiplied by the mask.
   void backward(StepCache& cache, const float* dlogits, const float* dvalue, const float* dmem_out,
                 float* dmem_in);
+  // When false, the critic's gradient stops at the memory embedding: dvalue trains the critic
+  // head only (used during imitation, where the value loss on 20x returns would otherwise
+  // dominate the shared trunk's gradient). Default true (PPO: the full model).
+  void set_critic_trunk_gradient(bool on) { critic_trunk_gradient_ = on; }
+  bool critic_trunk_gradient() const { return critic_trunk_gradient_; }
 
  private:
   struct ConvIds {
@@ -129,6 +134,7 @@ class ACModel {
   std::array<LinIds, 2> film_gamma_, film_beta_;
   LinIds actor0_, actor2_, critic0_, critic2_;
 
+  bool critic_trunk_gradient_ = true;
   std::array<std::vector<float>, 6> wperm_;  // [128, 9*128] conv weights, column (u*3+v)*C+c
   // Scratch (grow-only).
   std::vector<float> cols_, dcols_, dwperm_;

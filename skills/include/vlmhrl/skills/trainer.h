@@ -54,6 +54,10 @@ struct TrainConfig {
   int bc_epochs = 1;        // fresh DAgger data beats re-use per unit of compute
   int bc_batch_size = 320;  // frames per minibatch during imitation
   double bc_value_coef = 0.5;
+  // During imitation the value loss trains the critic head only (see
+  // ACModel::set_critic_trunk_gradient): its gradient on 20x returns is ~100x the
+  // cross-entropy's and, shared, it stalled imitation at ~60% accuracy.
+  bool bc_critic_detached = true;
 };
 
 struct UpdateStats {
@@ -88,11 +92,20 @@ class Trainer {
   // Resume: sets the counters (the environments start fresh episodes).
   void set_progress(int64_t frames, int64_t updates);
 
+  // Diagnostics of imitation (vlmhrl-skills probe). collect_only() collects one batch as
+  // update() would (counters unchanged, no optimisation). refit() runs one more imitation
+  // optimisation phase (bc_epochs) on the last batch. measure_imitation() only measures the
+  // cross-entropy and accuracy on the last batch (no step); with swap_instructions each
+  // sequence reads the instruction of another sequence of the minibatch instead of its own.
+  UpdateStats collect_only(bool imitation);
+  UpdateStats refit();
+  UpdateStats measure_imitation(bool swap_instructions);
+
  private:
   struct Batch;
   void collect(bool imitation, UpdateStats& st);
   void compute_advantages();
-  void optimise(bool imitation, UpdateStats& st);
+  void optimise(bool imitation, UpdateStats& st, bool step = true, bool swap_instr = false);
   void reset_env(int p);
 
   TrainConfig config_;
