@@ -17,3 +17,10 @@ protobuf_generate(TARGET vlmhrl_client LANGUAGE grpc
                   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${health_out})
 
 vlmhrl_executable(NAME vlmhrl SOURCES tools/vlmhrl.cc DEPS vlmhrl_client)
+
+# vlmhrl-agent: simulated BabyAI agents against a server (needs env/ and agent/ for the
+# environment and the oracle skills; it uses no model internals).
+if(TARGET vlmhrl_agent)
+  vlmhrl_executable(NAME vlmhrl-agent SOURCES tools/vlmhrl_agent.cc
+                    DEPS vlmhrl_client vlmhrl_agent vlmhrl_env CLI11::CLI11)
+endif()

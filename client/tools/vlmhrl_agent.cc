@@ -1,0 +1,451 @@
+// vlmhrl-agent: a simulated robot that runs BabyAI episodes against a vlmhrl server.
+//   vlmhrl-agent --server ADDR --level NAME --episodes N --concurrency K [--record ep.gif]
+//
+// Each of K threads runs episodes of the level with its own environment. The agent keeps
+// the episode's history itself (goal, first observation, every finished subgoal with its
+// post-action observations, status and reward) and sends it whole with ProposeSubgoal at
+// every subgoal boundary; it then runs the proposed subgoal's skill locally and reports the
+// result with ReportSubgoalResult (the first report carries the EpisodeStart).
+//
+// Skills: "oracle" only, i.e. the env's privileged expert planner acting on the subgoal's
+// instruction (an upper bound; the server has no trained skills to serve through RunSkill
+// yet). The step budget per subgoal is 16 and the oracle Psi decides success, as in the
+// trainer (agent::run_subgoal).
+//
+// Failures: UNAVAILABLE, DEADLINE_EXCEEDED and RESOURCE_EXHAUSTED are retried with backoff
+// for up to --retry-s seconds (reports are idempotent per (run_id, episode_id, subgoal_seq),
+// so a retry never double-counts); any other error ends the episode (counted as an error).
+// --ack-log FILE appends "run_id episode_id subgoal_seq" for every acknowledged report.
+//
+// Prints one line per episode on stderr and a summary on stdout:
+//   episodes N success_rate S mean_return R mean_subgoals M errors E ...
+#include <grpcpp/grpcpp.h>
+
+#include <CLI/CLI.hpp>
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <mutex>
+#include <random>
+#include <stdexcept>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "vlmhrl/agent/skill_executor.h"
+#include "vlmhrl/client/client.h"
+#include "vlmhrl/env/levels.h"
+#include "vlmhrl/env/render.h"
+
+namespace {
+
+using namespace vlmhrl;
+using Clock = std::chrono::steady_clock;
+
+struct Options {
+  std::string server = "127.0.0.1:50051";
+  std::string level = "DiscoverHiddenBallBlueBoxR2";
+  std::string task;  // default: the level
+  int episodes = 10;
+  int concurrency = 1;
+  std::uint64_t seed = 1;
+  std::string history = "abstract";
+  bool greedy = false;
+  bool eval = false;  // training_enabled = false
+  int budget = 16;
+  std::string skills = "oracle";
+  std::string record;
+  std::string run_id;
+  std::string ack_log;
+  double retry_s = 60.0;
+  int timeout_ms = 10000;
+  bool quiet = false;
+};
+
+bool retryable(const grpc::Status& s) {
+  return s.error_code() == grpc::StatusCode::UNAVAILABLE ||
+         s.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED ||
+         s.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
+}
+
+// Calls `call` until it succeeds, fails for good, or retry_s have passed.
+template <typename F>
+grpc::Status with_retries(const Options& o, std::atomic<std::uint64_t>& retries, F call) {
+  const auto t0 = Clock::now();
+  int delay_ms = 50;
+  for (;;) {
+    grpc::Status s = call();
+    if (s.ok() || !retryable(s)) return s;
+    if (std::chrono::duration<double>(Clock::now() - t0).count() > o.retry_s) return s;
+    ++retries;
+    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+    delay_ms = std::min(delay_ms * 2, 1000);
+  }
+}
+
+std::string random_run_id() {
+  std::random_device rd;
+  char buf[32];
+  std::snprintf(buf, sizeof buf, "run-%08x%08x", rd(), rd());
+  return buf;
+}
+
+v1::Observation to_proto(const uint8_t* bytes, int direction) {
+  v1::Observation o;
+  o.mutable_symbolic()->set_grid(reinterpret_cast<const char*>(bytes), agent::kObservationBytes);
+  o.set_direction(static_cast<std::uint32_t>(direction));
+  return o;
+}
+
+v1::SubgoalStatus to_proto(agent::SubgoalOutcome o) {
+  switch (o) {
+    case agent::SubgoalOutcome::kSuccess:
+      return v1::SUBGOAL_STATUS_SUCCESS;
+    case agent::SubgoalOutcome::kFailure:
+      return v1::SUBGOAL_STATUS_FAILURE;
+    case agent::SubgoalOutcome::kInProgress:
+      break;
+  }
+  return v1::SUBGOAL_STATUS_IN_PROGRESS;
+}
+
+// Renders a full-grid frame before every primitive action (and the caller adds the last).
+class RecordingExecutor final : public agent::SkillExecutor {
+ public:
+  RecordingExecutor(agent::SkillExecutor& inner, env::EpisodeVideo& video, std::string mission)
+      : inner_(inner), video_(video), mission_(std::move(mission)) {}
+  std::string_view name() const override { return inner_.name(); }
+  void begin_subgoal(const env::Subgoal& sg, const std::string& text, bool reset) override {
+    subgoal_ = text;
+    inner_.begin_subgoal(sg, text, reset);
+  }
+  env::Action act(const env::Env& env, std::span<const uint8_t> obs,
+                  const env::SubgoalOracle& oracle) override {
+    frame(env);
+    return inner_.act(env, obs, oracle);
+  }
+  void frame(const env::Env& env) {
+    video_.add(env::add_caption(env::render_full(env, 24),
+                                {mission_, "subgoal: " + subgoal_ + " (oracle skill)"}));
+  }
+
+ private:
+  agent::SkillExecutor& inner_;
+  env::EpisodeVideo& video_;
+  std::string mission_, subgoal_;
+};
+
+struct EpisodeResult {
+  bool finished = false;  // reached the env's end
+  bool error = false;
+  bool truncated = false;  // cut off at the model's capacity
+  double ret = 0.0;
+  int subgoals = 0;
+  int frames = 0;
+  std::string error_message;
+};
+
+struct Shared {
+  const Options& o;
+  client::Client& client;
+  const env::Level& level;
+  std::string run_id;
+  v1::Task task;
+  v1::HistoryMode mode;
+  std::mutex mu;
+  std::ofstream ack;
+  std::vector<double> latencies_ms;
+  std::atomic<std::uint64_t> retries{0};
+  std::atomic<std::uint64_t> reports{0}, duplicates{0}, cache_hits{0}, proposals{0};
+  std::atomic<std::uint64_t> max_version{0};
+};
+
+EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
+  const Options& o = s.o;
+  EpisodeResult res;
+  env::Env e;
+  s.level.reset(e, o.seed + static_cast<std::uint64_t>(index));
+  const std::string episode_id = "ep-" + std::to_string(o.seed) + "-" + std::to_string(index);
+  auto oracle = agent::make_skill_executor(o.skills);
+  std::unique_ptr<RecordingExecutor> recorder;
+  if (video) recorder = std::make_unique<RecordingExecutor>(*oracle, *video, e.mission());
+  agent::SkillExecutor& executor = recorder ? static_cast<agent::SkillExecutor&>(*recorder)
+                                            : static_cast<agent::SkillExecutor&>(*oracle);
+
+  v1::History history;
+  history.set_goal(e.mission());
+  uint8_t obs0[agent::kObservationBytes];
+  e.observe(obs0);
+  *history.mutable_initial_observation() = to_proto(obs0, e.agent_dir());
+  v1::EpisodeStart start;
+  *start.mutable_task() = s.task;
+  start.set_goal(history.goal());
+  *start.mutable_initial_observation() = history.initial_observation();
+  start.set_history_mode(s.mode);
+
+  int previous = -1;
+  const auto& set = s.level.subgoals();
+  for (std::uint32_t seq = 0;; ++seq) {
+    v1::ProposeSubgoalRequest req;
+    req.set_episode_id(episode_id);
+    req.set_run_id(s.run_id);
+    req.set_subgoal_seq(seq);
+    *req.mutable_task() = s.task;
+    *req.mutable_history() = history;
+    req.set_history_mode(s.mode);
+    req.set_greedy(o.greedy);
+    req.set_training_enabled(!o.eval);
+    v1::ProposeSubgoalResponse resp;
+    grpc::Status st = with_retries(o, s.retries, [&] {
+      const auto t0 = Clock::now();
+      grpc::Status r = s.client.propose(req, &resp);
+      if (r.ok()) {
+        const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+        std::lock_guard lock(s.mu);
+        s.latencies_ms.push_back(ms);
+      }
+      return r;
+    });
+    if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT && seq > 0 &&
+        st.error_message().find("the model reads") != std::string::npos) {
+      // The history outgrew the model's token or image capacity: the episode is cut off
+      // there (return 0), as the trainer does.
+      res.truncated = true;
+      res.finished = true;
+      res.ret = 0.0;
+      return res;
+    }
+    if (!st.ok()) {
+      res.error = true;
+      res.error_message = "ProposeSubgoal: " + st.error_message();
+      return res;
+    }
+    ++s.proposals;
+    if (resp.cache_hit()) ++s.cache_hits;
+    std::uint64_t v = s.max_version.load();
+    while (resp.policy_version() > v &&
+           !s.max_version.compare_exchange_weak(v, resp.policy_version())) {
+    }
+    if (resp.subgoal_id() >= set.size()) {
+      res.error = true;
+      res.error_message = "the server proposed subgoal id " + std::to_string(resp.subgoal_id()) +
+                          " outside the level's set";
+      return res;
+    }
+    const env::Subgoal& sg = set[resp.subgoal_id()];
+    const int start_step = e.step_count();
+    const agent::SubgoalRun run = agent::run_subgoal(e, sg, previous, executor, o.budget);
+    previous = sg.id;
+    res.frames += run.steps;
+    res.ret += run.last_reward;
+    ++res.subgoals;
+
+    v1::SubgoalRecord* rec = history.add_subgoals();
+    rec->set_subgoal_seq(seq);
+    rec->set_subgoal_id(resp.subgoal_id());
+    rec->set_subgoal_text(run.text);
+    rec->set_skill(resp.skill());
+    rec->set_start_step(static_cast<std::uint32_t>(start_step));
+    rec->set_end_step(static_cast<std::uint32_t>(e.step_count()));
+    for (int k = 0; k < run.steps; ++k) {
+      *rec->add_observations() = to_proto(
+          &run.observations[static_cast<size_t>(k) * agent::kObservationBytes], e.agent_dir());
+    }
+    rec->set_status(to_proto(run.outcome));
+    rec->set_reward(run.last_reward);
+    rec->set_policy_version(resp.policy_version());
+    rec->set_log_prob(resp.log_prob());
+    rec->set_value(resp.value());
+
+    v1::ReportSubgoalResultRequest rep;
+    rep.set_episode_id(episode_id);
+    rep.set_run_id(s.run_id);
+    *rep.mutable_record() = *rec;
+    if (seq == 0) *rep.mutable_start() = start;
+    rep.set_episode_done(run.episode_done);
+    rep.set_episode_return(res.ret);
+    rep.set_training_enabled(!o.eval);
+    v1::ReportSubgoalResultResponse ack;
+    st = with_retries(o, s.retries, [&] { return s.client.report(rep, &ack); });
+    if (!st.ok()) {
+      res.error = true;
+      res.error_message = "ReportSubgoalResult: " + st.error_message();
+      return res;
+    }
+    ++s.reports;
+    if (ack.duplicate()) ++s.duplicates;
+    if (s.ack.is_open()) {
+      std::lock_guard lock(s.mu);
+      s.ack << s.run_id << ' ' << episode_id << ' ' << seq << '\n' << std::flush;
+    }
+    if (run.episode_done) {
+      if (recorder) recorder->frame(e);
+      res.finished = true;
+      return res;
+    }
+  }
+}
+
+double percentile(std::vector<double> v, double p) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t i = std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size())));
+  return v[i];
+}
+
+int run(const Options& o) {
+  if (o.episodes < 0 || o.concurrency < 1) {
+    throw std::invalid_argument("--episodes must be >= 0 and --concurrency >= 1");
+  }
+  if (o.skills != "oracle") {
+    throw std::invalid_argument(
+        "--skills: only \"oracle\" is available (the server has no "
+        "trained skills to run through RunSkill yet)");
+  }
+  if (o.history != "abstract" && o.history != "full") {
+    throw std::invalid_argument("--history: expected abstract or full");
+  }
+  const auto level = env::make_level(o.level);
+  client::ClientOptions co;
+  co.target = o.server;
+  co.timeout = std::chrono::milliseconds(o.timeout_ms);
+  // Reconnect quickly after a server restart.
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(co.max_receive_message_bytes);
+  args.SetMaxSendMessageSize(co.max_send_message_bytes);
+  args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
+  args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
+  client::Client cl(co,
+                    grpc::CreateCustomChannel(o.server, grpc::InsecureChannelCredentials(), args));
+
+  Shared s{o, cl, *level, o.run_id.empty() ? random_run_id() : o.run_id, {}, {}, {}, {}, {}};
+  s.task.set_name(o.task.empty() ? o.level : o.task);
+  s.mode = o.history == "full" ? v1::HISTORY_MODE_FULL : v1::HISTORY_MODE_ABSTRACT;
+  if (!o.ack_log.empty()) s.ack.open(o.ack_log, std::ios::app);
+
+  // The task's subgoal set must be the level's, in order (ids index both).
+  v1::ServerInfo info;
+  grpc::Status st = with_retries(o, s.retries, [&] { return cl.info(&info); });
+  if (!st.ok()) throw std::runtime_error("GetServerInfo: " + st.error_message());
+  const v1::TaskInfo* ti = nullptr;
+  for (const auto& t : info.tasks()) {
+    if (t.name() == s.task.name()) ti = &t;
+  }
+  if (!ti) throw std::runtime_error("the server has no task " + s.task.name());
+  const auto& set = level->subgoals();
+  bool same = ti->subgoals_size() == static_cast<int>(set.size());
+  for (int i = 0; same && i < ti->subgoals_size(); ++i)
+    same = ti->subgoals(i).text() == set[i].text;
+  if (!same) {
+    throw std::runtime_error("task " + s.task.name() + ": its subgoal set is not level " + o.level +
+                             "'s");
+  }
+  std::fprintf(stderr, "[agent] %s: %d episodes of %s, %d concurrent, %s history, server %s (%s)\n",
+               s.run_id.c_str(), o.episodes, o.level.c_str(), o.concurrency, o.history.c_str(),
+               o.server.c_str(),
+               info.model().preset().empty() ? "no model" : info.model().preset().c_str());
+
+  std::unique_ptr<env::EpisodeVideo> video;
+  if (!o.record.empty()) video = std::make_unique<env::EpisodeVideo>(o.record, 4.0);
+
+  std::vector<EpisodeResult> results(static_cast<size_t>(o.episodes));
+  std::atomic<int> next{0};
+  const auto t0 = Clock::now();
+  std::vector<std::thread> threads;
+  for (int k = 0; k < o.concurrency; ++k) {
+    threads.emplace_back([&] {
+      for (int i = next++; i < o.episodes; i = next++) {
+        EpisodeResult& r = results[static_cast<size_t>(i)];
+        try {
+          r = run_episode(s, i, i == 0 ? video.get() : nullptr);
+        } catch (const std::exception& ex) {
+          r.error = true;
+          r.error_message = ex.what();
+        }
+        if (!o.quiet) {
+          std::lock_guard lock(s.mu);
+          if (r.error) {
+            std::fprintf(stderr, "[agent] episode %d: error: %s\n", i, r.error_message.c_str());
+          } else {
+            std::fprintf(stderr, "[agent] episode %d: return %.3f, %d subgoals, %d frames\n", i,
+                         r.ret, r.subgoals, r.frames);
+          }
+        }
+      }
+    });
+  }
+  for (auto& t : threads) t.join();
+  const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+  if (video) {
+    video->close();
+    std::fprintf(stderr, "[agent] recorded episode 0 (%d frames) to %s\n", video->frames(),
+                 o.record.c_str());
+  }
+
+  int done = 0, errors = 0, successes = 0, truncated = 0;
+  double ret = 0.0, subgoals = 0.0;
+  for (const EpisodeResult& r : results) {
+    if (r.error) {
+      ++errors;
+      continue;
+    }
+    ++done;
+    truncated += r.truncated ? 1 : 0;
+    ret += r.ret;
+    subgoals += r.subgoals;
+    successes += r.ret > 0.0 ? 1 : 0;
+  }
+  const double n = std::max(1, done);
+  std::printf(
+      "episodes %d success_rate %.3f mean_return %.4f mean_subgoals %.2f truncated %d errors %d | "
+      "proposals %llu (%.1f/s) propose_ms p50 %.2f p99 %.2f cache_hits %llu | reports %llu "
+      "duplicates %llu retries %llu | policy_version %llu | wall %.1f s\n",
+      done, successes / n, ret / n, subgoals / n, truncated, errors,
+      static_cast<unsigned long long>(s.proposals.load()),
+      s.proposals.load() / std::max(wall, 1e-9), percentile(s.latencies_ms, 0.5),
+      percentile(s.latencies_ms, 0.99), static_cast<unsigned long long>(s.cache_hits.load()),
+      static_cast<unsigned long long>(s.reports.load()),
+      static_cast<unsigned long long>(s.duplicates.load()),
+      static_cast<unsigned long long>(s.retries.load()),
+      static_cast<unsigned long long>(s.max_version.load()), wall);
+  return errors == 0 ? 0 : 1;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"vlmhrl-agent: simulated BabyAI agents that ask a vlmhrl server for subgoals"};
+  Options o;
+  app.add_option("--server", o.server, "server address host:port")->capture_default_str();
+  app.add_option("--level", o.level, "BabyAI level the agents play")->capture_default_str();
+  app.add_option("--task", o.task, "server task (default: the level's name)");
+  app.add_option("--episodes", o.episodes, "episodes in all")->capture_default_str();
+  app.add_option("--concurrency", o.concurrency, "episodes run at once (threads)")
+      ->capture_default_str();
+  app.add_option("--seed", o.seed, "env seed of episode 0 (episode i uses seed + i)")
+      ->capture_default_str();
+  app.add_option("--history", o.history, "history mode: abstract | full")->capture_default_str();
+  app.add_flag("--greedy", o.greedy, "ask for the most probable subgoal instead of a sample");
+  app.add_flag("--eval", o.eval, "mark episodes as evaluation (training_enabled false)");
+  app.add_option("--budget", o.budget, "primitive steps per subgoal")->capture_default_str();
+  app.add_option("--skills", o.skills, "oracle (the env's privileged planner; local)")
+      ->capture_default_str();
+  app.add_option("--record", o.record, "write episode 0 as a GIF (or .mp4)");
+  app.add_option("--run-id", o.run_id, "run id (default: random per process)");
+  app.add_option("--ack-log", o.ack_log, "append every acknowledged report to this file");
+  app.add_option("--retry-s", o.retry_s, "how long to retry UNAVAILABLE and friends")
+      ->capture_default_str();
+  app.add_option("--timeout-ms", o.timeout_ms, "deadline of each call")->capture_default_str();
+  app.add_flag("--quiet", o.quiet, "no per-episode lines");
+  CLI11_PARSE(app, argc, argv);
+  try {
+    return run(o);
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "vlmhrl-agent: %s\n", e.what());
+    return 2;
+  }
+}
