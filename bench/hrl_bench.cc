@@ -124,8 +124,12 @@ int main(int argc, char** argv) {
     if (mc.resampler.num_media_embeds < 17) mc.resampler.num_media_embeds = 33;
     auto policy = std::make_shared<model::FlamingoPolicy>(mc, 1);
     agent::HighLevelAgent hla(policy, tokenizer, texts);
+    // The first seed whose episode lasts 8 subgoals (else the longest of 64 seeds).
     agent::EpisodeView v = play(*level, 5, 8);
-    while (v.subgoals.size() < 8) v = play(*level, v.subgoals.size() + 100, 8);
+    for (uint64_t seed = 100; seed < 164 && v.subgoals.size() < 8; ++seed) {
+      agent::EpisodeView w = play(*level, seed, 8);
+      if (w.subgoals.size() > v.subgoals.size()) v = std::move(w);
+    }
     // The 9 proposals of the episode (before subgoal 1, ..., after subgoal 8).
     std::vector<agent::EpisodeView> prefixes;
     for (size_t n = 0; n <= v.subgoals.size(); ++n) {
@@ -144,8 +148,9 @@ int main(int argc, char** argv) {
         time_it(min_time, [&] { hla.propose(v, agent::HistoryMode::kAbstract, false, 1); });
     std::printf("%s: params %lld\n", name.c_str(),
                 static_cast<long long>(policy->params().num_parameters()));
-    std::printf("  propose stateless, 8-subgoal history (17 images): %.2f ms wall, %.2f ms cpu\n",
-                last.wall * 1e3, last.cpu * 1e3);
+    std::printf(
+        "  propose stateless, %zu-subgoal history (%zu images): %.2f ms wall, %.2f ms cpu\n",
+        v.subgoals.size(), 1 + 2 * v.subgoals.size(), last.wall * 1e3, last.cpu * 1e3);
     std::printf(
         "  episode of 9 proposals, stateless:   %.2f ms wall per proposal (%.2f ms cpu) "
         "-> %.0f proposals/s\n",
@@ -172,8 +177,12 @@ int main(int argc, char** argv) {
     }
     const double cw = std::chrono::duration<double>(Clock::now() - t0).count();
     const double cc = cpu_seconds() - c0;
-    int K = 0, M = 0;
-    for (int j = 0; j < 4; ++j) K += eps[j].num_subgoals(), M += eps[j].history.media.size();
+    int K = 0, M = 0, T = 0;
+    for (int j = 0; j < 4; ++j) {
+      K += eps[j].num_subgoals();
+      M += static_cast<int>(eps[j].history.media.size());
+      T += static_cast<int>(eps[j].history.ids.size());
+    }
     std::printf("  collect: %lld frames in %.2f s wall (%.2f s cpu) -> %.0f frames/s wall\n",
                 static_cast<long long>(frames), cw, cc, frames / cw);
     model::Adam adam(policy->params(), model::AdamConfig{});
@@ -181,9 +190,9 @@ int main(int argc, char** argv) {
     std::vector<agent::HrlEpisode*> batch = {&eps[0], &eps[1], &eps[2], &eps[3]};
     const Timing upd = time_it(min_time, [&] { ppo.update_minibatch(batch); });
     std::printf(
-        "  update minibatch (4 episodes, %d subgoals, %d images): %.1f ms wall, %.1f ms "
-        "cpu\n",
-        K, M, upd.wall * 1e3, upd.cpu * 1e3);
+        "  update minibatch (4 episodes, %d subgoals, %d tokens, %d images): %.1f ms wall, "
+        "%.1f ms cpu\n",
+        K, T, M, upd.wall * 1e3, upd.cpu * 1e3);
     std::fflush(stdout);
   }
   return 0;

@@ -1,6 +1,7 @@
 #include "vlmhrl/agent/ppo.h"
 
 #include <algorithm>
+#include <cmath>
 #include <cstring>
 #include <stdexcept>
 #include <string>
@@ -124,10 +125,127 @@ LossTerms eq1_episode_loss(TensorView logp, TensorView entropy, TensorView value
   return terms;
 }
 
+SparseRowAdam::SparseRowAdam(model::FlamingoPolicy& policy, model::Adam& adam)
+    : policy_(policy), adam_(adam), wte_(policy.params().at("lm.wte.weight")) {}
+
+bool SparseRowAdam::dense() const {
+  return adam_.config().weight_decay != 0.0f;
+}
+
+void SparseRowAdam::sync() {
+  model::ParamStore& ps = policy_.params();
+  const model::ParamInfo& w = ps.info(wte_);
+  const int64_t rows = w.shape[0], cols = w.numel / rows;
+  if (seen_steps_ != adam_.steps()) {  // first call, or the state was changed elsewhere
+    active_.assign(static_cast<size_t>(rows), 0);
+    rows_.clear();
+    const float* m = adam_.m() + w.offset;
+    const float* v = adam_.v() + w.offset;
+    const float* g = ps.grads() + w.offset;
+    for (int64_t r = 0; r < rows; ++r) {
+      bool nz = false;
+      for (int64_t c = 0; c < cols && !nz; ++c) {
+        const int64_t i = r * cols + c;
+        nz = m[i] != 0.0f || v[i] != 0.0f || g[i] != 0.0f;
+      }
+      if (nz) {
+        active_[static_cast<size_t>(r)] = 1;
+        rows_.push_back(static_cast<int32_t>(r));
+      }
+    }
+    seen_steps_ = adam_.steps();
+  }
+  bool added = false;
+  for (const int32_t r : policy_.wte_rows_written()) {
+    if (r < 0 || r >= rows || active_[static_cast<size_t>(r)]) continue;
+    active_[static_cast<size_t>(r)] = 1;
+    rows_.push_back(r);
+    added = true;
+  }
+  if (added) std::sort(rows_.begin(), rows_.end());
+}
+
+template <class F>
+void SparseRowAdam::for_each_range(F&& f) {
+  model::ParamStore& ps = policy_.params();
+  for (size_t id = 0; id < ps.count(); ++id) {
+    const model::ParamInfo& p = ps.infos()[id];
+    if (p.frozen) continue;
+    if (static_cast<model::ParamStore::Id>(id) != wte_) {
+      f(p.offset, p.numel);
+      continue;
+    }
+    const int64_t cols = p.numel / p.shape[0];
+    // Consecutive active rows form one range (the same element order as a dense pass).
+    size_t i = 0;
+    while (i < rows_.size()) {
+      size_t j = i + 1;
+      while (j < rows_.size() && rows_[j] == rows_[j - 1] + 1) ++j;
+      f(p.offset + static_cast<size_t>(rows_[i]) * static_cast<size_t>(cols),
+        static_cast<int64_t>(j - i) * cols);
+      i = j;
+    }
+  }
+}
+
+double SparseRowAdam::clip_grad_norm(double max_norm) {
+  model::ParamStore& ps = policy_.params();
+  if (dense()) return model::clip_grad_norm(ps, max_norm);
+  sync();
+  // The same double accumulation in the same order as model::grad_norm, minus exact zeros.
+  double ss = 0.0;
+  for_each_range([&](size_t off, int64_t n) {
+    const float* g = ps.grads() + off;
+    for (int64_t i = 0; i < n; ++i) ss += static_cast<double>(g[i]) * g[i];
+  });
+  const double norm = std::sqrt(ss);
+  const double scale = max_norm / (norm + 1e-6);
+  if (scale < 1.0) {
+    const auto s = static_cast<float>(scale);
+    for_each_range([&](size_t off, int64_t n) {
+      float* g = ps.grads() + off;
+      for (int64_t i = 0; i < n; ++i) g[i] *= s;
+    });
+  }
+  return norm;
+}
+
+void SparseRowAdam::step() {
+  if (dense()) {
+    adam_.step();
+    return;
+  }
+  sync();
+  model::ParamStore& ps = policy_.params();
+  // model::Adam::step() with weight_decay 0, expression for expression.
+  const int64_t t = adam_.steps() + 1;
+  adam_.set_steps(t);
+  const model::AdamConfig& c = adam_.config();
+  const double bc1 = 1.0 - std::pow(static_cast<double>(c.beta1), static_cast<double>(t));
+  const double bc2 = 1.0 - std::pow(static_cast<double>(c.beta2), static_cast<double>(t));
+  const float step_size = static_cast<float>(c.lr / bc1);
+  const float bc2_sqrt = static_cast<float>(std::sqrt(bc2));
+  for_each_range([&](size_t off, int64_t n) {
+    float* w = ps.data() + off;
+    const float* g = ps.grads() + off;
+    float* m = adam_.m() + off;
+    float* v = adam_.v() + off;
+    for (int64_t i = 0; i < n; ++i) {
+      const float gi = g[i];
+      m[i] = c.beta1 * m[i] + (1.0f - c.beta1) * gi;
+      v[i] = c.beta2 * v[i] + (1.0f - c.beta2) * gi * gi;
+      const float denom = std::sqrt(v[i]) / bc2_sqrt + c.eps;
+      w[i] -= step_size * m[i] / denom;
+    }
+  });
+  seen_steps_ = t;
+}
+
 HrlPpo::HrlPpo(model::FlamingoPolicy& policy, model::Adam& adam, PpoConfig config,
                std::span<const uint8_t> action_mask)
     : policy_(policy),
       adam_(adam),
+      sparse_(policy, adam),
       config_(config),
       action_mask_(action_mask.begin(), action_mask.end()) {
   if (config_.epochs < 1 || config_.minibatch_episodes < 1)
@@ -142,7 +260,9 @@ MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
   std::vector<int> ks;
   images_.clear();
   media_index_.clear();
-  std::vector<int64_t> first_image;
+  std::vector<int64_t> first_image, tokens_used, media_used;
+  const bool trim =
+      config_.trim_after_last_decision && mc.vision.bn_mode == model::BnMode::kRunningStats;
   for (HrlEpisode* ep : episodes) {
     const int K = ep->num_subgoals();
     if (K < 1 || ep->advantages.size() != static_cast<size_t>(K) ||
@@ -153,14 +273,26 @@ MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
     if (static_cast<int64_t>(ep->images.size()) != M * bytes)
       throw std::invalid_argument("ppo: episode has " + std::to_string(ep->images.size()) +
                                   " image bytes for " + std::to_string(M) + " images");
+    // Causality: the outputs at D[0..K-1] do not depend on the tokens after D[K-1] (the last
+    // subgoal's text, images and status), nor on those images. With per-image BatchNorm
+    // (running statistics) dropping them is exact; with batch statistics every image of the
+    // final history stays in the batch (models.md 6.4).
+    int64_t T_used = static_cast<int64_t>(ep->history.ids.size()), M_used = M;
+    if (trim) {
+      T_used = ep->history.decision_positions[static_cast<size_t>(K - 1)] + 1;
+      M_used = 0;
+      for (int64_t t = 0; t < T_used; ++t) M_used += ep->history.media_locations[t] != 0;
+    }
+    tokens_used.push_back(T_used);
+    media_used.push_back(M_used);
     first_image.push_back(static_cast<int64_t>(media_index_.size()));
-    images_.insert(images_.end(), ep->images.begin(), ep->images.end());
-    for (int64_t m = 0; m < M; ++m) media_index_.push_back(static_cast<int32_t>(m));
+    images_.insert(images_.end(), ep->images.begin(), ep->images.begin() + M_used * bytes);
+    for (int64_t m = 0; m < M_used; ++m) media_index_.push_back(static_cast<int32_t>(m));
   }
   const auto weights = eq1_weights(ks);
   const int64_t N = static_cast<int64_t>(media_index_.size());
 
-  policy_.params().zero_grad();
+  policy_.zero_grad();
   encode_arena_.reset();
   model::FlamingoEncodePass enc;
   TensorView latents = policy_.encode_images(enc, images_, media_index_, encode_arena_, true);
@@ -169,11 +301,12 @@ MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
   for (size_t j = 0; j < episodes.size(); ++j) {
     HrlEpisode& ep = *episodes[j];
     const int64_t K = ks[j];
-    const int64_t M = static_cast<int64_t>(ep.history.media.size());
+    const int64_t M = media_used[j];
+    const auto T_used = static_cast<size_t>(tokens_used[j]);
     episode_arena_.reset();
     model::FlamingoEpisode fe;
-    fe.ids = ep.history.ids;
-    fe.media_locations = ep.history.media_locations;
+    fe.ids = std::span<const int32_t>(ep.history.ids).first(T_used);
+    fe.media_locations = std::span<const uint8_t>(ep.history.media_locations).first(T_used);
     fe.decision_positions =
         std::span<const int32_t>(ep.history.decision_positions).first(static_cast<size_t>(K));
     fe.action_mask = action_mask_;
@@ -192,8 +325,8 @@ MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
     policy_.backward(pass, dlogits, dvalue, dlat, episode_arena_);
   }
   policy_.encode_backward(enc, dlatents, encode_arena_);
-  stats.grad_norm = model::clip_grad_norm(policy_.params(), config_.max_grad_norm);
-  adam_.step();
+  stats.grad_norm = sparse_.clip_grad_norm(config_.max_grad_norm);
+  sparse_.step();
   return stats;
 }
 

@@ -194,6 +194,7 @@ void HrlTrainer::load_checkpoint(const fs::path& dir) {
   f.read_f32(em, std::span<float>(adam_->m(), n));
   f.read_f32(ev, std::span<float>(adam_->v(), n));
   adam_->set_steps(std::stoll(meta(md, "adam_steps", tp)));
+  ppo_->optimizer_state_changed();
   frames_ = std::stoll(meta(md, "frames", tp));
   iterations_ = std::stoll(meta(md, "iterations", tp));
   episodes_ = std::stoll(meta(md, "episodes", tp));

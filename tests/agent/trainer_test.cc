@@ -5,8 +5,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <memory>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -73,6 +76,112 @@ TEST(HrlPpo, RolloutLogProbabilitiesEqualEpochZeroUpdate) {
   for (size_t j = 0; j < eps.size(); ++j)
     for (size_t k = 0; k < w[j].size(); ++k) expected -= w[j][k] * eps[j].advantages[k];
   EXPECT_NEAR(s.terms.policy, expected, 1e-3 * (1 + std::fabs(expected)));
+}
+
+// Gradients of a PPO-like loss on one collected episode (same inputs give the same gradients).
+void episode_gradients(model::FlamingoPolicy& p, const HrlEpisode& ep,
+                       std::span<const uint8_t> mask, model::Arena& arena) {
+  arena.reset();
+  p.zero_grad();
+  model::FlamingoEncodePass enc;
+  std::vector<int32_t> index(ep.history.media.size());
+  for (size_t m = 0; m < index.size(); ++m) index[m] = static_cast<int32_t>(m);
+  const model::TensorView lat = p.encode_images(enc, ep.images, index, arena, true);
+  const model::TensorView dlat = arena.alloc_zero({lat.dim(0), lat.dim(1), lat.dim(2)});
+  const int K = ep.num_subgoals();
+  model::FlamingoEpisode fe{ep.history.ids, ep.history.media_locations,
+                            std::span<const int32_t>(ep.history.decision_positions).first(K), mask};
+  model::FlamingoEpisodePass pass;
+  const model::FlamingoOutputs out = p.forward(pass, fe, lat, arena);
+  const model::TensorView dlogits = arena.alloc({K, out.logp.dim(1)});
+  const model::TensorView dvalue = arena.alloc({K});
+  const std::vector<float> w(static_cast<size_t>(K), 1.0f / static_cast<float>(K));
+  std::vector<float> adv(static_cast<size_t>(K), 1.0f), ret(static_cast<size_t>(K), 2.0f);
+  std::vector<float> lp_old(static_cast<size_t>(K), -1.0f), v_old(static_cast<size_t>(K), 0.5f);
+  const EpisodeTargets t{ep.actions, lp_old, v_old, adv, ret};
+  eq1_episode_loss(out.logp, out.entropy, out.value, t, w, LossCoefs{}, dlogits, dvalue, arena);
+  p.backward(pass, dlogits, dvalue, dlat, arena);
+  p.encode_backward(enc, dlat, arena);
+}
+
+TEST(SparseRowAdam, EqualsDenseClipAndAdamBitForBit) {
+  HrlTrainer t(tiny_train_config());
+  AgentRng rng(5);
+  model::Arena arena;
+  OracleSkillExecutor oracle;
+  std::vector<HrlEpisode> eps;
+  for (uint64_t s = 0; s < 3; ++s)
+    eps.push_back(collect_episode(t.policy(), t.tokenizer(), t.level(), 300 + s, t.actions(),
+                                  oracle, HrlTrainConfig{}.rollout, &rng, arena));
+  const model::FlamingoConfig mc = t.policy().config();
+  model::FlamingoPolicy dense_p(mc, 9), sparse_p(mc, 9);
+  model::AdamConfig ac;
+  ac.lr = 1e-2f;
+  model::Adam dense_adam(dense_p.params(), ac), sparse_adam(sparse_p.params(), ac);
+  auto sparse = std::make_unique<SparseRowAdam>(sparse_p, sparse_adam);
+  const size_t n = dense_p.params().size();
+  for (int step = 0; step < 6; ++step) {
+    const HrlEpisode& ep = eps[static_cast<size_t>(step) % eps.size()];
+    episode_gradients(dense_p, ep, t.actions().mask(), arena);
+    episode_gradients(sparse_p, ep, t.actions().mask(), arena);
+    const double max_norm = step % 2 == 0 ? 1e-3 : 1e6;  // clipping on, then off
+    const double n1 = model::clip_grad_norm(dense_p.params(), max_norm);
+    const double n2 = sparse->clip_grad_norm(max_norm);
+    EXPECT_EQ(n1, n2) << "step " << step;
+    dense_adam.step();
+    sparse->step();
+    if (step == 2) {  // as after a checkpoint load: a new object rebuilds its rows from m and v
+      const size_t rows = sparse->active_rows().size();
+      sparse = std::make_unique<SparseRowAdam>(sparse_p, sparse_adam);
+      sparse->clip_grad_norm(1e9);  // syncs; the gradient is unchanged (no clipping)
+      EXPECT_EQ(sparse->active_rows().size(), rows);
+    }
+    EXPECT_EQ(sparse_adam.steps(), dense_adam.steps());
+    ASSERT_EQ(0, std::memcmp(dense_p.params().data(), sparse_p.params().data(), n * 4))
+        << "step " << step;
+    ASSERT_EQ(0, std::memcmp(dense_adam.m(), sparse_adam.m(), n * 4)) << "step " << step;
+    ASSERT_EQ(0, std::memcmp(dense_adam.v(), sparse_adam.v(), n * 4)) << "step " << step;
+  }
+  // Only a handful of the 50257 embedding rows were ever touched.
+  EXPECT_GT(sparse->active_rows().size(), 5u);
+  EXPECT_LT(sparse->active_rows().size(), 200u);
+}
+
+TEST(HrlPpo, TrimmingAfterTheLastDecisionChangesNothing) {
+  HrlTrainer t(tiny_train_config());
+  AgentRng rng(13);
+  model::Arena arena;
+  OracleSkillExecutor oracle;
+  std::vector<HrlEpisode> eps;
+  for (uint64_t s = 0; s < 3; ++s) {
+    eps.push_back(collect_episode(t.policy(), t.tokenizer(), t.level(), 500 + s, t.actions(),
+                                  oracle, HrlTrainConfig{}.rollout, &rng, arena));
+    compute_advantages(eps.back(), 0.99f, 0.99f);
+  }
+  std::vector<HrlEpisode*> batch;
+  for (auto& e : eps) {
+    batch.push_back(&e);
+    // The last subgoal's tokens and images are there to be trimmed.
+    EXPECT_LT(e.history.decision_positions[e.num_subgoals() - 1] + 1,
+              static_cast<int32_t>(e.history.ids.size()));
+  }
+  const model::FlamingoConfig mc = t.policy().config();
+  ASSERT_EQ(mc.vision.bn_mode, model::BnMode::kRunningStats);
+  model::FlamingoPolicy p1(mc, 4), p2(mc, 4);
+  for (model::FlamingoPolicy* p : {&p1, &p2})
+    for (const auto& g : p->xattn()) {  // open gates: the media path carries gradient
+      p->params().value(g.attn_gate()).data[0] = 0.3f;
+      p->params().value(g.ff_gate()).data[0] = 0.3f;
+    }
+  model::Adam a1(p1.params(), model::AdamConfig{}), a2(p2.params(), model::AdamConfig{});
+  PpoConfig full, trimmed;
+  full.trim_after_last_decision = false;
+  HrlPpo u1(p1, a1, full, t.actions().mask()), u2(p2, a2, trimmed, t.actions().mask());
+  const MinibatchStats s1 = u1.update_minibatch(batch), s2 = u2.update_minibatch(batch);
+  EXPECT_NEAR(s1.terms.loss, s2.terms.loss, 1e-5 * (1 + std::fabs(s1.terms.loss)));
+  EXPECT_NEAR(s1.grad_norm, s2.grad_norm, 1e-4 * (1 + s1.grad_norm));
+  for (size_t j = 0; j < eps.size(); ++j)
+    for (size_t k = 0; k < s1.logp[j].size(); ++k) EXPECT_NEAR(s1.logp[j][k], s2.logp[j][k], 1e-5);
 }
 
 TEST(HrlPpo, EpisodesCarryConsistentRecords) {

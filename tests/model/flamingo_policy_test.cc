@@ -532,7 +532,10 @@ TEST(FlamingoConfigJson, RoundTripsAndValidates) {
   c.vision.bn_mode = BnMode::kRunningStats;
   c.xattn.media_mode = MediaMode::kOnlyImmediate;
   EXPECT_EQ(FlamingoConfig::from_json(c.to_json()), c);
-  EXPECT_EQ(FlamingoConfig::small().d(), Gpt2Config::small().n_embd);
+  // `small` is the PyTorch yardstick's small LM: 4 blocks, 128 wide, 4 heads.
+  EXPECT_EQ(FlamingoConfig::small().d(), 128);
+  EXPECT_EQ(FlamingoConfig::small().lm.n_layer, 4);
+  EXPECT_EQ(FlamingoConfig::small().lm.n_head, 4);
   EXPECT_THROW(FlamingoConfig::from_json(R"({"lm_mode":"frozen"})"), std::invalid_argument);
   EXPECT_THROW(FlamingoConfig::from_json(R"({"vision":{"input":"rgb","rgb_size":50}})"),
                std::invalid_argument);

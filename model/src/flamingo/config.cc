@@ -63,16 +63,20 @@ FlamingoConfig FlamingoConfig::distilgpt2() {
 
 FlamingoConfig FlamingoConfig::small() {
   FlamingoConfig c;
+  // The PyTorch yardstick's `small` LM (shared/bench/pytorch-yardstick/torch_ref.py): 4 blocks,
+  // 128 wide, 4 heads of 32. Gpt2Config::small() (256 wide) is the stand-alone GPT-2 preset.
   c.lm = Gpt2Config::small();
+  c.lm.n_embd = 128;
+  c.lm.n_head = 4;
   c.vision.width = 128;
   c.resampler.depth = 1;
   c.resampler.heads = 4;
-  c.resampler.dim_head = 64;
+  c.resampler.dim_head = 32;
   c.resampler.num_latents = 16;
   c.resampler.num_media_embeds = 129;
-  c.xattn.every = 2;
+  c.xattn.every = 3;
   c.xattn.heads = 4;
-  c.xattn.dim_head = 64;
+  c.xattn.dim_head = 32;
   return c;
 }
 

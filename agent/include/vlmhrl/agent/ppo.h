@@ -1,7 +1,8 @@
 // The high-level PPO of Algorithm 1 (models.md 6.5-6.7): per-subgoal GAE, the per-subgoal loss
 // terms of Equation 1 with the mask normalisation, and the minibatch update (encode every
 // image of the minibatch once, forward per episode on its final history, backward per episode,
-// one encode_backward, global grad-norm clip, Adam step).
+// one encode_backward, global grad-norm clip, Adam step; the clip and the step skip the
+// token-embedding rows that are exactly zero, see SparseRowAdam).
 #pragma once
 
 #include <cstdint>
@@ -60,11 +61,50 @@ LossTerms eq1_episode_loss(model::TensorView logp, model::TensorView entropy,
                            model::TensorView dlogits, model::TensorView dvalue,
                            model::Arena& arena);
 
+// Global grad-norm clipping and Adam steps over a FlamingoPolicy's parameters, bit for bit
+// equal to model::clip_grad_norm(policy.params(), ...) and model::Adam::step(), that skip the
+// token-embedding (lm.wte, 50257 rows) rows whose gradient, first and second moments are all
+// zero: for such a row Adam's update is exactly 0 and its moments stay 0, and its squared
+// gradient adds exactly 0 to the norm. A row joins the active set when backward() writes its
+// gradient (FlamingoPolicy::wte_rows_written) and stays in it. When the Adam state was changed
+// elsewhere (another step count, e.g. a loaded checkpoint) the active set is rebuilt from the
+// nonzero rows of m, v and the gradient. With weight decay every row changes, so both calls
+// fall back to the dense functions. Contract: lm.wte's gradient is written only by the
+// policy's backward() and cleared by its zero_grad() (as FlamingoPolicy::zero_grad assumes).
+class SparseRowAdam {
+ public:
+  SparseRowAdam(model::FlamingoPolicy& policy, model::Adam& adam);
+  // Returns the pre-clip norm (model::clip_grad_norm).
+  double clip_grad_norm(double max_norm);
+  void step();
+  // Rebuild the active set at the next call (after writing Adam's m/v from outside).
+  void invalidate() { seen_steps_ = -1; }
+  // Active token-embedding rows (sorted); for tests.
+  const std::vector<int32_t>& active_rows() const { return rows_; }
+
+ private:
+  bool dense() const;
+  void sync();
+  template <class F>
+  void for_each_range(F&& f);  // f(offset, count) over every trainable float, in store order
+
+  model::FlamingoPolicy& policy_;
+  model::Adam& adam_;
+  model::ParamStore::Id wte_ = -1;
+  int64_t seen_steps_ = -1;  // adam steps after our last step (-1: not synced)
+  std::vector<uint8_t> active_;
+  std::vector<int32_t> rows_;
+};
+
 struct PpoConfig {
   int epochs = 4;              // K
   int minibatch_episodes = 4;  // M
   LossCoefs loss;
   float max_grad_norm = 0.5f;
+  // Run the update forward only up to the last used decision position D[K-1] (and only the
+  // images before it). Exact by causality; applied only with BnMode::kRunningStats (with batch
+  // statistics the set of images changes the normalisation).
+  bool trim_after_last_decision = true;
 };
 
 struct MinibatchStats {
@@ -93,10 +133,13 @@ class HrlPpo {
   // K epochs over the episodes: shuffle (rng), split into floor(N/M) minibatches, step each.
   UpdateStats update(std::vector<HrlEpisode>& episodes, AgentRng& rng);
   const PpoConfig& config() const { return config_; }
+  // Call after Adam's state was written from outside (a loaded checkpoint).
+  void optimizer_state_changed() { sparse_.invalidate(); }
 
  private:
   model::FlamingoPolicy& policy_;
   model::Adam& adam_;
+  SparseRowAdam sparse_;
   PpoConfig config_;
   std::vector<uint8_t> action_mask_;
   model::Arena encode_arena_, episode_arena_;

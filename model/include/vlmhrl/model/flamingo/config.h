@@ -8,11 +8,13 @@
 //   (cross_attn_every 3), symbolic vision trunk 768 wide, resampler depth 2 with 64 latents,
 //   8 heads x 64, ff x4, num_media_embeds 16 (the authors' default, which fits abstract
 //   histories of up to 7 subgoals; raise it for longer histories).
-// - small (the CPU default): d = 256 (GPT-2 `small` preset: 4 blocks, 4 heads), cross-attention
-//   after blocks 0 and 2 (cross_attn_every 2: two gated blocks, as in distilgpt2, and one LM
-//   block still mixes the last cross-attended features), vision trunk 128 wide followed by a
-//   bias-free Linear 128 -> 256 on the 49 tokens, resampler depth 1 with 16 latents, 4 heads x
-//   64, ff x4, num_media_embeds 129 (1 + 2 * 64 subgoals of abstract history).
+// - small (the CPU default): the PyTorch yardstick's `small` LM (torch_ref.py LM_CONFIGS):
+//   d = 128, 4 GPT-2 blocks, 4 heads of 32, GPT-2 vocabulary and 1024 positions;
+//   cross-attention after blocks 0 and 3 (cross_attn_every 3, as distilgpt2 and the
+//   yardstick), vision trunk 128 wide (= d, so no projection), resampler depth 1 with 16
+//   latents, 4 heads x 32, ff x4, num_media_embeds 129 (1 + 2 * 64 subgoals of abstract
+//   history). The yardstick's own defaults for the resampler are depth 2 and 64 latents: run it
+//   with --perceiver-depth 1 --latents 16 to compare like with like.
 #pragma once
 
 #include <cstdint>

@@ -157,6 +157,9 @@ class FlamingoPolicy {
   // gradient is sparse. Gradients written by other code into lm.wte must be cleared with
   // params().zero_grad().
   void zero_grad();
+  // Token-embedding rows (ids, unsorted, possibly repeated) whose gradient backward() wrote
+  // since the last zero_grad(); every other lm.wte gradient row is zero after zero_grad().
+  std::span<const int32_t> wte_rows_written() const { return wte_rows_; }
 
   // ---- images -> latents ------------------------------------------------------------------
   // images: N * config().image_bytes() bytes; media_index[i]: image i's 0-based position in its
