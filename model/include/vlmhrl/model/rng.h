@@ -3,6 +3,7 @@
 // same stream on any machine and standard library. Also the PyTorch-style initialisers.
 #pragma once
 
+#include <array>
 #include <cstdint>
 
 #include "vlmhrl/model/tensor.h"
@@ -25,9 +26,16 @@ class Rng {
   // Standard normal (Box-Muller in double; the second value of each pair is kept).
   float normal();
   float normal(float mean, float std) { return mean + std * normal(); }
+  // The generator's words, for checkpoints (the spare normal is not part of it: restoring
+  // drops it, so save between whole pairs when normals are drawn).
+  std::array<uint64_t, 4> state() const { return s_; }
+  void set_state(const std::array<uint64_t, 4>& s) {
+    s_ = s;
+    has_spare_ = false;
+  }
 
  private:
-  uint64_t s_[4];
+  std::array<uint64_t, 4> s_{};
   double spare_ = 0.0;
   bool has_spare_ = false;
 };
