@@ -110,6 +110,7 @@ void print_job(std::ostream& out, const v1::TrainJob& j) {
 // Follows a job until it ends or the user interrupts; prints the bar or JSON lines.
 int follow(Client& client, const std::string& id, bool json, CliIo& io) {
   v1::TrainProgress last;
+  std::string last_line;
   bool any = false;
   bool detached = false;
   const grpc::Status st = client.watch(
@@ -126,7 +127,11 @@ int follow(Client& client, const std::string& id, bool json, CliIo& io) {
         } else if (io.tty) {
           io.out << "\r" << progress_line(p) << "\x1b[K" << std::flush;
         } else {
-          io.out << progress_line(p) << "\n" << std::flush;
+          // Without a terminal, one line per distinct snapshot (a checkpoint alone changes
+          // nothing printed).
+          std::string line = progress_line(p);
+          if (line != last_line) io.out << line << "\n" << std::flush;
+          last_line = std::move(line);
         }
       },
       io.interrupted, &detached);
@@ -177,7 +182,9 @@ std::string progress_line(const v1::TrainProgress& p, int width) {
     << p.target_frames() << " frames  iter " << p.iteration();
   if (p.frames_per_second() > 0)
     s << "  " << std::setprecision(0) << p.frames_per_second() << " fps";
-  s << std::setprecision(3) << "  eval " << p.eval_return_mean() << "  " << state_name(p.state());
+  s << std::setprecision(3) << "  eval " << p.eval_return_mean();
+  if (p.policy_version() > 0) s << "  published v" << p.policy_version();
+  s << "  " << state_name(p.state());
   if (!p.message().empty()) s << "  " << p.message();
   return s.str();
 }

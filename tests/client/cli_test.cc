@@ -220,6 +220,9 @@ TEST(ProgressLine, ShowsFractionFramesAndState) {
   const std::string line = progress_line(p, 20);
   EXPECT_EQ(line.rfind("[#####...............]  25.0%  250/1000 frames  iter 3", 0), 0U) << line;
   EXPECT_NE(line.find("RUNNING  evaluating"), std::string::npos) << line;
+  EXPECT_EQ(line.find("published"), std::string::npos) << "nothing published yet: " << line;
+  p.set_policy_version(4);
+  EXPECT_NE(progress_line(p, 20).find("published v4  RUNNING"), std::string::npos);
 }
 
 TEST(ClientLibrary, UnreachableServerIsUnavailable) {

@@ -53,10 +53,14 @@ class Listener final : public agent::HrlProgressListener {
       u.message += buf;
     }
     sink_.report(u);
-    if (p.has_eval && config_.publish_during_training && trainer_.iterations() > 0 &&
-        (!published_any_ || p.eval.return_mean > best_return_)) {
+    if (!p.has_eval || !config_.publish_during_training) return;
+    if (!has_best_ || p.eval.return_mean > best_return_) {
+      // The first evaluation (before any update, or of the resumed weights) sets the bar;
+      // every later one that beats it is published.
+      const bool first = !has_best_;
+      has_best_ = true;
       best_return_ = p.eval.return_mean;
-      publish_snapshot();
+      if (!first || trainer_.iterations() > 0) publish_snapshot();
     }
   }
 
@@ -65,11 +69,14 @@ class Listener final : public agent::HrlProgressListener {
   }
 
   std::uint64_t next_version() const { return next_version_; }
+  bool published_any() const { return published_any_; }
 
  private:
+  // The best policy so far: written to best.safetensors (temp file, then rename) and published.
   void publish_snapshot() {
-    const fs::path scratch = fs::path(config_.checkpoint_dir) / "snapshot.safetensors";
-    auto flamingo = trainer_.snapshot_policy(scratch);
+    const fs::path dir = config_.checkpoint_dir;
+    auto flamingo = trainer_.snapshot_policy(dir / "best.safetensors.tmp");
+    fs::rename(dir / "best.safetensors.tmp", dir / "best.safetensors");
     auto policy = std::make_shared<FlamingoSubgoalPolicy>(
         flamingo, tokenizer_, next_version_, config_.lm_preset,
         config_.job_id + " at " + std::to_string(trainer_.frames()) + " frames", cache_);
@@ -85,6 +92,7 @@ class Listener final : public agent::HrlProgressListener {
   EpisodeCacheOptions cache_;
   agent::EvalStats last_eval_;
   bool has_eval_ = false;
+  bool has_best_ = false;
   bool published_any_ = false;
   double best_return_ = 0.0;
   std::uint64_t next_version_ = config_.next_policy_version;
@@ -165,12 +173,17 @@ server::TrainResult HrlTrainingBackend::run(const server::TrainConfig& config,
   trainer.run(&cancel, &listener, /*print=*/false);
 
   server::TrainResult result;
-  const fs::path final_policy = fs::path(config.checkpoint_dir) / "policy.safetensors";
-  result.checkpoint = final_policy.string();
-  if (!cancel.load()) {
-    // The file the trainer's final checkpoint wrote, which a restarted server reloads.
-    result.policy = load_policy(result.checkpoint, listener.next_version());
+  const fs::path dir = config.checkpoint_dir;
+  if (config.publish_during_training) {
+    // The best evaluated policy is already serving (the final evaluation took part); the
+    // job's checkpoint names it so a restarted server reloads that one. Nothing published
+    // means no evaluation beat the starting policy.
+    if (listener.published_any()) result.checkpoint = (dir / "best.safetensors").string();
+    return result;
   }
+  // The file the trainer's final checkpoint wrote, which a restarted server reloads.
+  result.checkpoint = (dir / "policy.safetensors").string();
+  if (!cancel.load()) result.policy = load_policy(result.checkpoint, listener.next_version());
   return result;
 }
 

@@ -49,7 +49,6 @@ v1::TrainRequest small_job(v1::ExperienceSource source = v1::EXPERIENCE_SOURCE_S
   t.set_epochs(1);
   t.set_eval_interval_frames(100);
   t.set_eval_episodes(2);
-  t.set_publish_during_training(true);
   return t;
 }
 
@@ -103,7 +102,7 @@ TEST(HrlBackend, SimulatedJobPublishesServesAndSurvivesARestart) {
     EXPECT_TRUE(std::filesystem::exists(std::filesystem::path(done.checkpoint()).parent_path() /
                                         "eval.csv"));
     published = done.progress().policy_version();
-    EXPECT_GE(published, 3U) << "one publish during training, one at the end";
+    EXPECT_EQ(published, 2U) << "the final policy, published at the end";
     EXPECT_EQ(r.server->policies().version(testing::kTask), published);
     EXPECT_EQ(r.server->policies().version(""), 1U) << "other tasks keep the default";
     before_restart = propose(r);

@@ -7,6 +7,12 @@
 // Source REPORTED (PPO from remote agents' reports) is not implemented: such a job fails with
 // a message that says so.
 //
+// Publishing: by default the final policy is published when the job ends. With
+// publish_during_training, every evaluation that beats the best so far (the first evaluation,
+// of the starting weights, sets the bar) is written to best.safetensors and published at
+// once; the job then ends with the best policy serving, not necessarily the last one, and
+// publishes nothing when no evaluation beat the start.
+//
 // Files: the job's checkpoint_dir is the trainer's out_dir (eval.csv, checkpoints/, and
 // policy.safetensors, all written atomically by the trainer), so a job interrupted by a
 // shutdown resumes from its latest checkpoint. Every published policy is a copy of the
