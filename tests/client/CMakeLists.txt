@@ -15,3 +15,11 @@ foreach(source ${test_sources})
   gtest_discover_tests(${target} TEST_PREFIX ${target}. DISCOVERY_TIMEOUT 120
                        PROPERTIES TIMEOUT 120 WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 endforeach()
+
+# The restart integration test drives the real binaries.
+if(TARGET client_agent_restart_test AND TARGET vlmhrl-agent AND TARGET vlmhrl-server)
+  target_compile_definitions(client_agent_restart_test PRIVATE
+                             VLMHRL_SERVER_BIN="$<TARGET_FILE:vlmhrl-server>"
+                             VLMHRL_AGENT_BIN="$<TARGET_FILE:vlmhrl-agent>")
+  add_dependencies(client_agent_restart_test vlmhrl-server vlmhrl-agent)
+endif()
