@@ -42,7 +42,12 @@ HEALTHCHECK --interval=10s --timeout=3s --start-period=20s --retries=3 \
 # SIGTERM: the server turns NOT_SERVING, drains in-flight calls, checkpoints running jobs
 # and exits 0; give it time before Docker's SIGKILL.
 STOPSIGNAL SIGTERM
-ENTRYPOINT ["vlmhrl-server", "--listen", "0.0.0.0:50051", "--metrics", "0.0.0.0:9464", \
-            "--data-dir", "/var/lib/vlmhrl", \
-            "--skills-dir", "/usr/local/share/vlmhrl/skills", \
-            "--assets-dir", "/usr/local/share/vlmhrl/model-assets"]
+# The flags are vlmhrl-server's own (tests/server/dockerfile_flags_test.sh checks that they
+# parse): the Flamingo policy (small, untrained until a job publishes one), data and
+# checkpoints in the volume, tokenizer and skills from the image.
+ENTRYPOINT ["vlmhrl-server", "--listen", "0.0.0.0:50051", "--metrics-listen", "0.0.0.0:9464", \
+            "--db", "/var/lib/vlmhrl/vlmhrl.db", \
+            "--checkpoint-dir", "/var/lib/vlmhrl/checkpoints", \
+            "--policy", "flamingo", \
+            "--assets-dir", "/usr/local/share/vlmhrl/model-assets/gpt2", \
+            "--skills-dir", "/usr/local/share/vlmhrl/skills"]

@@ -28,3 +28,10 @@ if(TARGET vlmhrl_server_app)
                          PROPERTIES TIMEOUT 300 WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
   endforeach()
 endif()
+
+# docker/Dockerfile's ENTRYPOINT uses flags the real binary accepts.
+if(TARGET vlmhrl-server)
+  add_test(NAME server_dockerfile_flags
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/dockerfile_flags_test.sh
+                   $<TARGET_FILE:vlmhrl-server> ${CMAKE_SOURCE_DIR}/docker/Dockerfile)
+endif()
