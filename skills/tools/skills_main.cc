@@ -41,6 +41,8 @@ int main(int argc, char** argv) {
   bool critic_shared = false;
   train->add_flag("--bc-critic-shared", critic_shared,
                   "during imitation let the value loss train the shared trunk too");
+  train->add_option("--bc-value-coef", job.config.bc_value_coef,
+                    "value-loss weight during imitation");
   train->add_option("--eval-gate", job.eval_gate,
                     "training success needed before a periodic evaluation");
   train->add_option("--lr", job.config.lr, "Adam learning rate during PPO");
@@ -83,6 +85,7 @@ int main(int argc, char** argv) {
   probe->add_option("--bc-batch-size", pcfg.bc_batch_size, "frames per minibatch");
   probe->add_option("--seed", pcfg.seed, "seed");
   probe->add_flag("--bc-critic-shared", critic_shared, "value loss trains the trunk too");
+  probe->add_option("--bc-value-coef", pcfg.bc_value_coef, "value-loss weight during imitation");
 
   CLI11_PARSE(app, argc, argv);
   try {

@@ -52,11 +52,15 @@ struct TrainConfig {
   int64_t bc_expert_frames = 0;  // beta decays 1 -> 0 over these frames (0: bc_frames / 4)
   double bc_lr = 5e-4;
   int bc_epochs = 1;        // fresh DAgger data beats re-use per unit of compute
-  int bc_batch_size = 320;  // frames per minibatch during imitation
-  double bc_value_coef = 0.5;
+  int bc_batch_size = 160;  // frames per minibatch during imitation (4 steps per update)
+  // Value-loss weight during imitation. The value loss on 20x returns has a gradient ~20-50x
+  // the cross-entropy's (norm 35-65 against ~1.5 on GoTo); with the global clip at 0.5 that
+  // shrinks the cross-entropy's share until many of its per-parameter gradients fall below
+  // Adam's eps (1e-5), slowing imitation. Adam's per-parameter scaling makes the critic
+  // head's own progress nearly independent of this weight, so a small one costs it little.
+  double bc_value_coef = 0.01;
   // During imitation the value loss trains the critic head only (see
-  // ACModel::set_critic_trunk_gradient): its gradient on 20x returns is ~100x the
-  // cross-entropy's and, shared, it stalled imitation at ~60% accuracy.
+  // ACModel::set_critic_trunk_gradient): the trunk learns from the expert's labels alone.
   bool bc_critic_detached = true;
 };
 
