@@ -34,6 +34,10 @@ inline std::vector<float> random_vector(size_t n, uint64_t seed, float lo = -1.0
   return v;
 }
 
+inline std::vector<float> zeros(size_t n) {
+  return std::vector<float>(n, 0.0f);
+}
+
 inline TensorView view(std::vector<float>& v, std::initializer_list<int64_t> dims) {
   TensorView t(v.data(), dims);
   if (static_cast<size_t>(t.numel()) != v.size()) {

@@ -15,10 +15,7 @@ using testing::gradcheck;
 using testing::random_vector;
 using testing::view;
 using testing::weighted_sum;
-
-std::vector<float> zeros(size_t n) {
-  return std::vector<float>(n, 0.0f);
-}
+using testing::zeros;
 
 TEST(Categorical, LogProbEntropyAndCombinedGradient) {
   const int64_t B = 3, A = 7;

@@ -15,10 +15,8 @@ using testing::gradcheck;
 using testing::random_vector;
 using testing::view;
 using testing::weighted_sum;
+using testing::zeros;
 
-std::vector<float> zeros(size_t n) {
-  return std::vector<float>(n, 0.0f);
-}
 float sig(float x) {
   return 1.0f / (1.0f + std::exp(-x));
 }

@@ -17,10 +17,7 @@ using testing::GradcheckOptions;
 using testing::random_vector;
 using testing::view;
 using testing::weighted_sum;
-
-std::vector<float> zeros(size_t n) {
-  return std::vector<float>(n, 0.0f);
-}
+using testing::zeros;
 
 TEST(Conv2d3x3, MatchesDirectConvolutionAndFiniteDifferences) {
   const int64_t N = 2, C = 3, O = 4, H = 5, W = 4;
