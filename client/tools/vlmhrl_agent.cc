@@ -63,6 +63,8 @@ struct Options {
   double retry_s = 60.0;
   int timeout_ms = 10000;
   bool quiet = false;
+  int bench = 0;  // > 0: latency benchmark, this many rounds per thread
+  int bench_subgoals = 8;
 };
 
 bool retryable(const grpc::Status& s) {
@@ -296,6 +298,125 @@ double percentile(std::vector<double> v, double p) {
   return v[i];
 }
 
+// A real history of `n` finished subgoals (oracle skills, subgoals in a fixed rotation),
+// from the first seed at or after `seed` whose episode lasts that long.
+v1::History bench_history(const env::Level& level, std::uint64_t seed, int n) {
+  for (std::uint64_t sd = seed; sd < seed + 1000; ++sd) {
+    env::Env e;
+    level.reset(e, sd);
+    v1::History h;
+    h.set_goal(e.mission());
+    uint8_t obs0[agent::kObservationBytes];
+    e.observe(obs0);
+    *h.mutable_initial_observation() = to_proto(obs0, e.agent_dir());
+    auto oracle = agent::make_skill_executor("oracle");
+    const auto& set = level.subgoals();
+    int previous = -1;
+    bool ended = false;
+    for (int k = 0; k < n && !ended; ++k) {
+      // Mostly subgoals that do not finish the mission: the last of the set first.
+      const env::Subgoal& sg = set[static_cast<size_t>((k * 7 + 1) % set.size())];
+      const int start_step = e.step_count();
+      const agent::SubgoalRun run = agent::run_subgoal(e, sg, previous, *oracle, 16);
+      previous = sg.id;
+      ended = run.episode_done;
+      v1::SubgoalRecord* r = h.add_subgoals();
+      r->set_subgoal_seq(static_cast<std::uint32_t>(k));
+      r->set_subgoal_id(static_cast<std::uint32_t>(sg.id));
+      r->set_subgoal_text(run.text);
+      r->set_skill(std::string(env::skill_name(sg.skill)));
+      r->set_start_step(static_cast<std::uint32_t>(start_step));
+      r->set_end_step(static_cast<std::uint32_t>(e.step_count()));
+      for (int i = 0; i < run.steps; ++i) {
+        *r->add_observations() = to_proto(
+            &run.observations[static_cast<size_t>(i) * agent::kObservationBytes], e.agent_dir());
+      }
+      r->set_status(to_proto(run.outcome));
+      r->set_reward(run.last_reward);
+    }
+    if (h.subgoals_size() == n && !ended) return h;
+  }
+  throw std::runtime_error("bench: no episode of " + std::string(level.name()) + " lasts " +
+                           std::to_string(n) + " subgoals");
+}
+
+// Latency of ProposeSubgoal with an n-subgoal history, K concurrent callers:
+//   cold: every request a new episode id (nothing cached: the whole history is computed);
+//   warm: each round walks one episode through seq 0..n as an agent does, and the request
+//         at seq n extends the cached state of seq n-1 by one subgoal.
+int run_bench(const Options& o, Shared& s) {
+  const int n = o.bench_subgoals;
+  std::vector<v1::History> histories;
+  for (int k = 0; k < o.concurrency; ++k) {
+    histories.push_back(bench_history(s.level, o.seed + 1000 * static_cast<std::uint64_t>(k), n));
+  }
+  std::vector<double> cold, warm, all;
+  std::mutex mu;
+  std::atomic<int> failures{0};
+  auto request = [&](const v1::History& full, int seq, const std::string& episode) {
+    v1::ProposeSubgoalRequest req;
+    req.set_episode_id(episode);
+    req.set_run_id(s.run_id);
+    req.set_subgoal_seq(static_cast<std::uint32_t>(seq));
+    *req.mutable_task() = s.task;
+    *req.mutable_history()->mutable_initial_observation() = full.initial_observation();
+    req.mutable_history()->set_goal(full.goal());
+    for (int i = 0; i < seq; ++i) *req.mutable_history()->add_subgoals() = full.subgoals(i);
+    req.set_history_mode(s.mode);
+    req.set_greedy(o.greedy);
+    req.set_training_enabled(false);
+    return req;
+  };
+  auto call = [&](const v1::ProposeSubgoalRequest& req) {
+    v1::ProposeSubgoalResponse resp;
+    const auto t0 = Clock::now();
+    const grpc::Status st = s.client.propose(req, &resp);
+    const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
+    if (!st.ok()) {
+      if (failures++ == 0) std::fprintf(stderr, "bench: %s\n", st.error_message().c_str());
+      return -1.0;
+    }
+    return ms;
+  };
+  // Warm-up: one cold request per thread's history.
+  for (int k = 0; k < o.concurrency; ++k)
+    call(request(histories[k], n, "warmup-" + std::to_string(k)));
+  const auto t0 = Clock::now();
+  std::atomic<std::uint64_t> calls{0};
+  std::vector<std::thread> threads;
+  for (int k = 0; k < o.concurrency; ++k) {
+    threads.emplace_back([&, k] {
+      std::vector<double> c, w, a;
+      for (int round = 0; round < o.bench; ++round) {
+        const std::string id = "bench-" + std::to_string(k) + "-" + std::to_string(round);
+        const double ms = call(request(histories[k], n, id + "-cold"));
+        if (ms >= 0) c.push_back(ms), a.push_back(ms);
+        for (int seq = 0; seq <= n; ++seq) {
+          const double m = call(request(histories[k], seq, id + "-warm"));
+          if (m < 0) continue;
+          a.push_back(m);
+          if (seq == n) w.push_back(m);
+        }
+        calls += static_cast<std::uint64_t>(n + 2);
+      }
+      std::lock_guard lock(mu);
+      cold.insert(cold.end(), c.begin(), c.end());
+      warm.insert(warm.end(), w.begin(), w.end());
+      all.insert(all.end(), a.begin(), a.end());
+    });
+  }
+  for (auto& t : threads) t.join();
+  const double wall = std::chrono::duration<double>(Clock::now() - t0).count();
+  std::printf(
+      "bench %s history, %d subgoals, concurrency %d: cold p50 %.2f ms p99 %.2f ms (%zu) | "
+      "warm p50 %.2f ms p99 %.2f ms (%zu) | all p50 %.2f p99 %.2f | %.1f proposals/s | "
+      "failures %d\n",
+      o.history.c_str(), n, o.concurrency, percentile(cold, 0.5), percentile(cold, 0.99),
+      cold.size(), percentile(warm, 0.5), percentile(warm, 0.99), warm.size(), percentile(all, 0.5),
+      percentile(all, 0.99), static_cast<double>(all.size()) / wall, failures.load());
+  return failures.load() == 0 ? 0 : 1;
+}
+
 int run(const Options& o) {
   if (o.episodes < 0 || o.concurrency < 1) {
     throw std::invalid_argument("--episodes must be >= 0 and --concurrency >= 1");
@@ -348,6 +469,8 @@ int run(const Options& o) {
                s.run_id.c_str(), o.episodes, o.level.c_str(), o.concurrency, o.history.c_str(),
                o.server.c_str(),
                info.model().preset().empty() ? "no model" : info.model().preset().c_str());
+
+  if (o.bench > 0) return run_bench(o, s);
 
   std::unique_ptr<env::EpisodeVideo> video;
   if (!o.record.empty()) video = std::make_unique<env::EpisodeVideo>(o.record, 4.0);
@@ -441,6 +564,11 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--timeout-ms", o.timeout_ms, "deadline of each call")->capture_default_str();
   app.add_flag("--quiet", o.quiet, "no per-episode lines");
+  app.add_option("--bench", o.bench,
+                 "latency benchmark instead of episodes: rounds per thread (each: one cold "
+                 "request, then seq 0..N of one episode)");
+  app.add_option("--bench-subgoals", o.bench_subgoals, "history length N of the benchmark")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   try {
     return run(o);

@@ -111,7 +111,8 @@ int main(int argc, char** argv) {
   add(app, "--max-send-bytes", max_send, "largest reply sent (default 16 MiB)");
   add(app, "--max-queue-depth", queue_depth, "proposals waiting before RESOURCE_EXHAUSTED");
   add(app, "--max-batch-size", batch_size, "most proposals per policy call");
-  add(app, "--max-batch-delay-us", batch_delay, "longest wait to fill a batch, microseconds");
+  add(app, "--max-batch-delay-us", batch_delay,
+      "longest wait to fill a batch, microseconds (default 0)");
   add(app, "--batch-workers", batch_workers, "threads answering proposal batches (default 2)");
   add(app, "--default-deadline-ms", deadline, "deadline of a proposal that has none");
   add(app, "--episode-idle-timeout-s", idle, "idle time after which an episode is dropped");

@@ -36,7 +36,11 @@ struct ServerConfig {
   std::uint32_t policy_cache_episodes = 32;
   std::uint32_t max_queue_depth = 1024;
   std::uint32_t max_batch_size = 32;
-  std::uint32_t max_batch_delay_us = 2000;
+  // 0: a proposal goes to the first free worker at once, and only proposals that queue while
+  // every worker is busy share a batch. A positive delay waits that long for a batch to fill,
+  // which pays only for a policy whose propose_batch vectorizes (the Flamingo adapter answers
+  // one query after another; measured: 2 ms delay = +2 ms p50 on every proposal).
+  std::uint32_t max_batch_delay_us = 0;
   std::uint32_t batch_workers = 2;
   std::uint32_t default_deadline_ms = 10000;
   std::uint32_t episode_idle_timeout_s = 600;
