@@ -1,8 +1,9 @@
 // The engine's matrix product. With AVX-512 (VLMHRL_NATIVE builds on these machines) it is
 // our own packed GEMM in the usual three-level blocking: B is packed in kc x nc blocks
 // (panels of 32 columns), A in mc x kc blocks (panels of 12 rows), and a 12x32 register-tile
-// micro-kernel (24 accumulators) runs over the panels. Without AVX-512 (the portable x86-64-v3
-// build) Eigen's product is used.
+// micro-kernel (24 accumulators) runs over the panels. With AVX2 + FMA but no AVX-512 (the
+// portable x86-64-v3 build, Zen 2) the same structure runs a 6x16 tile (12 ymm accumulators).
+// Builds with neither use Eigen's product.
 //
 // Threads split the larger of M and N at panel boundaries and work independently. The K
 // blocking depends on K only, and every C element is accumulated in the same order in any
@@ -17,7 +18,7 @@
 #include "vlmhrl/model/arena.h"
 #include "vlmhrl/model/threads.h"
 
-#if defined(__AVX512F__)
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
 #include <immintrin.h>
 #else
 #include <Eigen/Core>
@@ -273,7 +274,272 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, 
 constexpr int64_t kSplitM = kMR;
 constexpr int64_t kSplitN = kNR;
 
-#else  // portable build: Eigen
+#elif defined(__AVX2__) && defined(__FMA__)
+
+// AVX2 + FMA (x86-64-v3, Zen 2): the same three-level blocking with a 6x16 register tile
+// (12 ymm accumulators, two B vectors and one broadcast A value per k). A B micro-panel
+// (kc x 16, 16 KiB at kc 256) stays in the 32 KiB L1 while the A panels stream from the
+// packed A block in L2 (mc x kc, 240 KiB at 240 x 256 of the 512 KiB L2).
+constexpr int64_t kMR = 6;  // rows per A panel / micro-tile
+constexpr int64_t kNV = 2;  // ymm vectors per micro-tile row
+constexpr int64_t kNR = 8 * kNV;
+constexpr int64_t kKC = 256;   // most k per block
+constexpr int64_t kMC = 240;   // rows per packed A block (L2)
+constexpr int64_t kNC = 3072;  // columns per packed B block (L3)
+
+struct Buffers {
+  FloatBuffer a, b;
+  float* get_a(size_t n) {
+    if (a.size() < n) a = FloatBuffer(n);
+    return a.data();
+  }
+  float* get_b(size_t n) {
+    if (b.size() < n) b = FloatBuffer(n);
+    return b.data();
+  }
+};
+
+Buffers& buffers() {
+  thread_local Buffers b;
+  return b;
+}
+
+// Packs op(A)[i0:i0+mc, k0:k0+kc] into panels of kMR rows: panel p holds, for each k, the kMR
+// values of rows p*kMR.. (zero beyond mc).
+void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_t k0, int64_t kc,
+            float* dst) {
+  for (int64_t p = 0; p < mc; p += kMR) {
+    const int64_t rows = std::min(kMR, mc - p);
+    float* d = dst + p * kc;
+    if (ta) {  // A stored [K, M]: the kMR values of one k are contiguous
+      for (int64_t k = 0; k < kc; ++k) {
+        const float* s = A + (k0 + k) * lda + i0 + p;
+        float* o = d + k * kMR;
+        for (int64_t r = 0; r < rows; ++r) o[r] = s[r];
+        for (int64_t r = rows; r < kMR; ++r) o[r] = 0.0f;
+      }
+    } else {
+      for (int64_t r = 0; r < rows; ++r) {
+        const float* s = A + (i0 + p + r) * lda + k0;
+        for (int64_t k = 0; k < kc; ++k) d[k * kMR + r] = s[k];
+      }
+      for (int64_t r = rows; r < kMR; ++r) {
+        for (int64_t k = 0; k < kc; ++k) d[k * kMR + r] = 0.0f;
+      }
+    }
+  }
+}
+
+// In-place transpose of an 8x8 tile held in 8 registers: afterwards r[i] holds column i.
+inline void transpose8(__m256 r[8]) {
+  __m256 t[8];
+  for (int i = 0; i < 4; ++i) {
+    t[2 * i] = _mm256_unpacklo_ps(r[2 * i], r[2 * i + 1]);
+    t[2 * i + 1] = _mm256_unpackhi_ps(r[2 * i], r[2 * i + 1]);
+  }
+  for (int i = 0; i < 2; ++i) {
+    r[4 * i + 0] = _mm256_shuffle_ps(t[4 * i + 0], t[4 * i + 2], _MM_SHUFFLE(1, 0, 1, 0));
+    r[4 * i + 1] = _mm256_shuffle_ps(t[4 * i + 0], t[4 * i + 2], _MM_SHUFFLE(3, 2, 3, 2));
+    r[4 * i + 2] = _mm256_shuffle_ps(t[4 * i + 1], t[4 * i + 3], _MM_SHUFFLE(1, 0, 1, 0));
+    r[4 * i + 3] = _mm256_shuffle_ps(t[4 * i + 1], t[4 * i + 3], _MM_SHUFFLE(3, 2, 3, 2));
+  }
+  for (int i = 0; i < 4; ++i) {
+    t[i] = _mm256_permute2f128_ps(r[i], r[i + 4], 0x20);
+    t[i + 4] = _mm256_permute2f128_ps(r[i], r[i + 4], 0x31);
+  }
+  for (int i = 0; i < 8; ++i) r[i] = t[i];
+}
+
+// Packs op(B)[k0:k0+kc, j0:j0+nc] into panels of kNR columns: panel q holds, for each k, the
+// kNR values of columns q*kNR.. (zero beyond nc).
+void pack_b(bool tb, const float* B, int64_t ldb, int64_t k0, int64_t kc, int64_t j0, int64_t nc,
+            float* dst) {
+  for (int64_t q = 0; q < nc; q += kNR) {
+    const int64_t cols = std::min(kNR, nc - q);
+    float* d = dst + q * kc;
+    if (!tb) {  // B stored [K, N]: one k's columns are contiguous
+      if (cols == kNR) {
+        for (int64_t k = 0; k < kc; ++k) {
+          const float* s = B + (k0 + k) * ldb + j0 + q;
+          for (int v = 0; v < kNV; ++v)
+            _mm256_store_ps(d + k * kNR + 8 * v, _mm256_loadu_ps(s + 8 * v));
+        }
+      } else {
+        for (int64_t k = 0; k < kc; ++k) {
+          const float* s = B + (k0 + k) * ldb + j0 + q;
+          float* o = d + k * kNR;
+          for (int64_t c = 0; c < cols; ++c) o[c] = s[c];
+          for (int64_t c = cols; c < kNR; ++c) o[c] = 0.0f;
+        }
+      }
+    } else if (cols == kNR) {
+      // B stored [N, K]: transpose 8x8 tiles in registers (8 columns, 8 k at a time).
+      int64_t k = 0;
+      for (; k + 8 <= kc; k += 8) {
+        for (int64_t h = 0; h < kNV; ++h) {
+          __m256 r[8];
+          const float* s = B + (j0 + q + 8 * h) * ldb + k0 + k;
+          for (int c = 0; c < 8; ++c) r[c] = _mm256_loadu_ps(s + c * ldb);
+          transpose8(r);
+          for (int kk = 0; kk < 8; ++kk) _mm256_store_ps(d + (k + kk) * kNR + 8 * h, r[kk]);
+        }
+      }
+      for (int64_t c = 0; c < kNR; ++c) {
+        const float* s = B + (j0 + q + c) * ldb + k0;
+        for (int64_t kk = k; kk < kc; ++kk) d[kk * kNR + c] = s[kk];
+      }
+    } else {
+      for (int64_t c = 0; c < kNR; ++c) {
+        if (c >= cols) {
+          for (int64_t k = 0; k < kc; ++k) d[k * kNR + c] = 0.0f;
+          continue;
+        }
+        const float* s = B + (j0 + q + c) * ldb + k0;
+        for (int64_t k = 0; k < kc; ++k) d[k * kNR + c] = s[k];
+      }
+    }
+  }
+}
+
+// Lane masks for partial tiles: kMaskTable + 8 - n enables the first n lanes (0 <= n <= 8).
+alignas(64) constexpr int32_t kMaskTable[16] = {-1, -1, -1, -1, -1, -1, -1, -1,
+                                                0,  0,  0,  0,  0,  0,  0,  0};
+
+inline __m256i lane_mask(int64_t n) {
+  n = std::clamp<int64_t>(n, 0, 8);
+  return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kMaskTable + 8 - n));
+}
+
+// C[R rows, cols <= kNR] (op)= alpha * Apanel * Bpanel, R <= kMR. Full and partial tiles do
+// the same arithmetic per element (partial ones only mask the C loads and stores).
+// beta_mode: 0 overwrite, 1 accumulate, 2 C = beta C + alpha acc.
+template <int R>
+void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, float* c,
+                  int64_t ldc, int64_t cols, float alpha, int beta_mode, float beta) {
+  __m256 acc[R][kNV];
+#pragma GCC unroll 6
+  for (int r = 0; r < R; ++r) {  // the C tile is read or written after the k loop
+    _mm_prefetch(reinterpret_cast<const char*>(c + r * ldc), _MM_HINT_T0);
+    _mm_prefetch(reinterpret_cast<const char*>(c + r * ldc + kNR - 1), _MM_HINT_T0);
+#pragma GCC unroll 4
+    for (int v = 0; v < kNV; ++v) acc[r][v] = _mm256_setzero_ps();
+  }
+#pragma GCC unroll 4
+  for (int64_t k = 0; k < kc; ++k) {
+    __m256 bv[kNV];
+#pragma GCC unroll 4
+    for (int v = 0; v < kNV; ++v) bv[v] = _mm256_load_ps(b + k * kNR + 8 * v);
+    const float* ak = a + k * kMR;
+#pragma GCC unroll 6
+    for (int r = 0; r < R; ++r) {
+      const __m256 av = _mm256_broadcast_ss(ak + r);
+#pragma GCC unroll 4
+      for (int v = 0; v < kNV; ++v) acc[r][v] = _mm256_fmadd_ps(av, bv[v], acc[r][v]);
+    }
+  }
+  const __m256 va = _mm256_set1_ps(alpha);
+  const __m256 vb = _mm256_set1_ps(beta);
+  if (cols == kNR) {
+#pragma GCC unroll 6
+    for (int r = 0; r < R; ++r) {
+      float* cr = c + r * ldc;
+#pragma GCC unroll 4
+      for (int v = 0; v < kNV; ++v) {
+        __m256 x = _mm256_mul_ps(acc[r][v], va);
+        if (beta_mode == 1) {
+          x = _mm256_add_ps(x, _mm256_loadu_ps(cr + 8 * v));
+        } else if (beta_mode == 2) {
+          x = _mm256_fmadd_ps(_mm256_loadu_ps(cr + 8 * v), vb, x);
+        }
+        _mm256_storeu_ps(cr + 8 * v, x);
+      }
+    }
+    return;
+  }
+  __m256i mask[kNV];
+  for (int v = 0; v < kNV; ++v) mask[v] = lane_mask(cols - 8 * v);
+#pragma GCC unroll 6
+  for (int r = 0; r < R; ++r) {
+    float* cr = c + r * ldc;
+#pragma GCC unroll 4
+    for (int v = 0; v < kNV; ++v) {
+      __m256 x = _mm256_mul_ps(acc[r][v], va);
+      if (beta_mode == 1) {
+        x = _mm256_add_ps(x, _mm256_maskload_ps(cr + 8 * v, mask[v]));
+      } else if (beta_mode == 2) {
+        x = _mm256_fmadd_ps(_mm256_maskload_ps(cr + 8 * v, mask[v]), vb, x);
+      }
+      _mm256_maskstore_ps(cr + 8 * v, mask[v], x);
+    }
+  }
+}
+
+using Kernel = void (*)(int64_t, const float*, const float*, float*, int64_t, int64_t, float, int,
+                        float);
+constexpr Kernel kKernels[kMR + 1] = {nullptr,         micro_kernel<1>, micro_kernel<2>,
+                                      micro_kernel<3>, micro_kernel<4>, micro_kernel<5>,
+                                      micro_kernel<6>};
+
+// One thread's share: C[0:m, 0:n] with A, B, C already offset to the share.
+void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, const float* A,
+                int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
+  if (K == 0 || alpha == 0.0f) {
+    for (int64_t i = 0; i < m; ++i) {
+      float* c = C + i * ldc;
+      for (int64_t j = 0; j < n; ++j) c[j] = beta == 0.0f ? 0.0f : beta * c[j];
+    }
+    return;
+  }
+  // K blocking from K alone: nkb equal blocks of at most kKC.
+  const int64_t nkb = (K + kKC - 1) / kKC;
+  const int64_t kc_max = (K + nkb - 1) / nkb;
+  Buffers& buf = buffers();
+  float* bp = buf.get_b(static_cast<size_t>(kc_max * ((std::min(n, kNC) + kNR - 1) / kNR * kNR)));
+  float* ap = buf.get_a(static_cast<size_t>(kc_max * ((std::min(m, kMC) + kMR - 1) / kMR * kMR)));
+  if (m <= kMC) {
+    // All rows fit one packed A block: pack each B panel right before its use, so it goes
+    // from the source straight into L1.
+    for (int64_t pc = 0; pc < K; pc += kc_max) {
+      const int64_t kc = std::min(kc_max, K - pc);
+      const int mode = pc > 0 ? 1 : (beta == 0.0f ? 0 : (beta == 1.0f ? 1 : 2));
+      pack_a(ta, A, lda, 0, m, pc, kc, ap);
+      for (int64_t jr = 0; jr < n; jr += kNR) {
+        const int64_t cols = std::min(kNR, n - jr);
+        pack_b(tb, B, ldb, pc, kc, jr, cols, bp);
+        for (int64_t ir = 0; ir < m; ir += kMR) {
+          const int64_t rows = std::min(kMR, m - ir);
+          kKernels[rows](kc, ap + ir * kc, bp, C + ir * ldc + jr, ldc, cols, alpha, mode, beta);
+        }
+      }
+    }
+    return;
+  }
+  for (int64_t jc = 0; jc < n; jc += kNC) {
+    const int64_t nc = std::min(kNC, n - jc);
+    for (int64_t pc = 0; pc < K; pc += kc_max) {
+      const int64_t kc = std::min(kc_max, K - pc);
+      pack_b(tb, B, ldb, pc, kc, jc, nc, bp);
+      const int mode = pc > 0 ? 1 : (beta == 0.0f ? 0 : (beta == 1.0f ? 1 : 2));
+      for (int64_t ic = 0; ic < m; ic += kMC) {
+        const int64_t mc = std::min(kMC, m - ic);
+        pack_a(ta, A, lda, ic, mc, pc, kc, ap);
+        for (int64_t jr = 0; jr < nc; jr += kNR) {
+          const int64_t cols = std::min(kNR, nc - jr);
+          for (int64_t ir = 0; ir < mc; ir += kMR) {
+            const int64_t rows = std::min(kMR, mc - ir);
+            kKernels[rows](kc, ap + ir * kc, bp + jr * kc, C + (ic + ir) * ldc + jc + jr, ldc, cols,
+                           alpha, mode, beta);
+          }
+        }
+      }
+    }
+  }
+}
+
+constexpr int64_t kSplitM = kMR;
+constexpr int64_t kSplitN = kNR;
+
+#else  // portable build (neither AVX-512 nor AVX2+FMA): Eigen
 
 using Stride = Eigen::OuterStride<>;
 using RowMat = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;

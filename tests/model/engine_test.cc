@@ -5,6 +5,7 @@
 #include <atomic>
 #include <cmath>
 #include <cstring>
+#include <stdexcept>
 #include <tuple>
 #include <vector>
 
@@ -189,20 +190,104 @@ TEST(Gemm, AllTransposesStridesAndBeta) {
   set_num_threads(2);
 }
 
-#if defined(__AVX512F__)
-// Our own kernel blocks K from K alone, so any thread split gives the same bits.
+#if defined(__AVX512F__) || (defined(__AVX2__) && defined(__FMA__))
+// Our own kernels block K from K alone, so any thread split gives the same bits: both loop
+// paths (all rows in one packed A block, or several), every transpose, beta 0/1/other.
 TEST(Gemm, BitwiseIdenticalForAnyThreadCount) {
-  for (auto [M, N, K] : {std::tuple<int64_t, int64_t, int64_t>{64, 768, 300}, {300, 40, 600}}) {
-    auto A = random_vector(M * K, 4), B = random_vector(K * N, 5);
-    std::vector<float> c1(M * N), c2(M * N);
-    set_num_threads(1);
-    gemm(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f, c1.data(), N);
-    set_num_threads(2);
-    gemm(false, false, M, N, K, 1.0f, A.data(), K, B.data(), N, 0.0f, c2.data(), N);
-    EXPECT_EQ(0, std::memcmp(c1.data(), c2.data(), c1.size() * sizeof(float)));
+  for (auto [M, N, K] : {std::tuple<int64_t, int64_t, int64_t>{64, 768, 300},
+                         {300, 40, 600},
+                         {118, 2304, 768},
+                         {785, 131, 257},
+                         {7, 1000, 33}}) {
+    for (int t = 0; t < 4; ++t) {
+      for (float beta : {0.0f, 1.0f, 0.5f}) {
+        const bool ta = t & 1, tb = t & 2;
+        const int64_t lda = ta ? M : K, ldb = tb ? K : N;
+        auto A = random_vector(M * K, 4), B = random_vector(K * N, 5), C0 = random_vector(M * N, 6);
+        std::vector<float> c1 = C0, c2 = C0;
+        set_num_threads(1);
+        gemm(ta, tb, M, N, K, 0.75f, A.data(), lda, B.data(), ldb, beta, c1.data(), N);
+        set_num_threads(2);
+        gemm(ta, tb, M, N, K, 0.75f, A.data(), lda, B.data(), ldb, beta, c2.data(), N);
+        EXPECT_EQ(0, std::memcmp(c1.data(), c2.data(), c1.size() * sizeof(float)))
+            << M << "x" << N << "x" << K << " ta " << ta << " tb " << tb << " beta " << beta;
+      }
+    }
   }
 }
 #endif
+
+// Odd shapes around the register-tile (6 or 12 rows, 16 or 32 columns) and block (k 256,
+// rows 240/384, columns 3072) edges, every transpose, padded strides, several alpha/beta,
+// against a double-precision reference; beta == 0 must not read C (it holds NaNs).
+TEST(Gemm, OddShapesMatchDoubleReference) {
+  struct Case {
+    int64_t M, N, K;
+  };
+  const Case cases[] = {{1, 1, 1},     {2, 3, 1},     {6, 16, 8},     {7, 17, 9},   {5, 15, 255},
+                        {13, 33, 257}, {12, 32, 256}, {11, 31, 513},  {1, 100, 64}, {100, 1, 64},
+                        {241, 50, 70}, {385, 20, 40}, {250, 3100, 9}, {29, 47, 600}};
+  struct Coef {
+    float alpha, beta;
+  };
+  const Coef coefs[] = {{1.0f, 0.0f}, {1.0f, 1.0f}, {-0.5f, 0.75f}, {2.0f, 0.0f}};
+  for (int threads : {1, 2}) {
+    set_num_threads(threads);
+    for (const Case& cs : cases) {
+      const int64_t M = cs.M, N = cs.N, K = cs.K;
+      for (int t = 0; t < 4; ++t) {
+        const bool ta = t & 1, tb = t & 2;
+        const int64_t lda = (ta ? M : K) + 1, ldb = (tb ? K : N) + 3, ldc = N + 1;
+        auto A = random_vector((ta ? K : M) * lda, 7), B = random_vector((tb ? N : K) * ldb, 8);
+        for (const Coef& cf : coefs) {
+          auto C = random_vector(M * ldc, 9);
+          std::vector<double> ref(C.begin(), C.end());
+          if (cf.beta == 0.0f) {
+            for (int64_t i = 0; i < M; ++i) {
+              for (int64_t j = 0; j < N; ++j) C[i * ldc + j] = NAN;
+            }
+          }
+          naive_gemm(ta, tb, M, N, K, cf.alpha, A, lda, B, ldb, cf.beta, ref, ldc);
+          gemm(ta, tb, M, N, K, cf.alpha, A.data(), lda, B.data(), ldb, cf.beta, C.data(), ldc);
+          // Error bound from the magnitudes: |alpha| sum_k |a||b| * K * eps, plus slack.
+          for (int64_t i = 0; i < M; ++i) {
+            for (int64_t j = 0; j < N; ++j) {
+              double mag = 0;
+              for (int64_t k = 0; k < K; ++k) {
+                mag += std::abs(static_cast<double>(ta ? A[k * lda + i] : A[i * lda + k]) *
+                                (tb ? B[j * ldb + k] : B[k * ldb + j]));
+              }
+              const double tol = 1e-6 + 2.0 * std::abs(cf.alpha) * mag * K * 6e-8 +
+                                 std::abs(ref[i * ldc + j]) * 1.2e-7;
+              ASSERT_NEAR(C[i * ldc + j], ref[i * ldc + j], tol)
+                  << M << "x" << N << "x" << K << " ta " << ta << " tb " << tb << " alpha "
+                  << cf.alpha << " beta " << cf.beta << " at " << i << "," << j << " threads "
+                  << threads;
+            }
+            ASSERT_EQ(C[i * ldc + N], ref[i * ldc + N]) << "padding column written";
+          }
+        }
+      }
+    }
+  }
+  set_num_threads(2);
+}
+
+TEST(Gemm, DegenerateSizes) {
+  std::vector<float> A = {1, 2, 3, 4}, B = {5, 6, 7, 8}, C = {NAN, NAN, NAN, NAN};
+  gemm(false, false, 0, 2, 2, 1.0f, A.data(), 2, B.data(), 2, 0.0f, C.data(), 2);  // M == 0
+  gemm(false, false, 2, 0, 2, 1.0f, A.data(), 2, B.data(), 2, 0.0f, C.data(), 2);  // N == 0
+  EXPECT_TRUE(std::isnan(C[0]));
+  gemm(false, false, 2, 2, 0, 1.0f, A.data(), 2, B.data(), 2, 0.0f, C.data(), 2);  // K == 0
+  for (float c : C) EXPECT_EQ(c, 0.0f);
+  C = {1, 2, 3, 4};
+  gemm(false, false, 2, 2, 0, 1.0f, A.data(), 2, B.data(), 2, 0.5f, C.data(), 2);
+  EXPECT_EQ(C, (std::vector<float>{0.5f, 1.0f, 1.5f, 2.0f}));
+  gemm(false, false, 2, 2, 2, 0.0f, A.data(), 2, B.data(), 2, 2.0f, C.data(), 2);  // alpha 0
+  EXPECT_EQ(C, (std::vector<float>{1.0f, 2.0f, 3.0f, 4.0f}));
+  EXPECT_THROW(gemm(false, false, -1, 2, 2, 1.0f, A.data(), 2, B.data(), 2, 0.0f, C.data(), 2),
+               std::invalid_argument);
+}
 
 TEST(Gemm, BetaZeroIgnoresNaNsInC) {
   std::vector<float> A = {1, 2}, B = {3, 4}, C = {NAN};
