@@ -9,6 +9,7 @@
 #include <filesystem>
 
 #include "vlmhrl/server/convert.h"
+#include "vlmhrl/server/reported_experience.h"
 
 namespace vlmhrl::server {
 namespace {
@@ -82,7 +83,9 @@ JobManager::JobManager(Options options, Store& store, PolicyTable& policies,
       store_(store),
       policies_(policies),
       registry_(registry),
-      metrics_(metrics) {}
+      metrics_(metrics),
+      reported_(std::make_shared<StoreExperience>(store, registry, options_.limits,
+                                                  options_.default_history_mode)) {}
 
 JobManager::~JobManager() {
   shutdown();
@@ -344,6 +347,7 @@ void JobManager::run_job(const std::shared_ptr<Job>& job) {
     if (it != backends_.end()) backend = it->second;
     job->config.next_policy_version = policies_.max_version() + 1;
     job->config.resume_checkpoint = job->proto.checkpoint();
+    job->config.reported = reported_;
     job->config.checkpoint_dir =
         (std::filesystem::path(options_.checkpoint_dir) / job->proto.id()).string();
     config = job->config;

@@ -43,6 +43,8 @@ class Stmt {
     throw std::runtime_error(std::string("sqlite step: ") + sqlite3_errmsg(db_));
   }
   std::int64_t col_i64(int i) const { return sqlite3_column_int64(s_, i); }
+  double col_real(int i) const { return sqlite3_column_double(s_, i); }
+  std::string col_text(int i) const { return col_blob(i); }
   std::string col_blob(int i) const {
     const void* p = sqlite3_column_blob(s_, i);
     const int n = sqlite3_column_bytes(s_, i);
@@ -236,6 +238,35 @@ std::vector<std::string> Store::episode_reports(const std::string& run_id,
   s.text(1, run_id).text(2, episode_id);
   std::vector<std::string> out;
   while (s.step()) out.push_back(s.col_blob(0));
+  return out;
+}
+
+std::vector<Store::FinishedEpisodeRow> Store::finished_episodes(const std::string& task_name,
+                                                                std::int64_t since_ms,
+                                                                std::size_t limit) const {
+  std::lock_guard lock(mu_);
+  std::vector<FinishedEpisodeRow> out;
+  {
+    Stmt s(db_,
+           "SELECT run_id, episode_id, start, episode_return, updated_ms FROM episodes"
+           " WHERE task_name=? AND done=1 AND training_enabled=1 AND updated_ms>=?"
+           " ORDER BY updated_ms, rowid LIMIT ?");
+    s.text(1, task_name).i64(2, since_ms).i64(3, static_cast<std::int64_t>(limit));
+    while (s.step()) {
+      FinishedEpisodeRow r;
+      r.run_id = s.col_text(0);
+      r.episode_id = s.col_text(1);
+      r.start_blob = s.col_blob(2);
+      r.episode_return = s.col_real(3);
+      r.updated_ms = s.col_i64(4);
+      out.push_back(std::move(r));
+    }
+  }
+  for (FinishedEpisodeRow& r : out) {
+    Stmt s(db_, "SELECT report FROM reports WHERE run_id=? AND episode_id=? ORDER BY subgoal_seq");
+    s.text(1, r.run_id).text(2, r.episode_id);
+    while (s.step()) r.reports.push_back(s.col_blob(0));
+  }
   return out;
 }
 

@@ -88,3 +88,46 @@ TEST_F(StoreTest, UnopenablePathNamesThePath) {
 
 }  // namespace
 }  // namespace vlmhrl::server
+
+namespace vlmhrl::server {
+namespace {
+
+TEST(StoreFinishedEpisodes, OnlyDoneTrainingEpisodesOfTheTaskInOrder) {
+  const auto dir = testing::temp_dir("store-finished");
+  {
+    Store s((dir / "s.db").string());
+    auto put = [&](const std::string& ep, std::uint32_t seq, bool done, bool training,
+                   const std::string& task = "T") {
+      Store::ReportRow r = row(ep, seq, ep + std::to_string(seq), done);
+      if (r.start) {
+        r.start->task_name = task;
+        r.start->training_enabled = training;
+      }
+      r.training_enabled = training;
+      ASSERT_EQ(s.put_report(r).result, Store::PutResult::kStored) << ep << " " << seq;
+    };
+    put("a", 0, false, true);
+    put("b", 0, true, true);   // done after one subgoal
+    put("a", 1, true, true);   // done after b
+    put("c", 0, true, false);  // evaluation episode
+    put("d", 0, false, true);  // still running
+    put("e", 0, true, true, "U");
+    const auto rows = s.finished_episodes("T", 0, 10);
+    ASSERT_EQ(rows.size(), 2U);
+    EXPECT_EQ(rows[0].episode_id, "b");
+    EXPECT_EQ(rows[1].episode_id, "a");
+    ASSERT_EQ(rows[1].reports.size(), 2U);
+    EXPECT_EQ(rows[1].reports[0], "a0");
+    EXPECT_EQ(rows[1].reports[1], "a1");
+    EXPECT_EQ(rows[1].start_blob, "start-bytes");
+    EXPECT_DOUBLE_EQ(rows[1].episode_return, 1.0);
+    EXPECT_LE(rows[0].updated_ms, rows[1].updated_ms);
+    EXPECT_EQ(s.finished_episodes("T", 0, 1).size(), 1U) << "limit";
+    EXPECT_TRUE(s.finished_episodes("T", rows[1].updated_ms + 1, 10).empty()) << "since";
+    EXPECT_EQ(s.finished_episodes("U", 0, 10).size(), 1U);
+  }
+  std::filesystem::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace vlmhrl::server

@@ -1,8 +1,13 @@
 #include "vlmhrl/server_app/hrl_backend.h"
 
+#include <chrono>
 #include <filesystem>
+#include <set>
 #include <stdexcept>
+#include <thread>
 
+#include "vlmhrl/agent/ppo.h"
+#include "vlmhrl/agent/rollout.h"
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/model/safetensors.h"
@@ -98,7 +103,206 @@ class Listener final : public agent::HrlProgressListener {
   std::uint64_t next_version_ = config_.next_policy_version;
 };
 
+std::int64_t now_ms() {
+  return std::chrono::duration_cast<std::chrono::milliseconds>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+// A reported episode as the PPO update reads it: the final history tokenised as the server
+// tokenises proposals, its images, and per subgoal the choice, the behaviour policy's
+// log-probability and value (as reported), the scaled reward and the outcome. Throws
+// std::invalid_argument when the episode cannot be trained on (images instead of symbolic
+// views, a subgoal without observations, a history beyond the model's capacity).
+agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
+                                 const model::FlamingoPolicy& policy,
+                                 const model::BpeTokenizer& tokenizer,
+                                 const agent::ActionSpace& actions, float reward_scale) {
+  const auto symbolic = [](const server::Observation& o) {
+    if (o.kind != server::Observation::Kind::kSymbolic) {
+      throw std::invalid_argument(
+          "the episode holds camera images; the model reads symbolic views");
+    }
+    return o.grid.data();
+  };
+  agent::HrlEpisode ep;
+  ep.goal = r.history.goal;
+  agent::HistoryBuilder builder(tokenizer, r.history_mode == server::HistoryMode::kAbstract
+                                               ? agent::HistoryMode::kAbstract
+                                               : agent::HistoryMode::kFull);
+  builder.start(ep.goal);
+  std::vector<std::vector<uint8_t>> obs;
+  std::vector<const uint8_t*> ptrs;
+  for (const server::SubgoalRecord& rec : r.history.subgoals) {
+    if (rec.observations.empty()) throw std::invalid_argument("a subgoal without observations");
+    if (rec.subgoal_id >= static_cast<std::uint32_t>(actions.num_subgoals())) {
+      throw std::invalid_argument("subgoal id outside the task's set");
+    }
+    std::vector<uint8_t> bytes;
+    for (const server::Observation& o : rec.observations) {
+      const uint8_t* g = symbolic(o);
+      bytes.insert(bytes.end(), g, g + agent::kObservationBytes);
+    }
+    const int steps = static_cast<int>(rec.observations.size());
+    const agent::SubgoalOutcome outcome =
+        rec.status == server::SubgoalStatus::kSuccess   ? agent::SubgoalOutcome::kSuccess
+        : rec.status == server::SubgoalStatus::kFailure ? agent::SubgoalOutcome::kFailure
+                                                        : agent::SubgoalOutcome::kInProgress;
+    builder.add_subgoal(rec.subgoal_text, steps, outcome);
+    const int id = static_cast<int>(rec.subgoal_id);
+    ep.subgoals.push_back(id);
+    ep.actions.push_back(actions.action(id));
+    ep.logp_old.push_back(rec.log_prob);
+    ep.value_old.push_back(rec.value);
+    ep.rewards.push_back(reward_scale * static_cast<float>(rec.reward));
+    ep.raw_return += rec.reward;
+    ep.steps.push_back(steps);
+    ep.outcomes.push_back(outcome);
+    ep.frames += steps;
+    obs.push_back(std::move(bytes));
+  }
+  if (ep.subgoals.empty()) throw std::invalid_argument("no subgoals");
+  for (const auto& o : obs) ptrs.push_back(o.data());
+  ep.history = builder.history();
+  const model::FlamingoConfig& mc = policy.config();
+  if (static_cast<std::int64_t>(ep.history.ids.size()) > mc.lm.n_positions ||
+      static_cast<std::int64_t>(ep.history.media.size()) > mc.resampler.num_media_embeds) {
+    throw std::invalid_argument("the history exceeds the model's capacity");
+  }
+  agent::gather_images(ep.history.media, 0, ep.history.media.size(),
+                       symbolic(r.history.initial_observation), ptrs, ep.images);
+  ep.success = ep.raw_return > 0.0;
+  return ep;
+}
+
+void save_atomically(model::FlamingoPolicy& policy, const fs::path& path,
+                     const std::map<std::string, std::string>& metadata) {
+  const fs::path tmp = path.string() + ".tmp";
+  policy.save(tmp, metadata);
+  fs::rename(tmp, path);
+}
+
 }  // namespace
+
+server::TrainResult HrlTrainingBackend::run_reported(const server::TrainConfig& config,
+                                                     server::ProgressSink& sink,
+                                                     const std::atomic<bool>& cancel) {
+  if (!config.reported) throw std::runtime_error("source REPORTED: this server passes no reports");
+  if (!config.task) throw std::runtime_error("source REPORTED: no task");
+  agent::HrlTrainConfig c;
+  c.lm_preset = config.lm_preset;
+  c.lm_mode = to_model(config.lm_mode);
+  std::shared_ptr<model::FlamingoPolicy> policy(
+      model::FlamingoPolicy::create(agent::hrl_model_config(c), "", config.seed));
+  const fs::path dir = config.checkpoint_dir;
+  fs::create_directories(dir);
+  const fs::path latest = dir / "policy.safetensors";
+  std::string start = "fresh weights (seed " + std::to_string(config.seed) + ")";
+  if (fs::exists(latest)) {
+    policy->load(model::SafetensorsFile::open(latest));
+    start = "its own checkpoint " + latest.string() + " (optimizer state restarts)";
+  } else if (!config.init_checkpoint.empty()) {
+    policy->load(model::SafetensorsFile::open(config.init_checkpoint));
+    start = config.init_checkpoint;
+  }
+  std::vector<std::string> texts;
+  for (const server::SubgoalSpec& sg : config.task->subgoals) texts.push_back(sg.text);
+  const agent::ActionSpace actions(texts, policy->config().heads.num_actions);
+  model::AdamConfig ac;
+  ac.lr = config.lr;
+  model::Adam adam(policy->params(), ac);
+  agent::PpoConfig pc;
+  pc.epochs = static_cast<int>(config.epochs);
+  pc.minibatch_episodes = static_cast<int>(config.minibatch_episodes);
+  agent::HrlPpo ppo(*policy, adam, pc, actions.mask());
+  agent::AgentRng rng(agent::mix_seed(config.seed, 0x7265706f));
+  const float reward_scale = agent::RolloutConfig{}.reward_scale;
+  const float gamma = 0.99f, lambda = 0.99f;
+
+  // Only episodes that end after the job starts: earlier ones came from older policies.
+  std::int64_t since = now_ms();
+  std::set<std::pair<std::string, std::string>> seen;
+  std::uint64_t frames = 0, iteration = 0, next_version = config.next_policy_version;
+  std::uint64_t skipped = 0;
+  std::vector<agent::HrlEpisode> batch;
+  const auto t0 = std::chrono::steady_clock::now();
+  auto last_wait_report = t0 - std::chrono::seconds(10);
+  {
+    server::TrainProgressUpdate u;
+    u.message = "learning from episodes reported after the job started, starting from " + start;
+    sink.report(u);
+  }
+  while (frames < config.frames && !cancel.load()) {
+    for (const server::ReportedEpisode& r :
+         config.reported->finished_since(config.task->name, since, 256)) {
+      since = std::max(since, r.finished_unix_ms);
+      if (!seen.emplace(r.run_id, r.episode_id).second) continue;
+      try {
+        batch.push_back(to_hrl_episode(r, *policy, *tokenizer_, actions, reward_scale));
+      } catch (const std::invalid_argument&) {
+        ++skipped;
+      }
+    }
+    if (batch.size() < config.episodes_per_iteration) {
+      if (std::chrono::steady_clock::now() - last_wait_report > std::chrono::seconds(5)) {
+        last_wait_report = std::chrono::steady_clock::now();
+        server::TrainProgressUpdate u;
+        u.frames = frames;
+        u.iteration = iteration;
+        u.message = "waiting for reported episodes: " + std::to_string(batch.size()) + " of " +
+                    std::to_string(config.episodes_per_iteration) + " for the next update";
+        sink.report(u);
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      continue;
+    }
+    double ret = 0.0;
+    for (agent::HrlEpisode& ep : batch) {
+      agent::compute_advantages(ep, gamma, lambda);
+      frames += static_cast<std::uint64_t>(ep.frames);
+      ret += ep.raw_return;
+    }
+    const agent::UpdateStats st = ppo.update(batch, rng);
+    ++iteration;
+    server::TrainProgressUpdate u;
+    u.frames = frames;
+    u.iteration = iteration;
+    u.train_return_mean = ret / static_cast<double>(batch.size());
+    u.policy_loss = st.terms.policy;
+    u.value_loss = st.terms.value;
+    u.entropy = st.terms.entropy;
+    const double secs =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    u.frames_per_second = secs > 0 ? static_cast<double>(frames) / secs : 0.0;
+    char line[256];
+    std::snprintf(line, sizeof line,
+                  "[reported] iter %llu: %zu episodes, reported return %.3f | pol %.4f val %.4f "
+                  "ent %.4f | %llu skipped",
+                  static_cast<unsigned long long>(iteration), batch.size(), u.train_return_mean,
+                  st.terms.policy, st.terms.value, st.terms.entropy,
+                  static_cast<unsigned long long>(skipped));
+    u.message = line;
+    sink.report(u);
+    batch.clear();
+    std::map<std::string, std::string> md{{"level", config.level},
+                                          {"frames", std::to_string(frames)},
+                                          {"iterations", std::to_string(iteration)},
+                                          {"source", "reported"}};
+    save_atomically(*policy, latest, md);
+    sink.checkpoint(latest.string());
+    if (config.publish_during_training) {
+      // Agents then act with the updated policy: the next reports are closer to on-policy.
+      sink.publish(load_policy(latest.string(), next_version++));
+    }
+  }
+  server::TrainResult result;
+  if (iteration == 0) return result;  // nothing learned (cancelled while waiting)
+  result.checkpoint = latest.string();
+  if (!cancel.load() && !config.publish_during_training) {
+    result.policy = load_policy(latest.string(), next_version);
+  }
+  return result;
+}
 
 HrlTrainingBackend::HrlTrainingBackend(std::shared_ptr<const model::BpeTokenizer> tokenizer,
                                        HrlBackendOptions options)
@@ -116,18 +320,14 @@ server::TrainResult HrlTrainingBackend::run(const server::TrainConfig& config,
   if (config.target != server::TrainTarget::kHighLevel) {
     throw std::invalid_argument("hrl backend: trains HIGH_LEVEL jobs only");
   }
-  if (config.source == server::ExperienceSource::kReported) {
-    throw std::runtime_error(
-        "source REPORTED is not implemented yet: this server trains the high-level policy only "
-        "from episodes it simulates itself (source SIMULATED); reported episodes are stored "
-        "but not learned from");
-  }
   if (config.lm_mode != server::LmMode::kRandomInit) {
     throw std::runtime_error(
         "lm_mode TUNE_ALL and FROZEN_ALL need pretrained GPT-2 weights, which a TrainRequest "
         "cannot name yet; use LM_MODE_RANDOM_INIT (or vlmhrl-train hrl --lm-checkpoint)");
   }
   if (config.checkpoint_dir.empty()) throw std::invalid_argument("hrl backend: no checkpoint_dir");
+  if (config.source == server::ExperienceSource::kReported)
+    return run_reported(config, sink, cancel);
   // The trainer learns the level's own subgoal set; the job's task must be that set.
   const auto level = env::make_level(config.level);
   if (!level->subgoals().empty() && config.task) {

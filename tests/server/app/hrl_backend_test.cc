@@ -1,11 +1,15 @@
 // The HIGH_LEVEL backend inside a real server on loopback: a SIMULATED job trains the Flamingo
 // policy with oracle skills, publishes versions that serve proposals, and its policy survives
-// a restart; REPORTED and pretrained-LM jobs fail with messages that say why.
+// a restart; a REPORTED job learns from episodes agents play and report over the wire;
+// pretrained-LM jobs fail with a message that says why.
 #include <gtest/gtest.h>
 
 #include <thread>
 
 #include "../test_support.h"
+#include "vlmhrl/agent/skill_executor.h"
+#include "vlmhrl/env/levels.h"
+#include "vlmhrl/server/job_manager.h"
 #include "vlmhrl/server/policy_table.h"
 #include "vlmhrl/server_app/flamingo_policy.h"
 #include "vlmhrl/server_app/hrl_backend.h"
@@ -124,15 +128,138 @@ TEST(HrlBackend, SimulatedJobPublishesServesAndSurvivesARestart) {
   std::filesystem::remove_all(dir);
 }
 
+v1::Observation obs_proto(const uint8_t* bytes) {
+  v1::Observation o;
+  o.mutable_symbolic()->set_grid(reinterpret_cast<const char*>(bytes), 147);
+  return o;
+}
+
+// One episode played as vlmhrl-agent plays it: propose, run the oracle skill, report.
+// Returns the number of reports acknowledged.
+int play_episode(Running& r, const std::string& run_id, const std::string& episode_id,
+                 std::uint64_t seed, bool training) {
+  auto level = env::make_level(testing::kTask);
+  env::Env e;
+  level->reset(e, seed);
+  v1::History h;
+  h.set_goal(e.mission());
+  uint8_t o0[147];
+  e.observe(o0);
+  *h.mutable_initial_observation() = obs_proto(o0);
+  agent::OracleSkillExecutor oracle;
+  int previous = -1, acked = 0;
+  double ret = 0.0;
+  for (std::uint32_t seq = 0; seq < 40; ++seq) {
+    v1::ProposeSubgoalRequest req;
+    req.set_episode_id(episode_id);
+    req.set_run_id(run_id);
+    req.set_subgoal_seq(seq);
+    req.mutable_task()->set_name(testing::kTask);
+    *req.mutable_history() = h;
+    req.set_history_mode(v1::HISTORY_MODE_ABSTRACT);
+    req.set_training_enabled(training);
+    v1::ProposeSubgoalResponse resp;
+    {
+      grpc::ClientContext ctx;
+      set_deadline(ctx, 20000);
+      if (!r.subgoal->ProposeSubgoal(&ctx, req, &resp).ok()) return acked;
+    }
+    const env::Subgoal& sg = level->subgoals().at(resp.subgoal_id());
+    const agent::SubgoalRun run = agent::run_subgoal(e, sg, previous, oracle, 16);
+    previous = sg.id;
+    ret += run.last_reward;
+    v1::SubgoalRecord* rec = h.add_subgoals();
+    rec->set_subgoal_seq(seq);
+    rec->set_subgoal_id(resp.subgoal_id());
+    rec->set_subgoal_text(run.text);
+    rec->set_skill(resp.skill());
+    for (int k = 0; k < run.steps; ++k)
+      *rec->add_observations() = obs_proto(&run.observations[k * 147]);
+    rec->set_status(run.outcome == agent::SubgoalOutcome::kSuccess ? v1::SUBGOAL_STATUS_SUCCESS
+                    : run.outcome == agent::SubgoalOutcome::kFailure
+                        ? v1::SUBGOAL_STATUS_FAILURE
+                        : v1::SUBGOAL_STATUS_IN_PROGRESS);
+    rec->set_reward(run.last_reward);
+    rec->set_policy_version(resp.policy_version());
+    rec->set_log_prob(resp.log_prob());
+    rec->set_value(resp.value());
+    v1::ReportSubgoalResultRequest rep;
+    rep.set_episode_id(episode_id);
+    rep.set_run_id(run_id);
+    *rep.mutable_record() = *rec;
+    if (seq == 0) {
+      v1::EpisodeStart* st = rep.mutable_start();
+      st->mutable_task()->set_name(testing::kTask);
+      st->set_goal(h.goal());
+      *st->mutable_initial_observation() = h.initial_observation();
+      st->set_history_mode(v1::HISTORY_MODE_ABSTRACT);
+    }
+    rep.set_episode_done(run.episode_done);
+    rep.set_episode_return(ret);
+    rep.set_training_enabled(training);
+    v1::ReportSubgoalResultResponse ack;
+    grpc::ClientContext ctx;
+    set_deadline(ctx);
+    const grpc::Status s = r.subgoal->ReportSubgoalResult(&ctx, rep, &ack);
+    EXPECT_TRUE(s.ok()) << s.error_message();
+    if (!s.ok()) return acked;
+    ++acked;
+    if (run.episode_done) break;
+  }
+  return acked;
+}
+
+TEST(HrlBackend, ReportedJobLearnsFromTheAgentsReports) {
+  const auto dir = testing::temp_dir("hrl-backend-reported");
+  {
+    Running r(config(dir), components());
+    // Played before the job starts: not used (another policy's experience).
+    EXPECT_GT(play_episode(r, "run-a", "before", 1, true), 0);
+    v1::TrainRequest req = small_job(v1::EXPERIENCE_SOURCE_REPORTED);
+    req.set_publish_during_training(true);
+    grpc::ClientContext ctx;
+    set_deadline(ctx);
+    v1::TrainJob job;
+    ASSERT_TRUE(r.training->Train(&ctx, req, &job).ok());
+    for (int waited = 0;
+         waited < 100 && r.server->jobs().get(job.id())->state() != v1::JOB_STATE_RUNNING;
+         ++waited) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    int episodes = 0;
+    for (; episodes < 60; ++episodes) {
+      const auto state = r.server->jobs().get(job.id())->state();
+      if (state >= v1::JOB_STATE_SUCCEEDED) break;
+      // Evaluation episodes (training disabled) are not learned from.
+      play_episode(r, "run-b", "eval-" + std::to_string(episodes), 500 + episodes, false);
+      EXPECT_GT(play_episode(r, "run-b", "ep-" + std::to_string(episodes), 100 + episodes, true),
+                0);
+    }
+    const v1::TrainJob done = wait_done(r, job.id(), 60000);
+    ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error();
+    EXPECT_GE(done.progress().frames(), 150U);
+    EXPECT_GE(done.progress().iteration(), 1U);
+    EXPECT_NE(done.progress().message().find("succeeded"), std::string::npos);
+    const std::uint64_t published = done.progress().policy_version();
+    EXPECT_GE(published, 2U) << "every update published";
+    EXPECT_EQ(r.server->policies().version(testing::kTask), published);
+    EXPECT_EQ(propose(r).policy_version(), published);
+    EXPECT_TRUE(std::filesystem::exists(done.checkpoint())) << done.checkpoint();
+    // Frames count only the training episodes reported after the job started, in whole
+    // updates of 2 episodes: at most the frames of the episodes played meanwhile.
+    EXPECT_LE(done.progress().iteration(), static_cast<std::uint64_t>(episodes / 2 + 1));
+  }
+  std::filesystem::remove_all(dir);
+}
+
 TEST(HrlBackend, UnsupportedJobsFailWithAClearMessage) {
   const auto dir = testing::temp_dir("hrl-backend-unsupported");
   {
     Running r(config(dir), components());
-    v1::TrainRequest reported = small_job(v1::EXPERIENCE_SOURCE_REPORTED);
     v1::TrainRequest tuned = small_job();
     tuned.set_lm_mode(v1::LM_MODE_FROZEN_ALL);
-    for (const auto& [req, words] : {std::pair{reported, "REPORTED is not implemented"},
-                                     std::pair{tuned, "pretrained GPT-2 weights"}}) {
+    for (const auto& [req, words] : {std::pair{tuned, "pretrained GPT-2 weights"}}) {
       grpc::ClientContext ctx;
       set_deadline(ctx);
       v1::TrainJob job;

@@ -16,6 +16,7 @@
 #include <thread>
 #include <vector>
 
+#include "vlmhrl/server/convert.h"
 #include "vlmhrl/server/metrics.h"
 #include "vlmhrl/server/policy_table.h"
 #include "vlmhrl/server/store.h"
@@ -31,6 +32,7 @@ class JobManager {
     std::uint32_t workers = 1;
     std::string checkpoint_dir = "checkpoints";
     HistoryMode default_history_mode = HistoryMode::kFull;
+    ValidationLimits limits;  // for re-reading reported episodes
   };
   JobManager(Options options, Store& store, PolicyTable& policies, const TaskRegistry& registry,
              Metrics* metrics);
@@ -85,6 +87,7 @@ class JobManager {
   const TaskRegistry& registry_;
   Metrics* metrics_;
   std::map<TrainTarget, std::shared_ptr<TrainingBackend>> backends_;
+  std::shared_ptr<const ReportedExperience> reported_;
 
   mutable std::mutex mu_;
   mutable std::condition_variable cv_;

@@ -66,6 +66,18 @@ class Store {
   // The stored report blobs of an episode in subgoal_seq order.
   std::vector<std::string> episode_reports(const std::string& run_id,
                                            const std::string& episode_id) const;
+  struct FinishedEpisodeRow {
+    std::string run_id;
+    std::string episode_id;
+    std::string start_blob;            // serialized vlmhrl.v1.EpisodeStart
+    std::vector<std::string> reports;  // serialized requests in subgoal_seq order
+    double episode_return = 0.0;
+    std::int64_t updated_ms = 0;
+  };
+  // Done, training-enabled episodes of a named task updated at or after `since_ms`, in
+  // (updated_ms, insertion) order, at most `limit`.
+  std::vector<FinishedEpisodeRow> finished_episodes(const std::string& task_name,
+                                                    std::int64_t since_ms, std::size_t limit) const;
   std::uint64_t count_reports() const;
   std::uint64_t count_episodes() const;
 

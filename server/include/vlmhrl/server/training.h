@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "vlmhrl/server/policy.h"
 #include "vlmhrl/server/types.h"
@@ -17,6 +18,29 @@ namespace vlmhrl::server {
 
 enum class TrainTarget { kHighLevel = 1, kSkill = 2, kBaseline = 3 };
 enum class ExperienceSource { kSimulated = 1, kReported = 2 };
+
+// One finished episode reported by a remote agent (ExperienceSource::kReported).
+struct ReportedEpisode {
+  std::string run_id;
+  std::string episode_id;
+  EpisodeHistory history;  // every reported subgoal; records carry policy_version, log_prob,
+                           // value and reward as the agent reported them
+  HistoryMode history_mode = HistoryMode::kFull;
+  double episode_return = 0.0;
+  std::int64_t finished_unix_ms = 0;
+};
+
+// Read access to the reported experience, for backends that learn from it. Thread-safe.
+class ReportedExperience {
+ public:
+  virtual ~ReportedExperience() = default;
+  // Finished, training-enabled episodes of a task whose last report arrived at or after
+  // `since_unix_ms`, oldest first, at most `limit`. Episodes that no longer parse or validate
+  // are skipped.
+  virtual std::vector<ReportedEpisode> finished_since(const std::string& task_name,
+                                                      std::int64_t since_unix_ms,
+                                                      std::size_t limit) const = 0;
+};
 
 // A job's configuration with the defaults of its target filled in.
 struct TrainConfig {
@@ -45,6 +69,8 @@ struct TrainConfig {
   // carry (the first publish; later publishes add 1 each).
   std::shared_ptr<const TaskSpec> task;
   std::uint64_t next_policy_version = 1;
+  // For source REPORTED: the episodes agents reported (set by the job manager).
+  std::shared_ptr<const ReportedExperience> reported;
 };
 
 // One progress snapshot reported by a backend.

@@ -4,8 +4,16 @@
 // Source SIMULATED: the server runs BabyAI episodes of the level itself with the skills it has
 // ("oracle" = the env's privileged expert planner acting on each subgoal, an upper bound and
 // NOT the paper's learned skills; "pretrained" once skills/pretrained/ holds trained skills).
-// Source REPORTED (PPO from remote agents' reports) is not implemented: such a job fails with
-// a message that says so.
+// Source REPORTED: PPO on the episodes remote agents report (ReportSubgoalResult, stored in
+// the server's database): finished, training-enabled episodes of the job's task that end after
+// the job starts, episodes_per_iteration per update, each subgoal's log-probability and value
+// as the agent reported them (the behaviour policy's; PPO's clipping bounds the update when
+// that policy is older than the learner). No simulation and no evaluation: progress shows the
+// reported return. With publish_during_training every update is published, so agents act with
+// the newest policy; otherwise the final policy is published at the end. The learner starts
+// from init_checkpoint, else from fresh weights seeded by the job's seed (the same weights as
+// a server started with --model-seed equal to it), and resumes from its own policy.safetensors
+// (the optimizer state restarts). Frames count the reported primitive steps used.
 //
 // Publishing: by default the final policy is published when the job ends. With
 // publish_during_training, every evaluation that beats the best so far (the first evaluation,
@@ -47,6 +55,8 @@ class HrlTrainingBackend final : public server::TrainingBackend {
   std::string describe() const override;
 
  private:
+  server::TrainResult run_reported(const server::TrainConfig& config, server::ProgressSink& sink,
+                                   const std::atomic<bool>& cancel);
   std::shared_ptr<const model::BpeTokenizer> tokenizer_;
   HrlBackendOptions options_;
 };
