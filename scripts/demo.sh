@@ -1,58 +1,110 @@
 #!/usr/bin/env bash
 # The end-to-end demo behind `make demo`, run on an already built tree:
 #   scripts/demo.sh [BUILD_DIR]        (default: build)
-# It shows every piece that runs today, each labelled for what it is:
-#   1. the BabyAI environment and its privileged expert on the three testing levels;
-#   2. a rendered expert episode (GIF) with the mission captioned;
-#   3. the GPT-2 tokenizer on a history line;
-#   4. the subgoal server: start, health, info, a proposal, a report, clean shutdown.
-# Outputs go to out/demo/. See docs/demo.md.
+# What it does (see docs/demo.md for what is learned and what is oracle):
+#   1. starts vlmhrl-server on loopback serving the Flamingo high-level policy (model `small`,
+#      untrained, version 1) for the three testing levels;
+#   2. evaluates it: simulated agents (vlmhrl-agent, 2 concurrent) play greedy episodes of
+#      MoveToNeighborClosedRoomR2 through ProposeSubgoal/ReportSubgoalResult, running oracle
+#      skills locally; records episode 0 as a GIF;
+#   3. starts a HIGH_LEVEL training job through the CLI (source SIMULATED: the server plays
+#      episodes itself with oracle skills, PPO on the high-level policy) and follows its
+#      progress; meanwhile more agents play against the server, which swaps in each published
+#      version without a restart;
+#   4. evaluates the trained version with the same greedy episodes;
+#   5. stops the server with SIGTERM (graceful: exit code 0).
+# Outputs go to out/demo/. Environment: VLMHRL_DEMO_LEVEL (default
+# MoveToNeighborClosedRoomR2), VLMHRL_DEMO_FRAMES (training frames, default 15000),
+# VLMHRL_DEMO_EPISODES (default 40), VLMHRL_DEMO_PORT (default 50071).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD=${1:-build}
 OUT=out/demo
-mkdir -p "$OUT"
-ENV_BIN=$BUILD/env/vlmhrl-env
-MODEL_BIN=$BUILD/model/vlmhrl-model
-SERVER_BIN=$BUILD/server/vlmhrl-server
-CLI_BIN=$BUILD/client/vlmhrl
-for b in "$ENV_BIN" "$MODEL_BIN" "$SERVER_BIN" "$CLI_BIN"; do
-  [ -x "$b" ] || { echo "demo: $b is missing; run 'make build' first" >&2; exit 1; }
-done
-
-step() { printf '\n== %s\n' "$*"; }
-
-step "1. Expert planner on the three testing levels (100 seeds each)"
-for level in DiscoverHiddenBallBlueBoxR2 GoToBallNeighborOpenRoomR2 MoveToNeighborClosedRoomR2; do
-  "$ENV_BIN" expert-eval --level "$level" --episodes 100
-done
-
-step "2. One expert episode rendered with its mission: $OUT/episode.gif"
-"$ENV_BIN" render --level DiscoverHiddenBallBlueBoxR2 --seed 1 --policy expert --out "$OUT/episode.gif"
-
-step "3. GPT-2 byte-level BPE token ids of a history line"
-"$MODEL_BIN" tokenize "Goal: pick up the ball. Subgoal: open the blue box. Success."
-
-step "4. Subgoal server (policy: uniform-random baseline) on loopback"
+LEVEL=${VLMHRL_DEMO_LEVEL:-MoveToNeighborClosedRoomR2}
+FRAMES=${VLMHRL_DEMO_FRAMES:-15000}
+EPISODES=${VLMHRL_DEMO_EPISODES:-40}
 PORT=${VLMHRL_DEMO_PORT:-50071}
 ADDR=127.0.0.1:$PORT
-rm -f "$OUT/demo.db" "$OUT/demo.db-wal" "$OUT/demo.db-shm"
+SERVER_BIN=$BUILD/server/vlmhrl-server
+CLI_BIN=$BUILD/client/vlmhrl
+AGENT_BIN=$BUILD/client/vlmhrl-agent
+for b in "$SERVER_BIN" "$CLI_BIN" "$AGENT_BIN"; do
+  [ -x "$b" ] || { echo "demo: $b is missing; run 'make build' first" >&2; exit 1; }
+done
+mkdir -p "$OUT"
+rm -rf "$OUT/demo.db" "$OUT/demo.db-wal" "$OUT/demo.db-shm" "$OUT/checkpoints"
+START=$(date +%s)
+
+step() { printf '\n== [%3ds] %s\n' "$(( $(date +%s) - START ))" "$*"; }
+CLI() { "$CLI_BIN" --server "$ADDR" "$@"; }
+
+step "1. vlmhrl-server on $ADDR: Flamingo policy (small, untrained), oracle skills for training"
 "$SERVER_BIN" --listen "$ADDR" --metrics-listen "" --db "$OUT/demo.db" \
-  --checkpoint-dir "$OUT/checkpoints" --policy uniform-random --log-level warn \
-  > "$OUT/server.log" 2>&1 &
+  --checkpoint-dir "$OUT/checkpoints" --policy flamingo --model-preset small --model-seed 1 \
+  --log-level info > "$OUT/server.stdout" 2> "$OUT/server.log" &
 SERVER_PID=$!
-trap 'kill "$SERVER_PID" 2>/dev/null || true' EXIT
-for _ in $(seq 1 50); do
-  "$CLI_BIN" --server "$ADDR" health > /dev/null 2>&1 && break
+cleanup() { kill "$SERVER_PID" 2>/dev/null || true; }
+trap cleanup EXIT
+for _ in $(seq 1 100); do
+  CLI health > /dev/null 2>&1 && break
+  kill -0 "$SERVER_PID" 2>/dev/null || { echo "demo: the server exited; see $OUT/server.log" >&2; exit 1; }
   sleep 0.2
 done
-"$CLI_BIN" --server "$ADDR" health
-"$CLI_BIN" --server "$ADDR" info
-OBS=$(printf '%0294d' 0)
-"$CLI_BIN" --server "$ADDR" propose --task DiscoverHiddenBallBlueBoxR2 --episode demo-1 \
-  --goal "pick up the ball" --obs-hex "$OBS" --seed 7
+CLI health
+CLI info | head -5
+
+step "2. Before training: $EPISODES greedy evaluation episodes of $LEVEL (policy v1)"
+"$AGENT_BIN" --server "$ADDR" --level "$LEVEL" --episodes "$EPISODES" --concurrency 2 \
+  --seed 5000 --greedy --eval --quiet --record "$OUT/before.gif" | tee "$OUT/before.txt"
+
+step "3. Training the high-level policy through the CLI ($FRAMES frames, PPO, oracle skills)"
+# Agents keep playing (sampled, training episodes) while the job runs and policies swap.
+rm -f "$OUT/.train-done" "$OUT/during.txt" "$OUT/during.log"
+(
+  i=0
+  while [ ! -e "$OUT/.train-done" ]; do
+    "$AGENT_BIN" --server "$ADDR" --level "$LEVEL" --episodes 10 --concurrency 1 \
+      --seed $(( 9000 + 10 * i )) --quiet >> "$OUT/during.txt" 2>> "$OUT/during.log" || true
+    i=$(( i + 1 ))
+  done
+) &
+AGENTS_PID=$!
+CLI train --target high-level --level "$LEVEL" --source simulated --history-mode abstract \
+  --frames "$FRAMES" --lr 1e-4 --episodes-per-iteration 4 --minibatch-episodes 4 --epochs 4 \
+  --eval-interval-frames "$(( FRAMES / 3 ))" --eval-episodes 20 --seed 1 \
+  --publish-during-training --label demo | tee "$OUT/train.txt"
+touch "$OUT/.train-done"
+wait "$AGENTS_PID" || true
+rm -f "$OUT/.train-done"
+echo "agents that played during training, 10 episodes per line (their reports are stored;"
+echo "the job does not learn from them: it simulates its own episodes):"
+cat "$OUT/during.txt"
+CLI jobs
+
+step "4. After training: the same $EPISODES greedy evaluation episodes (newest policy)"
+"$AGENT_BIN" --server "$ADDR" --level "$LEVEL" --episodes "$EPISODES" --concurrency 2 \
+  --seed 5000 --greedy --eval --quiet --record "$OUT/after.gif" | tee "$OUT/after.txt"
+
+step "5. Graceful stop (SIGTERM)"
 kill -TERM "$SERVER_PID"
-wait "$SERVER_PID" || true
+CODE=0
+wait "$SERVER_PID" || CODE=$?
 trap - EXIT
-echo "server stopped cleanly; its log: $OUT/server.log"
-printf '\ndemo: done (outputs in %s)\n' "$OUT"
+echo "server exit code $CODE; log: $OUT/server.log"
+[ "$CODE" -eq 0 ] || { echo "demo: the server did not stop cleanly" >&2; exit 1; }
+
+field() { sed -n "s/.*$1 \([0-9.]*\).*/\1/p" "$2"; }
+printf '\n== summary (%ds)\n' "$(( $(date +%s) - START ))"
+printf '  before (v1, untrained):  success %s  mean return %s\n' \
+  "$(field success_rate "$OUT/before.txt")" "$(field mean_return "$OUT/before.txt")"
+AFTER_V=$(field policy_version "$OUT/after.txt")
+if [ "$AFTER_V" = "1" ]; then
+  printf '  after  (still v1: no evaluation during training beat the untrained policy, so the\n'
+  printf '          keep-the-best rule published nothing):  success %s  mean return %s\n' \
+    "$(field success_rate "$OUT/after.txt")" "$(field mean_return "$OUT/after.txt")"
+else
+  printf '  after  (v%s, trained):   success %s  mean return %s\n' "$AFTER_V" \
+    "$(field success_rate "$OUT/after.txt")" "$(field mean_return "$OUT/after.txt")"
+fi
+echo "  skills were the env's privileged expert (oracle) in both; only the high-level policy learned."
+echo "  GIFs: $OUT/before.gif $OUT/after.gif; training curve: $OUT/checkpoints/job-000001/eval.csv"
