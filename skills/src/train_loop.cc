@@ -37,6 +37,12 @@ int run_training(const TrainJob& job) {
 
   ACModel model(job.config.seed);
   Vocab vocab;
+  const bool warm_start = !job.init_weights.empty() && !fs::exists(state_path);
+  if (warm_start) {
+    load_checkpoint(job.init_weights, model, vocab);
+    std::fprintf(stderr, "[%s] warm start from %s (%d words)\n", job.name.c_str(),
+                 job.init_weights.c_str(), vocab.size());
+  }
   Trainer trainer(job.config, model, vocab);
   double wall = 0.0, best_success = -1.0, best_return = 0.0;
   int64_t best_frames = 0;
@@ -75,6 +81,7 @@ int run_training(const TrainJob& job) {
     m["updates"] = std::to_string(trainer.updates());
     m["bc_frames"] = std::to_string(job.config.bc_frames);
     m["wall_seconds"] = fmt(wall, 1);
+    if (!job.init_weights.empty()) m["init_weights"] = job.init_weights.filename().string();
     return m;
   };
   auto save_state = [&]() {

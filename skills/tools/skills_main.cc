@@ -43,6 +43,8 @@ int main(int argc, char** argv) {
                   "during imitation let the value loss train the shared trunk too");
   train->add_option("--bc-value-coef", job.config.bc_value_coef,
                     "value-loss weight during imitation");
+  train->add_option("--init", job.init_weights,
+                    "warm start from this checkpoint's weights and vocabulary (fresh jobs only)");
   train->add_option("--eval-gate", job.eval_gate,
                     "training success needed before a periodic evaluation");
   train->add_option("--lr", job.config.lr, "Adam learning rate during PPO");

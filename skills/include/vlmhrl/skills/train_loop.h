@@ -35,6 +35,10 @@ struct TrainJob {
   double target_success = 0.0;
   int confirm_episodes = 1000;
   double checkpoint_seconds = 180.0;
+  // Warm start: weights, running statistics and vocabulary from this checkpoint (e.g. another
+  // skill), read only when the job starts fresh (no state.safetensors). The vocabulary grows
+  // with the new level's words; their embedding rows start untrained. Empty = random init.
+  std::filesystem::path init_weights;
   int log_every = 1;  // updates between progress lines
 };
 

@@ -1,0 +1,87 @@
+// The training driver on a tiny configuration: a job warm-started from another checkpoint
+// begins from its weights and vocabulary (and records it), trains, checkpoints, and a second
+// run of the same job resumes instead of starting again.
+#include "vlmhrl/skills/train_loop.h"
+
+#include <gtest/gtest.h>
+
+#include <unistd.h>
+#include <cmath>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "vlmhrl/skills/checkpoint.h"
+
+namespace vlmhrl::skills {
+namespace {
+
+namespace fs = std::filesystem;
+
+double mean_abs_diff(ACModel& a, ACModel& b, const std::string& name) {
+  auto& pa = a.params();
+  auto& pb = b.params();
+  const auto ta = pa.value(pa.at(name));
+  const auto tb = pb.value(pb.at(name));
+  double s = 0;
+  for (int64_t i = 0; i < ta.numel(); ++i) s += std::abs(double(ta.data[i]) - tb.data[i]);
+  return s / static_cast<double>(ta.numel());
+}
+
+TEST(TrainLoop, WarmStartTrainsFromTheGivenWeightsAndResumes) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("vlmhrl_skills_trainloop_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  // The "other skill": seed 21, a vocabulary that already knows some words.
+  ACModel init(21);
+  Vocab init_vocab;
+  std::vector<int32_t> ids;
+  init_vocab.encode("go to the red ball", ids);
+  save_checkpoint(dir / "init.safetensors", init, init_vocab, {{"skill", "GoTo"}});
+
+  TrainJob job;
+  job.name = job.skill = "Pickup";
+  job.config.level = "PickupLocalR2";
+  job.config.procs = 2;
+  job.config.frames_per_proc = 20;
+  job.config.recurrence = 10;
+  job.config.batch_size = 40;
+  job.config.bc_batch_size = 20;
+  job.config.bc_frames = 1000;
+  job.frames = 40;  // one update
+  job.eval_every = 1;
+  job.eval_episodes = 2;
+  job.out_dir = dir / "job";
+  job.init_weights = dir / "init.safetensors";
+  ASSERT_EQ(run_training(job), 0);
+
+  ACModel trained;
+  Vocab vocab;
+  const Metadata meta = load_checkpoint(job.out_dir / "state.safetensors", trained, vocab);
+  EXPECT_EQ(meta.at("init_weights"), "init.safetensors");
+  EXPECT_EQ(meta.at("frames"), "40");
+  ASSERT_GE(vocab.size(), 6);  // the init words first, then "pick", "up", ...
+  for (int i = 0; i < init_vocab.size(); ++i) EXPECT_EQ(vocab.words()[i], init_vocab.words()[i]);
+  EXPECT_NE(vocab.find("pick"), 0);
+  // One update moves the weights a little away from the init; a fresh network is far away.
+  ACModel fresh(job.config.seed);
+  const double moved = mean_abs_diff(trained, init, "image_conv.1.weight");
+  EXPECT_GT(moved, 0.0);
+  EXPECT_LT(moved, 0.1 * mean_abs_diff(fresh, init, "image_conv.1.weight"));
+  EXPECT_TRUE(fs::exists(job.out_dir / "final.safetensors"));
+  EXPECT_TRUE(fs::exists(job.out_dir / "eval.csv"));
+
+  // Re-running with a larger budget resumes at 40 frames (the init is not read again).
+  job.frames = 80;
+  ASSERT_EQ(run_training(job), 0);
+  ACModel again;
+  Vocab v2;
+  const Metadata m2 = load_checkpoint(job.out_dir / "state.safetensors", again, v2);
+  EXPECT_EQ(m2.at("frames"), "80");
+  EXPECT_LT(mean_abs_diff(again, trained, "image_conv.1.weight"), moved * 10);
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace vlmhrl::skills
