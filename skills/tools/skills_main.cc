@@ -73,6 +73,10 @@ int main(int argc, char** argv) {
   ev->add_option("--episodes", episodes, "episodes");
   ev->add_option("--batch", batch, "concurrent episodes");
   ev->add_option("--seed", eval_seed, "evaluation seed");
+  std::string save_to;
+  ev->add_option("--save-to", save_to,
+                 "write the weights with this evaluation recorded in the metadata (the file "
+                 "to ship as skills/pretrained/<Skill>.safetensors)");
 
   auto* probe = app.add_subcommand(
       "probe", "imitation diagnostics: expert-driven batches, held-out accuracy, refits");
@@ -137,13 +141,24 @@ int main(int argc, char** argv) {
       if (level.empty()) level = std::string(skills::basic_level(skill));
       skills::ACModel net;
       skills::Vocab vocab;
-      skills::load_checkpoint(weights, net, vocab);
+      skills::Metadata meta = skills::load_checkpoint(weights, net, vocab);
       const auto r = skills::evaluate(net, vocab, level, episodes, eval_seed, batch);
       std::printf(
           "skill %s level %s episodes %d success_rate %.4f return_mean %.4f return_std %.4f "
           "steps_mean %.2f\n",
           sname.c_str(), level.c_str(), r.episodes, r.success_rate, r.return_mean, r.return_std,
           r.steps_mean);
+      if (!save_to.empty()) {
+        for (const char* k : {"format", "config", "vocab", "adam_steps"}) meta.erase(k);
+        meta["skill"] = sname;
+        meta["eval_level"] = level;
+        meta["eval_success"] = std::to_string(r.success_rate);
+        meta["eval_return"] = std::to_string(r.return_mean);
+        meta["eval_episodes"] = std::to_string(r.episodes);
+        meta["eval_seed"] = std::to_string(eval_seed);
+        skills::save_checkpoint(save_to, net, vocab, meta);
+        std::printf("wrote %s\n", save_to.c_str());
+      }
       return 0;
     }
   } catch (const std::exception& e) {
