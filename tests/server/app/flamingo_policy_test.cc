@@ -116,7 +116,7 @@ TEST(FlamingoPolicy, CachedAnswersEqualStatelessAnswers) {
     for (const auto mode : {server::HistoryMode::kAbstract, server::HistoryMode::kFull}) {
       EpisodeHistory h;
       for (uint64_t seed = 11; seed < 60 && h.subgoals.size() < 3; ++seed) {
-        h = simulate(level, seed, 5);
+        h = simulate(level, seed, 4);
       }
       ASSERT_GE(h.subgoals.size(), 3U);
       for (size_t n = 0; n <= h.subgoals.size(); ++n) {
