@@ -38,11 +38,16 @@ function(vlmhrl_test)
                        WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
 endfunction()
 
-# vlmhrl_module_tests(MODULE name DEPS ...)
-# Every *_test.cc in the calling folder becomes one test binary <module>_<file stem>.
+# vlmhrl_module_tests(MODULE name DEPS ... [DIR subfolder] [TIMEOUT seconds])
+# Every *_test.cc in the calling folder (or its DIR subfolder) becomes one test binary
+# <module>_<file stem>.
 function(vlmhrl_module_tests)
-  cmake_parse_arguments(ARG "" "MODULE;TIMEOUT" "DEPS" ${ARGN})
-  file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cc)
+  cmake_parse_arguments(ARG "" "MODULE;DIR;TIMEOUT" "DEPS" ${ARGN})
+  set(dir ${CMAKE_CURRENT_SOURCE_DIR})
+  if(ARG_DIR)
+    set(dir ${dir}/${ARG_DIR})
+  endif()
+  file(GLOB sources CONFIGURE_DEPENDS ${dir}/*_test.cc)
   foreach(source ${sources})
     get_filename_component(stem ${source} NAME_WE)
     vlmhrl_test(NAME ${ARG_MODULE}_${stem} SOURCES ${source} DEPS ${ARG_DEPS}
