@@ -44,6 +44,13 @@ struct Metrics::Impl {
                                          .Help("Subgoal reports in the database")
                                          .Register(*registry)
                                          .Add({});
+  prometheus::Family<prometheus::Counter>& proposals =
+      prometheus::BuildCounter()
+          .Name("vlmhrl_proposals_total")
+          .Help("Answered proposals by whether the per-episode cache served part of them")
+          .Register(*registry);
+  prometheus::Counter& cache_hits = proposals.Add({{"cache", "hit"}});
+  prometheus::Counter& cache_misses = proposals.Add({{"cache", "miss"}});
   prometheus::Family<prometheus::Gauge>& policy_version =
       prometheus::BuildGauge()
           .Name("vlmhrl_policy_version")
@@ -114,6 +121,10 @@ void Metrics::set_job_progress(const std::string& job, std::uint64_t frames, std
   impl_->job_progress.Add({{"job", job}})
       .Set(target == 0 ? 0.0 : static_cast<double>(frames) / static_cast<double>(target));
 }
+void Metrics::observe_proposal(bool cache_hit) {
+  (cache_hit ? impl_->cache_hits : impl_->cache_misses).Increment();
+}
+
 void Metrics::limit_hit(const std::string& limit) {
   impl_->limits.Add({{"limit", limit}}).Increment();
 }

@@ -167,6 +167,7 @@ grpc::ServerUnaryReactor* SubgoalServiceImpl::ProposeSubgoal(
         switch (r.outcome) {
           case ProposalBatcher::Outcome::kOk:
             proposal_to_proto(r.query, r.proposal, seq, response);
+            s.metrics.observe_proposal(r.proposal.cache_hit);
             break;
           case ProposalBatcher::Outcome::kNoPolicy:
             status = grpc::Status(grpc::StatusCode::FAILED_PRECONDITION, "task: " + r.error);

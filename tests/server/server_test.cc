@@ -586,6 +586,8 @@ TEST_F(ServerTest, MetricsEndpointServesCounters) {
   EXPECT_NE(text.find("vlmhrl_policy_version{task=\"\"} 1"), std::string::npos);
   EXPECT_NE(text.find("vlmhrl_active_episodes 2"), std::string::npos);
   EXPECT_NE(text.find("vlmhrl_proposal_queue_depth"), std::string::npos);
+  EXPECT_NE(text.find("vlmhrl_proposals_total{cache=\"miss\"} 1"), std::string::npos) << text;
+  EXPECT_NE(text.find("vlmhrl_proposals_total{cache=\"hit\"} 0"), std::string::npos);
   EXPECT_GT(r.server->metrics_port(), 0);
 }
 

@@ -24,6 +24,8 @@ class Metrics {
   void set_reports_total(std::uint64_t n);
   void set_policy_version(const std::string& task, std::uint64_t version);
   void set_batch_size(std::size_t n);
+  // One answered proposal; cache_hit: the policy's per-episode cache served part of it.
+  void observe_proposal(bool cache_hit);
   void set_job_progress(const std::string& job_id, std::uint64_t frames, std::uint64_t target);
   // A configured limit was hit ("queue_depth", "deadline", ...).
   void limit_hit(const std::string& limit);
