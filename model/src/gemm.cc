@@ -304,32 +304,6 @@ Buffers& buffers() {
   return b;
 }
 
-// Packs op(A)[i0:i0+mc, k0:k0+kc] into panels of kMR rows: panel p holds, for each k, the kMR
-// values of rows p*kMR.. (zero beyond mc).
-void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_t k0, int64_t kc,
-            float* dst) {
-  for (int64_t p = 0; p < mc; p += kMR) {
-    const int64_t rows = std::min(kMR, mc - p);
-    float* d = dst + p * kc;
-    if (ta) {  // A stored [K, M]: the kMR values of one k are contiguous
-      for (int64_t k = 0; k < kc; ++k) {
-        const float* s = A + (k0 + k) * lda + i0 + p;
-        float* o = d + k * kMR;
-        for (int64_t r = 0; r < rows; ++r) o[r] = s[r];
-        for (int64_t r = rows; r < kMR; ++r) o[r] = 0.0f;
-      }
-    } else {
-      for (int64_t r = 0; r < rows; ++r) {
-        const float* s = A + (i0 + p + r) * lda + k0;
-        for (int64_t k = 0; k < kc; ++k) d[k * kMR + r] = s[k];
-      }
-      for (int64_t r = rows; r < kMR; ++r) {
-        for (int64_t k = 0; k < kc; ++k) d[k * kMR + r] = 0.0f;
-      }
-    }
-  }
-}
-
 // In-place transpose of an 8x8 tile held in 8 registers: afterwards r[i] holds column i.
 inline void transpose8(__m256 r[8]) {
   __m256 t[8];
@@ -348,6 +322,52 @@ inline void transpose8(__m256 r[8]) {
     t[i + 4] = _mm256_permute2f128_ps(r[i], r[i + 4], 0x31);
   }
   for (int i = 0; i < 8; ++i) r[i] = t[i];
+}
+
+// Packs op(A)[i0:i0+mc, k0:k0+kc] into panels of kMR rows: panel p holds, for each k, the kMR
+// values of rows p*kMR.. (zero beyond mc).
+void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_t k0, int64_t kc,
+            float* dst) {
+  static_assert(kMR == 6, "the transposing path stores 6 values per k");
+  for (int64_t p = 0; p < mc; p += kMR) {
+    const int64_t rows = std::min(kMR, mc - p);
+    float* d = dst + p * kc;
+    if (ta) {  // A stored [K, M]: the kMR values of one k are contiguous
+      for (int64_t k = 0; k < kc; ++k) {
+        const float* s = A + (k0 + k) * lda + i0 + p;
+        float* o = d + k * kMR;
+        for (int64_t r = 0; r < rows; ++r) o[r] = s[r];
+        for (int64_t r = rows; r < kMR; ++r) o[r] = 0.0f;
+      }
+    } else if (rows == kMR) {
+      // A stored [M, K]: transpose 8 k of the 6 rows at a time (2 zero rows pad the tile).
+      const float* s = A + (i0 + p) * lda + k0;
+      int64_t k = 0;
+      for (; k + 8 <= kc; k += 8) {
+        __m256 r[8];
+        for (int i = 0; i < kMR; ++i) r[i] = _mm256_loadu_ps(s + i * lda + k);
+        for (int i = kMR; i < 8; ++i) r[i] = _mm256_setzero_ps();
+        transpose8(r);
+        // r[kk] holds the rows' values at k + kk. An 8-wide store spills 2 zeros into the next
+        // k's slot, which the next store overwrites; the last one is stored as 4 + 2.
+        for (int kk = 0; kk < 7; ++kk) _mm256_storeu_ps(d + (k + kk) * kMR, r[kk]);
+        float* o = d + (k + 7) * kMR;
+        _mm_storeu_ps(o, _mm256_castps256_ps128(r[7]));
+        _mm_storel_pi(reinterpret_cast<__m64*>(o + 4), _mm256_extractf128_ps(r[7], 1));
+      }
+      for (; k < kc; ++k) {
+        for (int64_t r = 0; r < kMR; ++r) d[k * kMR + r] = s[r * lda + k];
+      }
+    } else {
+      for (int64_t r = 0; r < rows; ++r) {
+        const float* s = A + (i0 + p + r) * lda + k0;
+        for (int64_t k = 0; k < kc; ++k) d[k * kMR + r] = s[k];
+      }
+      for (int64_t r = rows; r < kMR; ++r) {
+        for (int64_t k = 0; k < kc; ++k) d[k * kMR + r] = 0.0f;
+      }
+    }
+  }
 }
 
 // Packs op(B)[k0:k0+kc, j0:j0+nc] into panels of kNR columns: panel q holds, for each k, the
