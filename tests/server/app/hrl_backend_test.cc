@@ -253,6 +253,55 @@ TEST(HrlBackend, ReportedJobLearnsFromTheAgentsReports) {
   std::filesystem::remove_all(dir);
 }
 
+TEST(HrlBackend, AJobInterruptedByShutdownResumesFromItsCheckpoint) {
+  const auto dir = testing::temp_dir("hrl-backend-resume");
+  std::string id;
+  std::uint64_t iterations_at_stop = 0;
+  {
+    Running r(config(dir), components());
+    v1::TrainRequest req = small_job();
+    req.set_frames(600);
+    grpc::ClientContext ctx;
+    set_deadline(ctx);
+    v1::TrainJob job;
+    ASSERT_TRUE(r.training->Train(&ctx, req, &job).ok());
+    id = job.id();
+    // Stop the server once the job has done at least two iterations.
+    for (int waited = 0; waited < 2400; ++waited) {
+      if (r.server->jobs().get(id)->progress().iteration() >= 2) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    r.server->shutdown();
+    const auto j = r.server->jobs().get(id);
+    EXPECT_EQ(j->state(), v1::JOB_STATE_QUEUED) << "interrupted jobs stay resumable";
+    iterations_at_stop = j->progress().iteration();
+    EXPECT_GE(iterations_at_stop, 2U);
+    EXPECT_LT(j->progress().frames(), 600U) << "stopped before the end";
+    EXPECT_TRUE(std::filesystem::exists(dir / "checkpoints" / id / "checkpoints" / "latest"));
+  }
+  {
+    Running r(config(dir), components());
+    // Resumed, not restarted: no snapshot of the second run reports fewer iterations than
+    // were done before the stop (a fresh start would report iteration 0 or 1 first).
+    std::uint64_t min_iteration = ~0ULL;
+    v1::TrainJob done;
+    for (int waited = 0; waited < 12000; ++waited) {
+      done = *r.server->jobs().get(id);
+      if (done.state() == v1::JOB_STATE_RUNNING && done.progress().message() != "running") {
+        min_iteration = std::min<std::uint64_t>(min_iteration, done.progress().iteration());
+      }
+      if (done.state() >= v1::JOB_STATE_SUCCEEDED) break;
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error();
+    EXPECT_GE(done.progress().frames(), 600U);
+    EXPECT_GE(min_iteration, iterations_at_stop);
+    EXPECT_GT(done.progress().iteration(), iterations_at_stop);
+    EXPECT_EQ(r.server->policies().version(testing::kTask), done.progress().policy_version());
+  }
+  std::filesystem::remove_all(dir);
+}
+
 TEST(HrlBackend, UnsupportedJobsFailWithAClearMessage) {
   const auto dir = testing::temp_dir("hrl-backend-unsupported");
   {
