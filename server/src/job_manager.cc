@@ -96,6 +96,11 @@ void JobManager::register_backend(TrainTarget target, std::shared_ptr<TrainingBa
   backends_[target] = std::move(backend);
 }
 
+void JobManager::set_unavailable_reason(TrainTarget target, std::string reason) {
+  std::lock_guard lock(mu_);
+  unavailable_[target] = std::move(reason);
+}
+
 bool JobManager::has_backend(TrainTarget target) const {
   std::lock_guard lock(mu_);
   return backends_.count(target) != 0;
@@ -196,6 +201,11 @@ v1::TrainJob JobManager::submit(const v1::TrainRequest& request) {
   {
     std::lock_guard lock(mu_);
     if (backends_.count(config.target) == 0) {
+      auto why = unavailable_.find(config.target);
+      if (why != unavailable_.end()) {
+        throw_precondition(std::string("target: ") + target_name(config.target) + ": " +
+                           why->second);
+      }
       throw_precondition(std::string("target: no training backend for target ") +
                          target_name(config.target) + " is linked into this server");
     }

@@ -102,6 +102,9 @@ Server::Server(ServerConfig config, ServerComponents components)
   for (const auto& [target, backend] : m.components.backends) {
     m.jobs.register_backend(target, backend);
   }
+  for (const auto& [target, reason] : m.components.unavailable) {
+    m.jobs.set_unavailable_reason(target, reason);
+  }
   m.metrics.set_reports_total(m.store.count_reports());
 }
 

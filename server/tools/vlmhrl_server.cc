@@ -61,6 +61,12 @@ vlmhrl::server::ServerComponents make_components(const vlmhrl::server::ServerCon
   hrl.cache = cache;
   comp.backends[vlmhrl::server::TrainTarget::kHighLevel] =
       std::make_shared<app::HrlTrainingBackend>(tokenizer, hrl);
+  comp.unavailable[vlmhrl::server::TrainTarget::kSkill] =
+      "not served yet: the server has no skill-training backend (skills/ trains skills offline "
+      "with vlmhrl-skills; skills/pretrained/ holds what it ships)";
+  comp.unavailable[vlmhrl::server::TrainTarget::kBaseline] =
+      "not served yet: the server has no baseline-training backend (skills/ trains the "
+      "primitive-action baseline offline with vlmhrl-baseline)";
 #else
   (void)skills;
   (void)skills_dir;

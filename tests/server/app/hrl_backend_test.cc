@@ -32,6 +32,7 @@ server::ServerComponents components() {
                                                    version, "small", "untrained");
   };
   c.backends[server::TrainTarget::kHighLevel] = std::make_shared<HrlTrainingBackend>(tokenizer());
+  c.unavailable[server::TrainTarget::kSkill] = "not served yet: no skill backend";
   return c;
 }
 
@@ -326,6 +327,8 @@ TEST(HrlBackend, UnsupportedJobsFailWithAClearMessage) {
     v1::TrainJob job;
     const grpc::Status st = r.training->Train(&ctx, skill, &job);
     EXPECT_EQ(st.error_code(), grpc::StatusCode::FAILED_PRECONDITION) << st.error_message();
+    EXPECT_NE(st.error_message().find("SKILL: not served yet: no skill backend"), std::string::npos)
+        << st.error_message();
   }
   std::filesystem::remove_all(dir);
 }

@@ -43,6 +43,8 @@ class JobManager {
   // Before start(): the backend that trains a target.
   void register_backend(TrainTarget target, std::shared_ptr<TrainingBackend> backend);
   bool has_backend(TrainTarget target) const;
+  // Before start(): why `target` has no backend here (the FAILED_PRECONDITION message).
+  void set_unavailable_reason(TrainTarget target, std::string reason);
 
   // Loads the persisted jobs, queues the unfinished ones again, reloads the newest
   // published policy of each level (TrainingBackend::load_policy), starts the workers.
@@ -88,6 +90,7 @@ class JobManager {
   Metrics* metrics_;
   std::map<TrainTarget, std::shared_ptr<TrainingBackend>> backends_;
   std::shared_ptr<const ReportedExperience> reported_;
+  std::map<TrainTarget, std::string> unavailable_;
 
   mutable std::mutex mu_;
   mutable std::condition_variable cv_;

@@ -28,6 +28,9 @@ struct ServerComponents {
   // database has seen, so versions are never reused across restarts).
   std::function<PolicyPtr(std::uint64_t version)> make_policy;
   std::map<TrainTarget, std::shared_ptr<TrainingBackend>> backends;
+  // Why a target without a backend cannot be trained here; Train answers FAILED_PRECONDITION
+  // with it (instead of the generic "no training backend is linked").
+  std::map<TrainTarget, std::string> unavailable;
   std::shared_ptr<const SkillRunner> skills;
 };
 
