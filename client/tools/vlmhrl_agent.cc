@@ -299,8 +299,8 @@ double percentile(std::vector<double> v, double p) {
 }
 
 // A real history of `n` finished subgoals (oracle skills, subgoals in a fixed rotation),
-// from the first seed at or after `seed` whose episode lasts that long.
-v1::History bench_history(const env::Level& level, std::uint64_t seed, int n) {
+// from the first seed at or after `seed` whose episode lasts that long; `seed` becomes it.
+v1::History bench_history(const env::Level& level, std::uint64_t& seed, int n) {
   for (std::uint64_t sd = seed; sd < seed + 1000; ++sd) {
     env::Env e;
     level.reset(e, sd);
@@ -334,7 +334,10 @@ v1::History bench_history(const env::Level& level, std::uint64_t seed, int n) {
       r->set_status(to_proto(run.outcome));
       r->set_reward(run.last_reward);
     }
-    if (h.subgoals_size() == n && !ended) return h;
+    if (h.subgoals_size() == n && !ended) {
+      seed = sd;
+      return h;
+    }
   }
   throw std::runtime_error("bench: no episode of " + std::string(level.name()) + " lasts " +
                            std::to_string(n) + " subgoals");
@@ -346,9 +349,15 @@ v1::History bench_history(const env::Level& level, std::uint64_t seed, int n) {
 //         at seq n extends the cached state of seq n-1 by one subgoal.
 int run_bench(const Options& o, Shared& s) {
   const int n = o.bench_subgoals;
-  std::vector<v1::History> histories;
+  // One history per (caller, round), from different episodes: no request can reuse a state
+  // cached for another.
+  std::vector<std::vector<v1::History>> histories(static_cast<size_t>(o.concurrency));
+  std::uint64_t next_seed = o.seed;
   for (int k = 0; k < o.concurrency; ++k) {
-    histories.push_back(bench_history(s.level, o.seed + 1000 * static_cast<std::uint64_t>(k), n));
+    for (int round = 0; round <= o.bench; ++round) {
+      histories[k].push_back(bench_history(s.level, next_seed, n));
+      ++next_seed;
+    }
   }
   std::vector<double> cold, warm, all;
   std::mutex mu;
@@ -380,7 +389,7 @@ int run_bench(const Options& o, Shared& s) {
   };
   // Warm-up: one cold request per thread's history.
   for (int k = 0; k < o.concurrency; ++k)
-    call(request(histories[k], n, "warmup-" + std::to_string(k)));
+    call(request(histories[k][o.bench], n, "warmup-" + std::to_string(k)));
   const auto t0 = Clock::now();
   std::atomic<std::uint64_t> calls{0};
   std::vector<std::thread> threads;
@@ -389,10 +398,11 @@ int run_bench(const Options& o, Shared& s) {
       std::vector<double> c, w, a;
       for (int round = 0; round < o.bench; ++round) {
         const std::string id = "bench-" + std::to_string(k) + "-" + std::to_string(round);
-        const double ms = call(request(histories[k], n, id + "-cold"));
+        const v1::History& h = histories[k][round];
+        const double ms = call(request(h, n, id + "-cold"));
         if (ms >= 0) c.push_back(ms), a.push_back(ms);
         for (int seq = 0; seq <= n; ++seq) {
-          const double m = call(request(histories[k], seq, id + "-warm"));
+          const double m = call(request(h, seq, id + "-warm"));
           if (m < 0) continue;
           a.push_back(m);
           if (seq == n) w.push_back(m);

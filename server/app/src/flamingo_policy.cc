@@ -8,7 +8,9 @@
 namespace vlmhrl::server_app {
 
 struct FlamingoSubgoalPolicy::Entry {
-  Entry(const agent::HighLevelAgent& agent, agent::HistoryMode mode) : cache(agent, mode) {}
+  Entry(const agent::HighLevelAgent& a, agent::HistoryMode m) : agent(&a), mode(m), cache(a, m) {}
+  const agent::HighLevelAgent* agent;
+  agent::HistoryMode mode;
   std::mutex mu;  // one thread at a time uses `cache`
   agent::EpisodeCache cache;
   std::chrono::steady_clock::time_point last_used = std::chrono::steady_clock::now();
@@ -140,32 +142,58 @@ std::shared_ptr<FlamingoSubgoalPolicy::Entry> FlamingoSubgoalPolicy::entry_for(
     const std::string& key, const agent::HighLevelAgent& agent, agent::HistoryMode mode) const {
   if (cache_options_.max_episodes == 0) return nullptr;
   const auto now = std::chrono::steady_clock::now();
-  std::lock_guard lock(cache_mu_);
-  // Expire idle entries from the least recently used end.
-  while (!lru_.empty()) {
+  // An entry dropped here can serve the new episode when nobody else holds it and it was
+  // built for the same subgoal set and mode: its model state (about 16 MiB for `small`, whose
+  // first touch costs tens of milliseconds) is then reused instead of allocated again. Its
+  // first answer rebuilds from the new history, since that does not extend the old one.
+  std::shared_ptr<Entry> recycled;
+  auto drop_tail = [&](std::uint64_t& counter) {
     auto it = cache_.find(lru_.back());
-    if (now - it->second.first->last_used < cache_options_.idle_timeout) break;
+    std::shared_ptr<Entry> e = std::move(it->second.first);
     cache_.erase(it);
     lru_.pop_back();
-    ++stats_.expired;
-  }
-  auto it = cache_.find(key);
-  if (it != cache_.end()) {
-    lru_.splice(lru_.begin(), lru_, it->second.second);
-    it->second.first->last_used = now;
+    ++counter;
+    if (!recycled && e.use_count() == 1 && e->agent == &agent && e->mode == mode) {
+      recycled = std::move(e);
+    }
+  };
+  auto insert = [&](std::shared_ptr<Entry> entry) {
+    entry->last_used = now;
+    lru_.push_front(key);
+    cache_.emplace(key, std::make_pair(entry, lru_.begin()));
     stats_.entries = cache_.size();
-    return it->second.first;
+    return entry;
+  };
+  {
+    std::lock_guard lock(cache_mu_);
+    // Expire idle entries from the least recently used end.
+    while (!lru_.empty() &&
+           now - cache_.at(lru_.back()).first->last_used >= cache_options_.idle_timeout) {
+      drop_tail(stats_.expired);
+    }
+    auto it = cache_.find(key);
+    if (it != cache_.end()) {
+      lru_.splice(lru_.begin(), lru_, it->second.second);
+      it->second.first->last_used = now;
+      return it->second.first;
+    }
+    while (cache_.size() >= cache_options_.max_episodes && !lru_.empty()) {
+      drop_tail(stats_.evicted);
+    }
+    if (recycled) {
+      ++stats_.recycled;
+      return insert(std::move(recycled));
+    }
   }
+  // A new entry, allocated outside the lock so other episodes are not held up.
+  auto fresh = std::make_shared<Entry>(agent, mode);
+  std::lock_guard lock(cache_mu_);
+  auto it = cache_.find(key);
+  if (it != cache_.end()) return it->second.first;  // another thread was quicker
   while (cache_.size() >= cache_options_.max_episodes && !lru_.empty()) {
-    cache_.erase(lru_.back());
-    lru_.pop_back();
-    ++stats_.evicted;
+    drop_tail(stats_.evicted);
   }
-  auto entry = std::make_shared<Entry>(agent, mode);
-  lru_.push_front(key);
-  cache_.emplace(key, std::make_pair(entry, lru_.begin()));
-  stats_.entries = cache_.size();
-  return entry;
+  return insert(std::move(fresh));
 }
 
 void FlamingoSubgoalPolicy::drop_entry(const std::string& key) const {

@@ -194,6 +194,29 @@ TEST(FlamingoPolicy, CacheIsBoundedAndExpires) {
   EXPECT_EQ(s.entries, 1U);
 }
 
+TEST(FlamingoPolicy, RecycledCacheEntriesGiveTheStatelessAnswers) {
+  // One entry for two interleaved episodes: every switch evicts the other episode's entry and
+  // reuses its model state.
+  FlamingoSubgoalPolicy cached(shared_model(), shared_tokenizer(), 1, "small", "test",
+                               EpisodeCacheOptions{1, std::chrono::hours(1)});
+  FlamingoSubgoalPolicy plain(shared_model(), shared_tokenizer(), 1, "small", "test",
+                              EpisodeCacheOptions{0, std::chrono::seconds(1)});
+  const std::string level = "MoveToNeighborClosedRoomR2";
+  const EpisodeHistory a = simulate(level, 8, 3), b = simulate(level, 9, 3);
+  for (size_t n = 0; n <= std::min(a.subgoals.size(), b.subgoals.size()); ++n) {
+    for (const auto* h : {&a, &b}) {
+      const std::string id = h == &a ? "a" : "b";
+      expect_same(cached.propose_batch({query(level, prefix(*h, n), id, false, 5 + n)})[0],
+                  plain.propose_batch({query(level, prefix(*h, n), id, false, 5 + n)})[0],
+                  id + " n=" + std::to_string(n));
+    }
+  }
+  const CacheStats s = cached.cache_stats();
+  EXPECT_EQ(s.entries, 1U);
+  EXPECT_GT(s.recycled, 0U);
+  EXPECT_EQ(s.recycled, s.evicted) << "same subgoal set and mode: every evicted entry is reused";
+}
+
 TEST(FlamingoPolicy, UnreadableQueriesAreRejectedOneByOne) {
   FlamingoSubgoalPolicy p(shared_model(), shared_tokenizer(), 3, "small", "test");
   const std::string level = "DiscoverHiddenBallBlueBoxR2";

@@ -38,6 +38,7 @@ struct CacheStats {
   std::uint64_t bypassed = 0;  // answers computed without the cache (busy entry or no cache)
   std::uint64_t evicted = 0;   // entries dropped for the size bound
   std::uint64_t expired = 0;   // entries dropped after idle_timeout
+  std::uint64_t recycled = 0;  // dropped entries whose model state a new episode reuses
   std::size_t entries = 0;
 };
 
