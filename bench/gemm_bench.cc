@@ -40,6 +40,7 @@ struct Shape {
   int m, k, n;
   const char* name;
   bool trans_b = false;  // B stored [N,K] (nn.Linear weight layout): C = A B^T
+  bool trans_a = false;  // A stored [K,M] (weight gradients): C = A^T B
 };
 
 // [M x K] x [K x N]: activations times weights (pytorch-yardstick/roofline.py and the brief).
@@ -56,6 +57,10 @@ const Shape kShapes[] = {
     {1024, 1024, 1024, "square"},
     {64, 768, 2304, "same, B^T (nn.Linear layout)", true},
     {4480, 768, 1536, "same, B^T (nn.Linear layout)", true},
+    // The skill trainer's conv products (skills/src/acmodel.cc, 16 observations, 128 ch).
+    {784, 1152, 128, "skill conv fwd, B^T", true},
+    {784, 128, 1152, "skill conv dcols"},
+    {128, 784, 1152, "skill conv dW, A^T", false, true},
 };
 
 // Thread CPU time excludes time this thread was descheduled, which makes single-thread
@@ -94,8 +99,8 @@ struct Data {
   std::vector<float> a, b, c;
   explicit Data(const Shape& s) {
     vlmhrl::model::Rng rng(1);
-    a.resize(static_cast<size_t>(s.m) * s.k);  // b is [K,N], or [N,K] for trans_b
-    b.resize(static_cast<size_t>(s.k) * s.n);
+    a.resize(static_cast<size_t>(s.m) * s.k);  // a is [M,K], or [K,M] for trans_a
+    b.resize(static_cast<size_t>(s.k) * s.n);  // b is [K,N], or [N,K] for trans_b
     c.assign(static_cast<size_t>(s.m) * s.n, 0.0f);
     for (float& x : a) x = rng.uniform(-1.0f, 1.0f);
     for (float& x : b) x = rng.uniform(-1.0f, 1.0f);
@@ -111,8 +116,10 @@ double run_openblas(const Shape& s, int threads, double min_time) {
   openblas_set_num_threads(threads);
   return gflops(s, bench(
                        [&] {
-                         cblas_sgemm(kRowMajor, kNoTrans, kNoTrans, s.m, s.n, s.k, 1.0f, d.a.data(),
-                                     s.k, d.b.data(), s.n, 0.0f, d.c.data(), s.n);
+                         cblas_sgemm(kRowMajor, s.trans_a ? kTrans : kNoTrans,
+                                     s.trans_b ? kTrans : kNoTrans, s.m, s.n, s.k, 1.0f, d.a.data(),
+                                     s.trans_a ? s.m : s.k, d.b.data(), s.trans_b ? s.k : s.n, 0.0f,
+                                     d.c.data(), s.n);
                        },
                        min_time));
 }
@@ -122,9 +129,9 @@ double run_ours(const Shape& s, int threads, double min_time) {
   vlmhrl::model::set_num_threads(threads);
   return gflops(s, bench(
                        [&] {
-                         vlmhrl::model::gemm(false, s.trans_b, s.m, s.n, s.k, 1.0f, d.a.data(), s.k,
-                                             d.b.data(), s.trans_b ? s.k : s.n, 0.0f, d.c.data(),
-                                             s.n);
+                         vlmhrl::model::gemm(s.trans_a, s.trans_b, s.m, s.n, s.k, 1.0f, d.a.data(),
+                                             s.trans_a ? s.m : s.k, d.b.data(),
+                                             s.trans_b ? s.k : s.n, 0.0f, d.c.data(), s.n);
                        },
                        min_time));
 }
@@ -177,7 +184,7 @@ int main(int argc, char** argv) {
     std::printf("core %s\n", openblas_get_corename());
     for (const Shape& s : kShapes) {
       for (int t : threads) {
-        std::printf("%d %d %d %d %.3f\n", s.m, s.k, s.trans_b ? -s.n : s.n, t,
+        std::printf("%d %d %d %d %.3f\n", s.trans_a ? -s.m : s.m, s.k, s.trans_b ? -s.n : s.n, t,
                     run_openblas(s, t, min_time));
       }
     }
@@ -208,7 +215,7 @@ int main(int argc, char** argv) {
   }
 
   const char* env_core = std::getenv("OPENBLAS_CORETYPE");
-  std::printf("GEMM C[M,N] = A[M,K] B[K,N], float32, row-major; GFLOP/s (median)\n");
+  std::printf("GEMM C[M,N] = op(A)[M,K] op(B)[K,N], float32, row-major; GFLOP/s (median)\n");
   std::printf("OpenBLAS as-is: OPENBLAS_CORETYPE=%s -> core %s; unset: core %s\n",
               env_core ? env_core : "(unset)", openblas_get_corename(), unset_core.c_str());
   std::printf("clock: %s; load average at start: %s\n\n",
@@ -219,11 +226,12 @@ int main(int argc, char** argv) {
     for (int t : threads) {
       const double ours = run_ours(s, t, min_time);
       const double ob = run_openblas(s, t, min_time);
-      const auto it = unset.find({s.m, s.k, s.trans_b ? -s.n : s.n, t});
+      const auto it = unset.find({s.trans_a ? -s.m : s.m, s.k, s.trans_b ? -s.n : s.n, t});
       const double obu = it == unset.end() ? 0.0 : it->second;
       char shape[64];
-      std::snprintf(shape, sizeof(shape), s.trans_b ? "[%dx%d]x[%dx%d]^T" : "[%dx%d]x[%dx%d]", s.m,
-                    s.k, s.trans_b ? s.n : s.k, s.trans_b ? s.k : s.n);
+      std::snprintf(shape, sizeof(shape), "[%dx%d]%sx[%dx%d]%s", s.trans_a ? s.k : s.m,
+                    s.trans_a ? s.m : s.k, s.trans_a ? "^T" : "", s.trans_b ? s.n : s.k,
+                    s.trans_b ? s.k : s.n, s.trans_b ? "^T" : "");
       std::printf("%-22s %-30s %3d %8.1f %9.1f %9.1f %8.0f%% %8.0f%%\n", shape, s.name, t, ours, ob,
                   obu, 100.0 * ours / ob, obu > 0 ? 100.0 * ours / obu : 0.0);
       std::fflush(stdout);
