@@ -19,7 +19,7 @@ uint64_t eval_seed(uint64_t seed, int episode) {
 }
 
 EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, int episodes,
-                    uint64_t seed, int batch) {
+                    uint64_t seed, int batch, bool sample, bool batch_stats) {
   if (episodes < 1 || batch < 1) {
     throw std::invalid_argument("evaluate: episodes " + std::to_string(episodes) + " and batch " +
                                 std::to_string(batch) + " must be positive");
@@ -36,6 +36,11 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
   std::vector<uint8_t> done(B);
   std::vector<double> rewards(B);
   StepCache cache;
+  model::Rng rng(seed ^ 0xA5A5A5A5ull);
+  std::vector<float> saved_buffers;
+  if (batch_stats) {
+    saved_buffers.assign(model.buffers().data(), model.buffers().data() + model.buffers().size());
+  }
   int next = 0, finished = 0, successes = 0;
   double rsum = 0.0, rsq = 0.0, steps_sum = 0.0;
   auto start = [&](int slot) {
@@ -80,10 +85,21 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
     in.instr_max_len = L;
     in.memory = mem_b.data();
     in.mask = mask_b.data();
-    model.forward(in, cache, /*train=*/false);
+    model.forward(in, cache, /*train=*/batch_stats);
     for (int j = 0; j < n; ++j) {
       const float* z = cache.logits.data() + static_cast<size_t>(j) * kNumActions;
       act[j] = static_cast<int32_t>(std::max_element(z, z + kNumActions) - z);
+      if (sample) {
+        double p[kNumActions], sum = 0.0;
+        for (int a = 0; a < kNumActions; ++a) sum += p[a] = std::exp(double(z[a]) - z[act[j]]);
+        double u = rng.uniform_double() * sum;
+        for (int a = 0; a < kNumActions; ++a) {
+          if ((u -= p[a]) < 0.0 || a == kNumActions - 1) {
+            act[j] = a;
+            break;
+          }
+        }
+      }
     }
     model::parallel_for(n, 4, [&](int64_t j0, int64_t j1) {
       for (int64_t j = j0; j < j1; ++j) {
@@ -113,6 +129,9 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
         }
       }
     }
+  }
+  if (batch_stats) {
+    std::copy(saved_buffers.begin(), saved_buffers.end(), model.buffers().data());
   }
   EvalResult r;
   r.episodes = episodes;

@@ -234,6 +234,10 @@ void Trainer::collect(bool imitation, UpdateStats& st) {
       log_softmax7(collect_cache_.logits.data() + static_cast<size_t>(p) * kNumActions,
                    logp.data());
       int32_t a = sample_action(logp.data(), rng_);
+      if (imitation && config_.bc_greedy) {
+        a = static_cast<int32_t>(std::max_element(logp.data(), logp.data() + kNumActions) -
+                                 logp.data());
+      }
       use_expert[p] = imitation && rng_.uniform_double() < beta;
       if (use_expert[p]) a = expert_act[p];
       act[p] = a;

@@ -41,6 +41,9 @@ int main(int argc, char** argv) {
   bool critic_shared = false;
   train->add_flag("--bc-critic-shared", critic_shared,
                   "during imitation let the value loss train the shared trunk too");
+  bool bc_sample = false;
+  train->add_flag("--bc-sample", bc_sample,
+                  "during imitation the learner drives with sampled actions (default: argmax)");
   train->add_option("--bc-value-coef", job.config.bc_value_coef,
                     "value-loss weight during imitation");
   train->add_option("--init", job.init_weights,
@@ -73,6 +76,10 @@ int main(int argc, char** argv) {
   ev->add_option("--episodes", episodes, "episodes");
   ev->add_option("--batch", batch, "concurrent episodes");
   ev->add_option("--seed", eval_seed, "evaluation seed");
+  bool eval_sample = false, eval_batch_stats = false;
+  ev->add_flag("--sample", eval_sample, "diagnostic: sample actions instead of argmax");
+  ev->add_flag("--batch-stats", eval_batch_stats,
+               "diagnostic: BatchNorm on batch statistics (train mode) instead of running ones");
   std::string save_to;
   ev->add_option("--save-to", save_to,
                  "write the weights with this evaluation recorded in the metadata (the file "
@@ -105,6 +112,7 @@ int main(int argc, char** argv) {
       job.frames = static_cast<int64_t>(frames);
       job.config.bc_frames = static_cast<int64_t>(bc_frames);
       job.config.bc_critic_detached = !critic_shared;
+      job.config.bc_greedy = !bc_sample;
       job.out_dir = out_dir.empty() ? "out/skills/" + sname : out_dir;
       return skills::run_training(job);
     }
@@ -142,7 +150,8 @@ int main(int argc, char** argv) {
       skills::ACModel net;
       skills::Vocab vocab;
       skills::Metadata meta = skills::load_checkpoint(weights, net, vocab);
-      const auto r = skills::evaluate(net, vocab, level, episodes, eval_seed, batch);
+      const auto r = skills::evaluate(net, vocab, level, episodes, eval_seed, batch, eval_sample,
+                                      eval_batch_stats);
       std::printf(
           "skill %s level %s episodes %d success_rate %.4f return_mean %.4f return_std %.4f "
           "steps_mean %.2f\n",

@@ -23,7 +23,10 @@ uint64_t eval_seed(uint64_t seed, int episode);
 
 // vocab grows if the level uses words the skill has never seen (their embeddings are
 // untrained rows). batch = concurrent episodes.
+// sample: draw actions from the policy instead of argmax (diagnostic; seeded by seed).
+// batch_stats: BatchNorm on the batch's statistics, as in training (diagnostic; the
+// running statistics are left unchanged).
 EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level, int episodes,
-                    uint64_t seed, int batch = 64);
+                    uint64_t seed, int batch = 64, bool sample = false, bool batch_stats = false);
 
 }  // namespace vlmhrl::skills

@@ -62,6 +62,10 @@ struct TrainConfig {
   // During imitation the value loss trains the critic head only (see
   // ACModel::set_critic_trunk_gradient): the trunk learns from the expert's labels alone.
   bool bc_critic_detached = true;
+  // During imitation the learner drives with its argmax action (the way skills act in
+  // evaluation and in the HRL agent), not a sample, so DAgger visits the states the deployed
+  // skill reaches, its loops included, and the expert's labels there teach it to leave them.
+  bool bc_greedy = true;
 };
 
 struct UpdateStats {
