@@ -7,9 +7,11 @@
 // every subgoal boundary; it then runs the proposed subgoal's skill locally and reports the
 // result with ReportSubgoalResult (the first report carries the EpisodeStart).
 //
-// Skills: "oracle" only, i.e. the env's privileged expert planner acting on the subgoal's
-// instruction (an upper bound; the server has no trained skills to serve through RunSkill
-// yet). The step budget per subgoal is 16 and the oracle Psi decides success, as in the
+// Skills: "oracle" (default), the env's privileged expert planner acting on the subgoal's
+// instruction, run locally (an upper bound, not the paper's setting); or "server", every
+// primitive action from the server's trained skills through a RunSkill stream per episode
+// (the server needs skills in its --skills-dir; skills/pretrained/ ships none yet). Either
+// way the step budget per subgoal is 16 and the oracle Psi decides success, as in the
 // trainer (agent::run_subgoal).
 //
 // Failures: UNAVAILABLE, DEADLINE_EXCEEDED and RESOURCE_EXHAUSTED are retried with backoff
@@ -140,6 +142,55 @@ class RecordingExecutor final : public agent::SkillExecutor {
   std::string mission_, subgoal_;
 };
 
+// Runs each primitive step through the server's RunSkill stream (one stream per episode):
+// the server's trained skill picks the action; Psi and the step budget stay local
+// (agent::run_subgoal), as with oracle skills.
+class ServerSkillExecutor final : public agent::SkillExecutor {
+ public:
+  ServerSkillExecutor(v1::SubgoalService::Stub& stub, std::string episode_id)
+      : episode_id_(std::move(episode_id)) {
+    ctx_.set_deadline(std::chrono::system_clock::now() + std::chrono::minutes(30));
+    stream_ = stub.RunSkill(&ctx_);
+  }
+  ~ServerSkillExecutor() override {
+    if (!finished_) {
+      stream_->WritesDone();
+      (void)stream_->Finish();
+    }
+  }
+  std::string_view name() const override { return "server"; }
+  void begin_subgoal(const env::Subgoal&, const std::string& mission, bool reset) override {
+    text_ = mission;
+    reset_ = reset;
+  }
+  env::Action act(const env::Env& env, std::span<const uint8_t> obs,
+                  const env::SubgoalOracle&) override {
+    v1::RunSkillRequest req;
+    req.set_episode_id(episode_id_);
+    req.set_subgoal_text(text_);
+    *req.mutable_observation() = to_proto(obs.data(), env.agent_dir());
+    req.set_reset_memory(reset_);
+    reset_ = false;
+    v1::RunSkillResponse resp;
+    if (!stream_->Write(req) || !stream_->Read(&resp)) {
+      stream_->WritesDone();
+      const grpc::Status st = stream_->Finish();
+      finished_ = true;
+      throw std::runtime_error("RunSkill: " +
+                               (st.ok() ? std::string("stream ended") : st.error_message()));
+    }
+    return static_cast<env::Action>(resp.action());
+  }
+
+ private:
+  std::string episode_id_;
+  grpc::ClientContext ctx_;
+  std::unique_ptr<grpc::ClientReaderWriter<v1::RunSkillRequest, v1::RunSkillResponse>> stream_;
+  std::string text_;
+  bool reset_ = true;
+  bool finished_ = false;
+};
+
 struct EpisodeResult {
   bool finished = false;  // reached the env's end
   bool error = false;
@@ -153,6 +204,7 @@ struct EpisodeResult {
 struct Shared {
   const Options& o;
   client::Client& client;
+  v1::SubgoalService::Stub* stub;
   const env::Level& level;
   std::string run_id;
   v1::Task task;
@@ -171,7 +223,12 @@ EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
   env::Env e;
   s.level.reset(e, o.seed + static_cast<std::uint64_t>(index));
   const std::string episode_id = "ep-" + std::to_string(o.seed) + "-" + std::to_string(index);
-  auto oracle = agent::make_skill_executor(o.skills);
+  std::unique_ptr<agent::SkillExecutor> oracle;
+  if (o.skills == "server") {
+    oracle = std::make_unique<ServerSkillExecutor>(*s.stub, episode_id);
+  } else {
+    oracle = agent::make_skill_executor(o.skills);
+  }
   std::unique_ptr<RecordingExecutor> recorder;
   if (video) recorder = std::make_unique<RecordingExecutor>(*oracle, *video, e.mission());
   agent::SkillExecutor& executor = recorder ? static_cast<agent::SkillExecutor&>(*recorder)
@@ -431,10 +488,8 @@ int run(const Options& o) {
   if (o.episodes < 0 || o.concurrency < 1) {
     throw std::invalid_argument("--episodes must be >= 0 and --concurrency >= 1");
   }
-  if (o.skills != "oracle") {
-    throw std::invalid_argument(
-        "--skills: only \"oracle\" is available (the server has no "
-        "trained skills to run through RunSkill yet)");
+  if (o.skills != "oracle" && o.skills != "server") {
+    throw std::invalid_argument("--skills: expected oracle or server");
   }
   if (o.history != "abstract" && o.history != "full") {
     throw std::invalid_argument("--history: expected abstract or full");
@@ -450,10 +505,12 @@ int run(const Options& o) {
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
-  client::Client cl(co,
-                    grpc::CreateCustomChannel(o.server, grpc::InsecureChannelCredentials(), args));
+  auto channel = grpc::CreateCustomChannel(o.server, grpc::InsecureChannelCredentials(), args);
+  client::Client cl(co, channel);
+  auto stub = v1::SubgoalService::NewStub(channel);
 
-  Shared s{o, cl, *level, o.run_id.empty() ? random_run_id() : o.run_id, {}, {}, {}, {}, {}};
+  Shared s{o,  cl, stub.get(), *level, o.run_id.empty() ? random_run_id() : o.run_id,
+           {}, {}, {},         {},     {}};
   s.task.set_name(o.task.empty() ? o.level : o.task);
   s.mode = o.history == "full" ? v1::HISTORY_MODE_FULL : v1::HISTORY_MODE_ABSTRACT;
   if (!o.ack_log.empty()) s.ack.open(o.ack_log, std::ios::app);
@@ -565,7 +622,9 @@ int main(int argc, char** argv) {
   app.add_flag("--greedy", o.greedy, "ask for the most probable subgoal instead of a sample");
   app.add_flag("--eval", o.eval, "mark episodes as evaluation (training_enabled false)");
   app.add_option("--budget", o.budget, "primitive steps per subgoal")->capture_default_str();
-  app.add_option("--skills", o.skills, "oracle (the env's privileged planner; local)")
+  app.add_option("--skills", o.skills,
+                 "oracle (the env's privileged planner, local) or server (RunSkill: the "
+                 "server's trained skills)")
       ->capture_default_str();
   app.add_option("--record", o.record, "write episode 0 as a GIF (or .mp4)");
   app.add_option("--run-id", o.run_id, "run id (default: random per process)");

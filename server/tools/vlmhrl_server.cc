@@ -10,6 +10,7 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <optional>
@@ -19,6 +20,7 @@
 #ifdef VLMHRL_HAVE_SERVER_APP
 #include "vlmhrl/server_app/flamingo_policy.h"
 #include "vlmhrl/server_app/hrl_backend.h"
+#include "vlmhrl/server_app/skill_library_runner.h"
 #endif
 
 namespace {
@@ -61,6 +63,23 @@ vlmhrl::server::ServerComponents make_components(const vlmhrl::server::ServerCon
   hrl.cache = cache;
   comp.backends[vlmhrl::server::TrainTarget::kHighLevel] =
       std::make_shared<app::HrlTrainingBackend>(tokenizer, hrl);
+#ifdef VLMHRL_HAVE_SKILLS
+  // RunSkill serves the trained skills that exist (none: RunSkill answers
+  // FAILED_PRECONDITION).
+  try {
+    const std::filesystem::path dir = skills_dir.empty()
+                                          ? vlmhrl::skills::SkillLibrary::default_dir()
+                                          : std::filesystem::path(skills_dir);
+    auto library = vlmhrl::skills::SkillLibrary::load(dir);
+    if (!library->skills().empty()) {
+      comp.skills = std::make_shared<app::SkillLibraryRunner>(library);
+    } else {
+      spdlog::info("no trained skills in {}: RunSkill is unavailable", dir.string());
+    }
+  } catch (const std::exception& e) {
+    spdlog::warn("skills not loaded: {}", e.what());
+  }
+#endif
   comp.unavailable[vlmhrl::server::TrainTarget::kSkill] =
       "not served yet: the server has no skill-training backend (skills/ trains skills offline "
       "with vlmhrl-skills; skills/pretrained/ holds what it ships)";

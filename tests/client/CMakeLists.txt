@@ -11,4 +11,8 @@ if(TARGET client_agent_restart_test AND TARGET vlmhrl-agent AND TARGET vlmhrl-se
                              VLMHRL_SERVER_BIN="$<TARGET_FILE:vlmhrl-server>"
                              VLMHRL_AGENT_BIN="$<TARGET_FILE:vlmhrl-agent>")
   add_dependencies(client_agent_restart_test vlmhrl-server vlmhrl-agent)
+  if(TARGET vlmhrl_skills)
+    target_link_libraries(client_agent_restart_test PRIVATE vlmhrl_skills)
+    target_compile_definitions(client_agent_restart_test PRIVATE VLMHRL_HAVE_SKILLS=1)
+  endif()
 endif()

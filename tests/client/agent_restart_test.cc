@@ -1,7 +1,8 @@
 // Integration: a real vlmhrl-server process on loopback, two vlmhrl-agent processes playing
 // episodes against it, the server killed (SIGKILL, no chance to flush anything) and restarted
 // on the same database mid-run. The agents retry through the outage and finish every
-// episode; afterwards every report the server acknowledged is in the database.
+// episode; afterwards every report the server acknowledged is in the database. And agents
+// whose skills run on the server through RunSkill.
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -23,6 +24,12 @@
 
 #include "vlmhrl/client/client.h"
 #include "vlmhrl/server/store.h"
+#ifdef VLMHRL_HAVE_SKILLS
+#include "vlmhrl/env/subgoals.h"
+#include "vlmhrl/skills/acmodel.h"
+#include "vlmhrl/skills/checkpoint.h"
+#include "vlmhrl/skills/vocab.h"
+#endif
 
 extern char** environ;
 
@@ -199,6 +206,51 @@ TEST(AgentRestart, NothingAcknowledgedIsLostWhenTheServerIsKilledMidRun) {
   EXPECT_EQ(acked.size(), static_cast<size_t>(kAgents * kEpisodes));
   fs::remove_all(dir);
 }
+
+#ifdef VLMHRL_HAVE_SKILLS
+// vlmhrl-agent --skills server: every primitive action comes from the server's skills over
+// RunSkill (untrained networks here: skills/pretrained/ ships none yet, so they mostly fail
+// their subgoals, and the episodes run to the step limit).
+TEST(AgentServerSkills, EpisodesRunThroughRunSkill) {
+  std::random_device rd;
+  const fs::path dir =
+      fs::temp_directory_path() / ("vlmhrl-skills-" + std::to_string(rd()) + std::to_string(rd()));
+  fs::create_directories(dir / "skills");
+  for (const auto skill : {vlmhrl::env::Skill::GoTo, vlmhrl::env::Skill::PassDoor}) {
+    vlmhrl::skills::ACModel model(3);
+    vlmhrl::skills::Vocab vocab;
+    vlmhrl::skills::save_checkpoint(
+        dir / "skills" / (std::string(vlmhrl::env::skill_name(skill)) + ".safetensors"), model,
+        vocab, {{"skill", std::string(vlmhrl::env::skill_name(skill))}});
+  }
+  const std::string addr = "127.0.0.1:" + std::to_string(free_port());
+  pid_t server = spawn({VLMHRL_SERVER_BIN, "--listen", addr, "--metrics-listen", "", "--db",
+                        (dir / "db").string(), "--checkpoint-dir", (dir / "ck").string(),
+                        "--skills-dir", (dir / "skills").string(), "--log-level", "warn"},
+                       dir / "server.log");
+  ASSERT_GT(server, 0);
+  ASSERT_TRUE(wait_ready(addr, 20000)) << slurp(dir / "server.log.err");
+  vlmhrl::client::ClientOptions o;
+  o.target = addr;
+  vlmhrl::client::Client c(o);
+  vlmhrl::v1::ServerInfo info;
+  ASSERT_TRUE(c.info(&info).ok());
+  EXPECT_EQ(info.skills_size(), 2);
+  pid_t agent = spawn({VLMHRL_AGENT_BIN, "--server", addr, "--level", "GoToBallNeighborOpenRoomR2",
+                       "--episodes", "2", "--concurrency", "2", "--skills", "server", "--quiet"},
+                      dir / "agent.out");
+  ASSERT_GT(agent, 0);
+  const int code = wait_exit(agent, 60000);
+  if (code == -1) kill(agent, SIGKILL);
+  const std::string out = slurp(dir / "agent.out");
+  EXPECT_EQ(code, 0) << out << slurp(dir / "agent.out.err");
+  EXPECT_NE(out.find("episodes 2 "), std::string::npos) << out;
+  EXPECT_NE(out.find("errors 0"), std::string::npos) << out;
+  kill(server, SIGTERM);
+  EXPECT_EQ(wait_exit(server, 15000), 0);
+  fs::remove_all(dir);
+}
+#endif
 
 #else
 
