@@ -4,9 +4,11 @@
 // kernels) and in a child process started with OPENBLAS_CORETYPE and OPENBLAS_L2_SIZE unset
 // (OpenBLAS picks its kernels for the real CPU). Our GEMM does not read either variable.
 //
-//   vlmhrl-bench-gemm [--min-time S] [--threads 1,2] [--thread-clock] [--openblas-only]
+//   vlmhrl-bench-gemm [--min-time S] [--threads 1,2] [--thread-clock] [--paired] [--openblas-only]
 // --thread-clock times with the calling thread's CPU time (use with --threads 1 on a busy
-// machine); the default is wall-clock time.
+// machine); the default is wall-clock time. --paired measures ours and in-process OpenBLAS by
+// alternating single calls (ours, OpenBLAS, ours, ...) for 2 x min-time and compares the
+// summed times, so both see the same share of a busy machine; the child's column is unchanged.
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -16,6 +18,7 @@
 #include <map>
 #include <string>
 #include <tuple>
+#include <utility>
 
 #include <vector>
 
@@ -111,29 +114,51 @@ double gflops(const Shape& s, double sec) {
   return 2.0 * s.m * s.k * s.n / sec / 1e9;
 }
 
+void call_ours(const Shape& s, Data& d) {
+  vlmhrl::model::gemm(s.trans_a, s.trans_b, s.m, s.n, s.k, 1.0f, d.a.data(), s.trans_a ? s.m : s.k,
+                      d.b.data(), s.trans_b ? s.k : s.n, 0.0f, d.c.data(), s.n);
+}
+
+void call_openblas(const Shape& s, Data& d) {
+  cblas_sgemm(kRowMajor, s.trans_a ? kTrans : kNoTrans, s.trans_b ? kTrans : kNoTrans, s.m, s.n,
+              s.k, 1.0f, d.a.data(), s.trans_a ? s.m : s.k, d.b.data(), s.trans_b ? s.k : s.n, 0.0f,
+              d.c.data(), s.n);
+}
+
 double run_openblas(const Shape& s, int threads, double min_time) {
   Data d(s);
   openblas_set_num_threads(threads);
-  return gflops(s, bench(
-                       [&] {
-                         cblas_sgemm(kRowMajor, s.trans_a ? kTrans : kNoTrans,
-                                     s.trans_b ? kTrans : kNoTrans, s.m, s.n, s.k, 1.0f, d.a.data(),
-                                     s.trans_a ? s.m : s.k, d.b.data(), s.trans_b ? s.k : s.n, 0.0f,
-                                     d.c.data(), s.n);
-                       },
-                       min_time));
+  return gflops(s, bench([&] { call_openblas(s, d); }, min_time));
+}
+
+// --paired: GFLOP/s of ours and OpenBLAS from alternating calls, {ours, openblas}.
+std::pair<double, double> run_paired(const Shape& s, int threads, double min_time) {
+  Data d(s);
+  vlmhrl::model::set_num_threads(threads);
+  openblas_set_num_threads(threads);
+  for (int i = 0; i < 2; ++i) {  // warm up both (buffers, OpenBLAS threads)
+    call_ours(s, d);
+    call_openblas(s, d);
+  }
+  double t_ours = 0, t_ob = 0;
+  int64_t n = 0;
+  while (n < 5 || t_ours + t_ob < 2 * min_time) {
+    const double t0 = now();
+    call_ours(s, d);
+    const double t1 = now();
+    call_openblas(s, d);
+    const double t2 = now();
+    t_ours += t1 - t0;
+    t_ob += t2 - t1;
+    ++n;
+  }
+  return {gflops(s, t_ours / n), gflops(s, t_ob / n)};
 }
 
 double run_ours(const Shape& s, int threads, double min_time) {
   Data d(s);
   vlmhrl::model::set_num_threads(threads);
-  return gflops(s, bench(
-                       [&] {
-                         vlmhrl::model::gemm(s.trans_a, s.trans_b, s.m, s.n, s.k, 1.0f, d.a.data(),
-                                             s.trans_a ? s.m : s.k, d.b.data(),
-                                             s.trans_b ? s.k : s.n, 0.0f, d.c.data(), s.n);
-                       },
-                       min_time));
+  return gflops(s, bench([&] { call_ours(s, d); }, min_time));
 }
 
 std::string loadavg() {
@@ -151,11 +176,13 @@ std::string loadavg() {
 int main(int argc, char** argv) {
   double min_time = 0.4;
   std::vector<int> threads = {1, 2};
-  bool openblas_only = false;
+  bool openblas_only = false, paired = false;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--openblas-only") {
       openblas_only = true;
+    } else if (a == "--paired") {
+      paired = true;
     } else if (a == "--thread-clock") {
       g_thread_clock = true;
     } else if (a == "--min-time" && i + 1 < argc) {
@@ -169,7 +196,8 @@ int main(int argc, char** argv) {
       }
     } else {
       std::fprintf(stderr,
-                   "usage: %s [--min-time S] [--threads 1,2] [--thread-clock] [--openblas-only]\n",
+                   "usage: %s [--min-time S] [--threads 1,2] [--thread-clock] [--paired] "
+                   "[--openblas-only]\n",
                    argv[0]);
       return 2;
     }
@@ -215,17 +243,25 @@ int main(int argc, char** argv) {
   }
 
   const char* env_core = std::getenv("OPENBLAS_CORETYPE");
-  std::printf("GEMM C[M,N] = op(A)[M,K] op(B)[K,N], float32, row-major; GFLOP/s (median)\n");
+  std::printf(
+      "GEMM C[M,N] = op(A)[M,K] op(B)[K,N], float32, row-major; GFLOP/s (median; paired: "
+      "mean)\n");
   std::printf("OpenBLAS as-is: OPENBLAS_CORETYPE=%s -> core %s; unset: core %s\n",
               env_core ? env_core : "(unset)", openblas_get_corename(), unset_core.c_str());
-  std::printf("clock: %s; load average at start: %s\n\n",
-              g_thread_clock ? "thread CPU time" : "wall", loadavg().c_str());
+  std::printf(
+      "clock: %s%s; load average at start: %s\n\n", g_thread_clock ? "thread CPU time" : "wall",
+      paired ? ", ours and OB as-is paired (alternating calls, mean)" : "", loadavg().c_str());
   std::printf("%-22s %-30s %3s %8s %9s %9s %9s %9s\n", "shape [MxK]x[KxN]", "where", "thr", "ours",
               "OB as-is", "OB unset", "ours/is", "ours/uns");
   for (const Shape& s : kShapes) {
     for (int t : threads) {
-      const double ours = run_ours(s, t, min_time);
-      const double ob = run_openblas(s, t, min_time);
+      double ours, ob;
+      if (paired) {
+        std::tie(ours, ob) = run_paired(s, t, min_time);
+      } else {
+        ours = run_ours(s, t, min_time);
+        ob = run_openblas(s, t, min_time);
+      }
       const auto it = unset.find({s.trans_a ? -s.m : s.m, s.k, s.trans_b ? -s.n : s.n, t});
       const double obu = it == unset.end() ? 0.0 : it->second;
       char shape[64];
