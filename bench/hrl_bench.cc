@@ -16,8 +16,8 @@
 // --dense-adam adds the update with params().zero_grad(), model::clip_grad_norm and Adam::step
 // over every parameter (what the row-sparse path replaces, with equal results).
 //
-//   vlmhrl-bench-hrl [--yardstick [--dense-adam]] [--configs small,distilgpt2] [--min-time S]
-//                    [--threads N]
+//   vlmhrl-bench-hrl [--yardstick [--dense-adam] [--histories abstract,full]]
+//                    [--configs small,distilgpt2] [--min-time S] [--threads N]
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -50,7 +50,8 @@ struct Timing {
 
 template <class F>
 Timing time_it(double min_time, F&& fn) {
-  fn();  // warm-up
+  fn();  // warm-up, then once more: the first call on a merged arena touches its pages
+  fn();
   std::vector<double> walls;
   const double c0 = cpu_seconds();
   const auto start = Clock::now();
@@ -157,7 +158,8 @@ void print_row(const std::string& config, const char* workload, const Timing& t)
   std::fflush(stdout);
 }
 
-void run_yardstick(const std::vector<std::string>& configs, double min_time, bool dense_too) {
+void run_yardstick(const std::vector<std::string>& configs, const std::string& histories,
+                   double min_time, bool dense_too) {
   constexpr int kMinibatch = 8;  // torch_ref.py --minibatch default
   for (const std::string& name : configs) {
     const model::FlamingoConfig mc = yardstick_config(name);
@@ -170,6 +172,7 @@ void run_yardstick(const std::vector<std::string>& configs, double min_time, boo
                 name.c_str(), static_cast<long long>(policy.params().num_parameters()),
                 mc.resampler.num_latents, mc.resampler.depth);
     for (const auto& [hist, n_img] : {std::pair<const char*, int>{"abstract", 17}, {"full", 70}}) {
+      if (histories.find(hist) == std::string::npos) continue;
       const YHistory h = yardstick_history(n_img, 1);
       const int64_t T = static_cast<int64_t>(h.ids.size());
       const int32_t last = static_cast<int32_t>(T - 1);
@@ -224,8 +227,8 @@ void run_yardstick(const std::vector<std::string>& configs, double min_time, boo
       for (const bool frozen : {false, true}) {
         if (frozen && name != "distilgpt2") break;  // torch_ref: FrozenAll for distilgpt2 only
         policy.params().set_frozen_prefix("lm.", frozen);
-        for (const bool sparse_rows : {true, false}) {
-          if (!sparse_rows && !dense_too) break;
+        for (const bool sparse_rows : {false, true}) {
+          if (!sparse_rows && !dense_too) continue;
           model::Adam adam(policy.params(), model::AdamConfig{});
           agent::SparseRowAdam sparse(policy, adam);
           const Timing upd = time_it(min_time, [&] {
@@ -284,12 +287,15 @@ int main(int argc, char** argv) {
   double min_time = 3.0;
   int threads = 0;
   bool yardstick = false, dense_adam = false;
+  std::string histories = "abstract,full";
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--yardstick") {
       yardstick = true;
     } else if (a == "--dense-adam") {
       dense_adam = true;
+    } else if (a == "--histories" && i + 1 < argc) {
+      histories = argv[++i];
     } else if (a == "--configs" && i + 1 < argc) {
       configs = argv[++i];
     } else if (a == "--min-time" && i + 1 < argc) {
@@ -299,7 +305,8 @@ int main(int argc, char** argv) {
     } else {
       std::fprintf(
           stderr,
-          "usage: vlmhrl-bench-hrl [--yardstick [--dense-adam]] [--configs small,distilgpt2] "
+          "usage: vlmhrl-bench-hrl [--yardstick [--dense-adam] [--histories abstract,full]] "
+          "[--configs small,distilgpt2] "
           "[--min-time S] [--threads N]\n");
       return 2;
     }
@@ -307,7 +314,7 @@ int main(int argc, char** argv) {
   if (threads > 0) model::set_num_threads(threads);
   if (yardstick) {
     std::printf("threads %d\n", model::num_threads());
-    run_yardstick(split(configs), min_time, dense_adam);
+    run_yardstick(split(configs), histories, min_time, dense_adam);
     return 0;
   }
   const auto tokenizer =
