@@ -51,7 +51,8 @@ for _ in $(seq 1 100); do
   sleep 0.2
 done
 CLI health
-CLI info | head -5
+CLI info > "$OUT/info.txt"
+head -5 "$OUT/info.txt"
 
 step "2. Before training: $EPISODES greedy evaluation episodes of $LEVEL (policy v1)"
 "$AGENT_BIN" --server "$ADDR" --level "$LEVEL" --episodes "$EPISODES" --concurrency 2 \
