@@ -430,9 +430,17 @@ inline __m256i lane_mask(int64_t n) {
   return _mm256_loadu_si256(reinterpret_cast<const __m256i*>(kMaskTable + 8 - n));
 }
 
+// The C update after a k block. beta_mode 0: alpha acc; 1: alpha acc + C (one FMA); 2: beta C +
+// alpha acc. Written with FMAs where there is an add, so the compiler has no separate multiply
+// and add that it could contract into an FMA differently in different functions.
+inline __m256 apply_c(__m256 acc, __m256 va, __m256 vb, int beta_mode, __m256 cv) {
+  if (beta_mode == 1) return _mm256_fmadd_ps(acc, va, cv);
+  const __m256 x = _mm256_mul_ps(acc, va);
+  return beta_mode == 2 ? _mm256_fmadd_ps(cv, vb, x) : x;
+}
+
 // C[R rows, cols <= kNR] (op)= alpha * Apanel * Bpanel, R <= kMR. Full and partial tiles do
 // the same arithmetic per element (partial ones only mask the C loads and stores).
-// beta_mode: 0 overwrite, 1 accumulate, 2 C = beta C + alpha acc.
 template <int R>
 void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, float* c,
                   int64_t ldc, int64_t cols, float alpha, int beta_mode, float beta) {
@@ -465,13 +473,8 @@ void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict
       float* cr = c + r * ldc;
 #pragma GCC unroll 4
       for (int v = 0; v < kNV; ++v) {
-        __m256 x = _mm256_mul_ps(acc[r][v], va);
-        if (beta_mode == 1) {
-          x = _mm256_add_ps(x, _mm256_loadu_ps(cr + 8 * v));
-        } else if (beta_mode == 2) {
-          x = _mm256_fmadd_ps(_mm256_loadu_ps(cr + 8 * v), vb, x);
-        }
-        _mm256_storeu_ps(cr + 8 * v, x);
+        const __m256 cv = beta_mode == 0 ? _mm256_setzero_ps() : _mm256_loadu_ps(cr + 8 * v);
+        _mm256_storeu_ps(cr + 8 * v, apply_c(acc[r][v], va, vb, beta_mode, cv));
       }
     }
     return;
@@ -483,13 +486,9 @@ void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict
     float* cr = c + r * ldc;
 #pragma GCC unroll 4
     for (int v = 0; v < kNV; ++v) {
-      __m256 x = _mm256_mul_ps(acc[r][v], va);
-      if (beta_mode == 1) {
-        x = _mm256_add_ps(x, _mm256_maskload_ps(cr + 8 * v, mask[v]));
-      } else if (beta_mode == 2) {
-        x = _mm256_fmadd_ps(_mm256_maskload_ps(cr + 8 * v, mask[v]), vb, x);
-      }
-      _mm256_maskstore_ps(cr + 8 * v, mask[v], x);
+      const __m256 cv =
+          beta_mode == 0 ? _mm256_setzero_ps() : _mm256_maskload_ps(cr + 8 * v, mask[v]);
+      _mm256_maskstore_ps(cr + 8 * v, mask[v], apply_c(acc[r][v], va, vb, beta_mode, cv));
     }
   }
 }
@@ -556,6 +555,134 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, 
   }
 }
 
+// Products with one row or one column of C (M == 1: batch-1 inference, one token; N == 1:
+// value heads) run unpacked: they are bound by reading the matrix operand, which packing would
+// read and write once more (and a one-column B panel would be padded to 16). gemm() takes this
+// path from the whole product's M and N, so every thread count takes it for the same
+// products, and each C element is computed the same way wherever it lies (lane by lane, the
+// same reduction for every lane), so results stay bitwise identical for any thread count.
+#define VLMHRL_GEMM_ROW_PATH 1
+constexpr int64_t kRowKUnroll = 4;  // B [K,N]: k per pass over the accumulators
+
+// The C update of 8 (masked: the first cols) elements at c[0], c[inc_c], ...
+inline void update_c8(float* c, int64_t inc_c, int64_t cols, __m256 acc, __m256 va, __m256 vb,
+                      int mode) {
+  const __m256i m = lane_mask(cols);
+  if (inc_c == 1) {
+    const __m256 cv = mode == 0 ? _mm256_setzero_ps() : _mm256_maskload_ps(c, m);
+    _mm256_maskstore_ps(c, m, apply_c(acc, va, vb, mode, cv));
+    return;
+  }
+  alignas(32) float t[8] = {};
+  if (mode != 0) {
+    for (int64_t i = 0; i < cols; ++i) t[i] = c[i * inc_c];
+  }
+  _mm256_store_ps(t, apply_c(acc, va, vb, mode, _mm256_load_ps(t)));
+  for (int64_t i = 0; i < cols; ++i) c[i * inc_c] = t[i];
+}
+
+// c[0:n] (op)= alpha * a . op(B)[:, 0:n], a[k] at a[k * inc_a], c[j] at c[j * inc_c]. Needs
+// K > 0 and alpha != 0.
+void gemm_row(bool tb, int64_t n, int64_t K, float alpha, const float* a, int64_t inc_a,
+              const float* B, int64_t ldb, float beta, float* c, int64_t inc_c) {
+  const __m256 va = _mm256_set1_ps(alpha), vb = _mm256_set1_ps(beta);
+  const int mode = beta == 0.0f ? 0 : (beta == 1.0f ? 1 : 2);
+  Buffers& buf = buffers();
+  if (!tb) {
+    // B stored [K, N]: stream its rows; the accumulators (acc, in L1) are loaded and stored
+    // once per kRowKUnroll rows. Per element: one FMA per k in order, then the C update.
+    const int64_t n8 = n / 8 * 8;
+    const __m256i tail = lane_mask(n - n8);
+    float* acc = buf.get_b(static_cast<size_t>((n + 7) / 8 * 8));
+    for (int64_t j = 0; j < n; j += 8) _mm256_store_ps(acc + j, _mm256_setzero_ps());
+    int64_t k = 0;
+    for (; k + kRowKUnroll <= K; k += kRowKUnroll) {
+      __m256 av[kRowKUnroll];
+      const float* row[kRowKUnroll];
+      for (int u = 0; u < kRowKUnroll; ++u) {
+        av[u] = _mm256_broadcast_ss(a + (k + u) * inc_a);
+        row[u] = B + (k + u) * ldb;
+      }
+      int64_t j = 0;
+      for (; j < n8; j += 8) {
+        __m256 s = _mm256_load_ps(acc + j);
+        for (int u = 0; u < kRowKUnroll; ++u) {
+          s = _mm256_fmadd_ps(av[u], _mm256_loadu_ps(row[u] + j), s);
+        }
+        _mm256_store_ps(acc + j, s);
+      }
+      if (j < n) {
+        __m256 s = _mm256_load_ps(acc + j);
+        for (int u = 0; u < kRowKUnroll; ++u) {
+          s = _mm256_fmadd_ps(av[u], _mm256_maskload_ps(row[u] + j, tail), s);
+        }
+        _mm256_store_ps(acc + j, s);
+      }
+    }
+    for (; k < K; ++k) {
+      const __m256 av = _mm256_broadcast_ss(a + k * inc_a);
+      const float* row = B + k * ldb;
+      for (int64_t j = 0; j < n; j += 8) {
+        const __m256 b = j < n8 ? _mm256_loadu_ps(row + j) : _mm256_maskload_ps(row + j, tail);
+        _mm256_store_ps(acc + j, _mm256_fmadd_ps(av, b, _mm256_load_ps(acc + j)));
+      }
+    }
+    for (int64_t j = 0; j < n; j += 8) {
+      update_c8(c + j * inc_c, inc_c, std::min<int64_t>(8, n - j), _mm256_load_ps(acc + j), va, vb,
+                mode);
+    }
+    return;
+  }
+  // B stored [N, K]: dot products with contiguous rows, 8 columns at a time: 8 lanes of
+  // partial sums over k (k mod 8 per lane), then a fixed reduction.
+  const float* ac = a;
+  if (inc_a != 1) {
+    float* t = buf.get_a(static_cast<size_t>(K));
+    for (int64_t k = 0; k < K; ++k) t[k] = a[k * inc_a];
+    ac = t;
+  }
+  const int64_t k8 = K / 8 * 8;
+  const __m256i ktail = lane_mask(K - k8);
+  for (int64_t j0 = 0; j0 < n; j0 += 8) {
+    const int64_t cols = std::min<int64_t>(8, n - j0);
+    __m256 s[8];
+    for (int i = 0; i < 8; ++i) s[i] = _mm256_setzero_ps();
+    for (int64_t k = 0; k < k8; k += 8) {
+      const __m256 av = _mm256_loadu_ps(ac + k);
+      for (int i = 0; i < 8; ++i) {
+        if (i < cols) s[i] = _mm256_fmadd_ps(_mm256_loadu_ps(B + (j0 + i) * ldb + k), av, s[i]);
+      }
+    }
+    if (k8 < K) {
+      const __m256 av = _mm256_maskload_ps(ac + k8, ktail);
+      for (int i = 0; i < 8; ++i) {
+        if (i < cols) {
+          s[i] = _mm256_fmadd_ps(_mm256_maskload_ps(B + (j0 + i) * ldb + k8, ktail), av, s[i]);
+        }
+      }
+    }
+    const __m256 t01 = _mm256_hadd_ps(s[0], s[1]), t23 = _mm256_hadd_ps(s[2], s[3]);
+    const __m256 t45 = _mm256_hadd_ps(s[4], s[5]), t67 = _mm256_hadd_ps(s[6], s[7]);
+    const __m256 u0 = _mm256_hadd_ps(t01, t23), u1 = _mm256_hadd_ps(t45, t67);
+    const __m256 sum =
+        _mm256_add_ps(_mm256_permute2f128_ps(u0, u1, 0x20), _mm256_permute2f128_ps(u0, u1, 0x31));
+    update_c8(c + j0 * inc_c, inc_c, cols, sum, va, vb, mode);
+  }
+}
+
+// One thread's share C[0:m, 0:n] of a product with m == 1 or n == 1. One column of C is its
+// row transposed: C^T = op(B)^T op(A)^T.
+void gemm_row_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, const float* A,
+                    int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
+  if (K == 0 || alpha == 0.0f) {
+    gemm_block(ta, tb, m, n, K, alpha, A, lda, B, ldb, beta, C, ldc);
+  } else if (m == 1) {
+    gemm_row(tb, n, K, alpha, A, ta ? lda : 1, B, ldb, beta, C, 1);
+  } else {  // n == 1: a = op(B)[:, 0]; op(A)^T is stored [M, K] (B^T-like) unless ta
+    gemm_row(!ta, m, K, alpha, B, tb ? 1 : ldb, A, lda, beta, C, ldc);
+  }
+}
+
 constexpr int64_t kSplitM = kMR;
 constexpr int64_t kSplitN = kNR;
 
@@ -601,6 +728,27 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
   if (M == 0 || N == 0) return;
   const double flops = 2.0 * static_cast<double>(M) * N * K;
   const int threads = flops < 4e5 ? 1 : num_threads();
+#if defined(VLMHRL_GEMM_ROW_PATH)
+  if (M == 1 || N == 1) {  // see gemm_row; split N (M == 1) or M at multiples of 8
+    if (threads <= 1) {
+      gemm_row_block(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
+    } else if (M == 1) {
+      parallel_for((N + 7) / 8, 1, [&](int64_t b0, int64_t b1) {
+        const int64_t n0 = b0 * 8, n1 = std::min(N, b1 * 8);
+        const float* Bp = trans_b ? B + n0 * ldb : B + n0;
+        gemm_row_block(trans_a, trans_b, 1, n1 - n0, K, alpha, A, lda, Bp, ldb, beta, C + n0, ldc);
+      });
+    } else {
+      parallel_for((M + 7) / 8, 1, [&](int64_t b0, int64_t b1) {
+        const int64_t m0 = b0 * 8, m1 = std::min(M, b1 * 8);
+        const float* Ap = trans_a ? A + m0 : A + m0 * lda;
+        gemm_row_block(trans_a, trans_b, m1 - m0, 1, K, alpha, Ap, lda, B, ldb, beta, C + m0 * ldc,
+                       ldc);
+      });
+    }
+    return;
+  }
+#endif
   if (threads <= 1) {
     gemm_block(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
     return;

@@ -198,7 +198,13 @@ TEST(Gemm, BitwiseIdenticalForAnyThreadCount) {
                          {300, 40, 600},
                          {118, 2304, 768},
                          {785, 131, 257},
-                         {7, 1000, 33}}) {
+                         {7, 1000, 33},
+                         {7, 16, 2000},  // split by rows: 6 + 1, the 1-row share unpacked
+                         {13, 9, 2500},
+                         {1, 2304, 768},  // one-row products (unpacked on AVX2), split by columns
+                         {1, 1000, 301},
+                         {3000, 1, 300},  // one-column products, split by rows
+                         {1001, 1, 1000}}) {
     for (int t = 0; t < 4; ++t) {
       for (float beta : {0.0f, 1.0f, 0.5f}) {
         const bool ta = t & 1, tb = t & 2;
@@ -224,9 +230,11 @@ TEST(Gemm, OddShapesMatchDoubleReference) {
   struct Case {
     int64_t M, N, K;
   };
-  const Case cases[] = {{1, 1, 1},     {2, 3, 1},     {6, 16, 8},     {7, 17, 9},   {5, 15, 255},
-                        {13, 33, 257}, {12, 32, 256}, {11, 31, 513},  {1, 100, 64}, {100, 1, 64},
-                        {241, 50, 70}, {385, 20, 40}, {250, 3100, 9}, {29, 47, 600}};
+  const Case cases[] = {{1, 1, 1},      {2, 3, 1},     {6, 16, 8},     {7, 17, 9},    {5, 15, 255},
+                        {13, 33, 257},  {12, 32, 256}, {11, 31, 513},  {1, 100, 64},  {100, 1, 64},
+                        {241, 50, 70},  {385, 20, 40}, {250, 3100, 9}, {29, 47, 600}, {1, 37, 601},
+                        {1, 2304, 768}, {1, 17, 7},    {1, 8, 8},      {1000, 1, 77}, {7, 1, 9},
+                        {9, 1, 300}};
   struct Coef {
     float alpha, beta;
   };
