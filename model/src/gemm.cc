@@ -555,14 +555,16 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, 
   }
 }
 
-// Products with one row or one column of C (M == 1: batch-1 inference, one token; N == 1:
-// value heads) run unpacked: they are bound by reading the matrix operand, which packing would
-// read and write once more (and a one-column B panel would be padded to 16). gemm() takes this
-// path from the whole product's M and N, so every thread count takes it for the same
-// products, and each C element is computed the same way wherever it lies (lane by lane, the
-// same reduction for every lane), so results stay bitwise identical for any thread count.
+// Products with one row or at most 4 columns of C (M == 1: batch-1 inference, one token;
+// N <= 4: value heads, small action heads) run unpacked: they are bound by reading the matrix
+// operand, which packing would read and write once more (and a B panel of a few columns would be
+// padded to 16). gemm() takes this path from the whole product's M and N, so every thread count
+// takes it for the same products, and each C element is computed the same way wherever it lies
+// (lane by lane, the same reduction for every lane), so results stay bitwise identical for any
+// thread count.
 #define VLMHRL_GEMM_ROW_PATH 1
-constexpr int64_t kRowKUnroll = 4;  // B [K,N]: k per pass over the accumulators
+constexpr int64_t kRowPathMaxN = 4;  // up to 4 columns (action logits) one by one
+constexpr int64_t kRowKUnroll = 4;   // B [K,N]: k per pass over the accumulators
 
 // The C update of 8 (masked: the first cols) elements at c[0], c[inc_c], ...
 inline void update_c8(float* c, int64_t inc_c, int64_t cols, __m256 acc, __m256 va, __m256 vb,
@@ -670,16 +672,18 @@ void gemm_row(bool tb, int64_t n, int64_t K, float alpha, const float* a, int64_
   }
 }
 
-// One thread's share C[0:m, 0:n] of a product with m == 1 or n == 1. One column of C is its
-// row transposed: C^T = op(B)^T op(A)^T.
+// One thread's share C[0:m, 0:n] of a product with m == 1 or n <= kRowPathMaxN. A column of C
+// is a row of C^T = op(B)^T op(A)^T.
 void gemm_row_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, const float* A,
                     int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
   if (K == 0 || alpha == 0.0f) {
     gemm_block(ta, tb, m, n, K, alpha, A, lda, B, ldb, beta, C, ldc);
   } else if (m == 1) {
     gemm_row(tb, n, K, alpha, A, ta ? lda : 1, B, ldb, beta, C, 1);
-  } else {  // n == 1: a = op(B)[:, 0]; op(A)^T is stored [M, K] (B^T-like) unless ta
-    gemm_row(!ta, m, K, alpha, B, tb ? 1 : ldb, A, lda, beta, C, ldc);
+  } else {  // column j: a = op(B)[:, j]; op(A)^T is stored [M, K] (B^T-like) unless ta
+    for (int64_t j = 0; j < n; ++j) {
+      gemm_row(!ta, m, K, alpha, tb ? B + j * ldb : B + j, tb ? 1 : ldb, A, lda, beta, C + j, ldc);
+    }
   }
 }
 
@@ -729,7 +733,7 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
   const double flops = 2.0 * static_cast<double>(M) * N * K;
   const int threads = flops < 4e5 ? 1 : num_threads();
 #if defined(VLMHRL_GEMM_ROW_PATH)
-  if (M == 1 || N == 1) {  // see gemm_row; split N (M == 1) or M at multiples of 8
+  if (M == 1 || N <= kRowPathMaxN) {  // see gemm_row; split N (M == 1) or M at multiples of 8
     if (threads <= 1) {
       gemm_row_block(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
     } else if (M == 1) {
@@ -742,7 +746,7 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
       parallel_for((M + 7) / 8, 1, [&](int64_t b0, int64_t b1) {
         const int64_t m0 = b0 * 8, m1 = std::min(M, b1 * 8);
         const float* Ap = trans_a ? A + m0 : A + m0 * lda;
-        gemm_row_block(trans_a, trans_b, m1 - m0, 1, K, alpha, Ap, lda, B, ldb, beta, C + m0 * ldc,
+        gemm_row_block(trans_a, trans_b, m1 - m0, N, K, alpha, Ap, lda, B, ldb, beta, C + m0 * ldc,
                        ldc);
       });
     }

@@ -204,7 +204,8 @@ TEST(Gemm, BitwiseIdenticalForAnyThreadCount) {
                          {1, 2304, 768},  // one-row products (unpacked on AVX2), split by columns
                          {1, 1000, 301},
                          {3000, 1, 300},  // one-column products, split by rows
-                         {1001, 1, 1000}}) {
+                         {1001, 1, 1000},
+                         {2001, 3, 100}}) {
     for (int t = 0; t < 4; ++t) {
       for (float beta : {0.0f, 1.0f, 0.5f}) {
         const bool ta = t & 1, tb = t & 2;
@@ -234,7 +235,7 @@ TEST(Gemm, OddShapesMatchDoubleReference) {
                         {13, 33, 257},  {12, 32, 256}, {11, 31, 513},  {1, 100, 64},  {100, 1, 64},
                         {241, 50, 70},  {385, 20, 40}, {250, 3100, 9}, {29, 47, 600}, {1, 37, 601},
                         {1, 2304, 768}, {1, 17, 7},    {1, 8, 8},      {1000, 1, 77}, {7, 1, 9},
-                        {9, 1, 300}};
+                        {9, 1, 300},    {40, 3, 64},   {17, 4, 33},    {33, 2, 5},    {50, 5, 20}};
   struct Coef {
     float alpha, beta;
   };
