@@ -41,9 +41,10 @@ int main(int argc, char** argv) {
   bool critic_shared = false;
   train->add_flag("--bc-critic-shared", critic_shared,
                   "during imitation let the value loss train the shared trunk too");
-  bool bc_sample = false;
-  train->add_flag("--bc-sample", bc_sample,
-                  "during imitation the learner drives with sampled actions (default: argmax)");
+  bool bc_greedy = false, bc_sample = false;
+  train->add_flag("--bc-greedy", bc_greedy,
+                  "during imitation the learner drives with its argmax action (default: sample)");
+  train->add_flag("--bc-sample", bc_sample, "during imitation the learner samples (default)");
   train->add_option("--bc-value-coef", job.config.bc_value_coef,
                     "value-loss weight during imitation");
   train->add_option("--init", job.init_weights,
@@ -112,7 +113,7 @@ int main(int argc, char** argv) {
       job.frames = static_cast<int64_t>(frames);
       job.config.bc_frames = static_cast<int64_t>(bc_frames);
       job.config.bc_critic_detached = !critic_shared;
-      job.config.bc_greedy = !bc_sample;
+      job.config.bc_greedy = bc_greedy && !bc_sample;
       job.out_dir = out_dir.empty() ? "out/skills/" + sname : out_dir;
       return skills::run_training(job);
     }

@@ -63,9 +63,10 @@ struct TrainConfig {
   // ACModel::set_critic_trunk_gradient): the trunk learns from the expert's labels alone.
   bool bc_critic_detached = true;
   // During imitation the learner drives with its argmax action (the way skills act in
-  // evaluation and in the HRL agent), not a sample, so DAgger visits the states the deployed
-  // skill reaches, its loops included, and the expert's labels there teach it to leave them.
-  bool bc_greedy = true;
+  // evaluation and in the HRL agent) instead of a sample. DAgger then visits the states the
+  // deployed skill reaches, its loops included. Off by default: on GoTo (from 128k to 192k
+  // frames) it lowered argmax success from 58% to 37% (100-episode evaluations).
+  bool bc_greedy = false;
 };
 
 struct UpdateStats {
