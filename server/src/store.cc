@@ -250,7 +250,10 @@ std::vector<Store::FinishedEpisodeRow> Store::finished_episodes(const std::strin
     Stmt s(db_,
            "SELECT run_id, episode_id, start, episode_return, updated_ms FROM episodes"
            " WHERE task_name=? AND done=1 AND training_enabled=1 AND updated_ms>=?"
-           " ORDER BY updated_ms, rowid LIMIT ?");
+           // Episodes finished within the same millisecond keep their finishing order: the
+           // report that finished an episode is its newest row in reports.
+           " ORDER BY updated_ms, (SELECT MAX(r.rowid) FROM reports r WHERE"
+           " r.run_id=episodes.run_id AND r.episode_id=episodes.episode_id), rowid LIMIT ?");
     s.text(1, task_name).i64(2, since_ms).i64(3, static_cast<std::int64_t>(limit));
     while (s.step()) {
       FinishedEpisodeRow r;
