@@ -21,27 +21,15 @@
 #include "vlmhrl/model/rng.h"
 #include "vlmhrl/model/threads.h"
 
+#include "bench_util.h"
+
 namespace {
+
+using vlmhrl::bench::cpu_seconds;
+using vlmhrl::bench::split;
 
 using namespace vlmhrl::model;
 using Clock = std::chrono::steady_clock;
-
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> out;
-  size_t i = 0;
-  while (i <= s.size()) {
-    const size_t j = std::min(s.find(',', i), s.size());
-    if (j > i) out.push_back(s.substr(i, j - i));
-    i = j + 1;
-  }
-  return out;
-}
-
-double cpu_seconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
 
 struct Timing {
   double wall, cpu;  // median seconds per run

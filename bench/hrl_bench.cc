@@ -33,16 +33,15 @@
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/model/threads.h"
 
+#include "bench_util.h"
+
 namespace {
+
+using vlmhrl::bench::cpu_seconds;
+using vlmhrl::bench::split;
 
 using namespace vlmhrl;
 using Clock = std::chrono::steady_clock;
-
-double cpu_seconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
 
 struct Timing {
   double wall = 0.0, cpu = 0.0, min = 0.0;  // median wall, mean CPU, min wall (seconds)
@@ -67,17 +66,6 @@ Timing time_it(double min_time, F&& fn) {
   t.wall = walls[walls.size() / 2];
   t.min = walls.front();
   return t;
-}
-
-std::vector<std::string> split(const std::string& s) {
-  std::vector<std::string> out;
-  size_t i = 0;
-  while (i <= s.size()) {
-    const size_t j = std::min(s.find(',', i), s.size());
-    if (j > i) out.push_back(s.substr(i, j - i));
-    i = j + 1;
-  }
-  return out;
 }
 
 agent::EpisodeView play(const env::Level& level, uint64_t seed, int subgoals) {

@@ -27,16 +27,14 @@
 #include "vlmhrl/skills/library.h"
 #include "vlmhrl/skills/trainer.h"
 
+#include "bench_util.h"
+
 namespace {
+
+using vlmhrl::bench::cpu_seconds;
 
 using namespace vlmhrl;
 using Clock = std::chrono::steady_clock;
-
-double cpu_seconds() {
-  timespec ts{};
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
-}
 
 struct Timing {
   double wall = 0.0, cpu = 0.0;
