@@ -192,6 +192,27 @@ UpdateStats Trainer::measure_imitation(bool swap_instructions) {
   return st;
 }
 
+// One train-mode forward of the P environments' current states into collect_cache_; the
+// instructions are packed to the longest current mission into packed ([P, kMaxWords] room).
+void Trainer::forward_current(std::vector<int32_t>& packed) {
+  const int P = config_.procs;
+  int L = 1;
+  for (int p = 0; p < P; ++p) L = std::max(L, instr_len_[p]);
+  for (int p = 0; p < P; ++p) {
+    std::copy_n(instr_.data() + static_cast<size_t>(p) * kMaxWords, L,
+                packed.data() + static_cast<size_t>(p) * L);
+  }
+  StepInput in;
+  in.batch = P;
+  in.obs = obs_.data();
+  in.instr = packed.data();
+  in.instr_len = instr_len_.data();
+  in.instr_max_len = L;
+  in.memory = memory_.data();
+  in.mask = mask_.data();
+  model_.forward(in, collect_cache_, /*train=*/true);
+}
+
 void Trainer::collect(bool imitation, UpdateStats& st) {
   const int P = config_.procs, T = config_.frames_per_proc;
   Batch& b = *batch_;
@@ -208,21 +229,7 @@ void Trainer::collect(bool imitation, UpdateStats& st) {
   std::vector<uint8_t> done(P);
   std::vector<uint8_t> use_expert(P);
   for (int t = 0; t < T; ++t) {
-    int L = 1;
-    for (int p = 0; p < P; ++p) L = std::max(L, instr_len_[p]);
-    for (int p = 0; p < P; ++p) {
-      std::copy_n(instr_.data() + static_cast<size_t>(p) * kMaxWords, L,
-                  packed.data() + static_cast<size_t>(p) * L);
-    }
-    StepInput in;
-    in.batch = P;
-    in.obs = obs_.data();
-    in.instr = packed.data();
-    in.instr_len = instr_len_.data();
-    in.instr_max_len = L;
-    in.memory = memory_.data();
-    in.mask = mask_.data();
-    model_.forward(in, collect_cache_, /*train=*/true);
+    forward_current(packed);
     if (imitation) {
       model::parallel_for(P, 1, [&](int64_t p0, int64_t p1) {
         for (int64_t p = p0; p < p1; ++p) {
@@ -283,21 +290,7 @@ void Trainer::collect(bool imitation, UpdateStats& st) {
     }
   }
   // Bootstrap value of the state after the last step.
-  int L = 1;
-  for (int p = 0; p < P; ++p) L = std::max(L, instr_len_[p]);
-  for (int p = 0; p < P; ++p) {
-    std::copy_n(instr_.data() + static_cast<size_t>(p) * kMaxWords, L,
-                packed.data() + static_cast<size_t>(p) * L);
-  }
-  StepInput in;
-  in.batch = P;
-  in.obs = obs_.data();
-  in.instr = packed.data();
-  in.instr_len = instr_len_.data();
-  in.instr_max_len = L;
-  in.memory = memory_.data();
-  in.mask = mask_.data();
-  model_.forward(in, collect_cache_, /*train=*/true);
+  forward_current(packed);
   for (int p = 0; p < P; ++p) {
     b.next_value[p] = collect_cache_.value[p];
     b.next_mask[p] = mask_[p];

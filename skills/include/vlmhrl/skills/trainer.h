@@ -113,6 +113,7 @@ class Trainer {
  private:
   struct Batch;
   void collect(bool imitation, UpdateStats& st);
+  void forward_current(std::vector<int32_t>& packed);
   void compute_advantages();
   void optimise(bool imitation, UpdateStats& st, bool step = true, bool swap_instr = false);
   void reset_env(int p);
