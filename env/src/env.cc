@@ -22,6 +22,7 @@ void Env::clear(int width, int height, const RoomLayout& layout) {
   agent_dir_ = 0;
   carrying_ = kNoObj;
   step_count_ = 0;
+  ++episode_serial_;
   grid_changed_ = false;
   box_opened_ = kNoObj;
   clear_mission();

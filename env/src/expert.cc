@@ -1,8 +1,10 @@
 // The expert's decision rules: pick the pending leaf of the instruction, then choose the
 // next action for that leaf from the true state. Every call starts from scratch; the only
-// memory is the verifier state the instruction itself carries.
+// memory is the verifier state the instruction itself carries, plus (kSeenCells) the cells
+// the agent has seen this episode.
 #include "vlmhrl/env/expert.h"
 
+#include <cstdint>
 #include <span>
 
 #include "expert_path.h"
@@ -24,6 +26,49 @@ struct Expert::Impl {
   CellSet keep, drop_best, drop_ok, drop_loose, drop_any;
   std::vector<std::uint8_t> reach;
   std::vector<Vec2> queue;
+
+  // ---- what the expert knows (ExpertKnowledge::kSeenCells) ----------------------------
+  bool seen_only = false;
+  CellSet seen;
+  const Env* seen_env = nullptr;
+  std::uint64_t seen_serial = 0;
+  bool hidden = false;  // a target exists but sits in a cell not seen yet
+
+  // Adds the cells of the agent's current view to `seen`, starting afresh on a new episode.
+  void look() {
+    if (env != seen_env || env->episode_serial() != seen_serial) {
+      clear(seen);
+      seen_env = env;
+      seen_serial = env->episode_serial();
+    }
+    const VisMask m = env->visibility();
+    for (int vx = 0; vx < kViewSize; ++vx)
+      for (int vy = 0; vy < kViewSize; ++vy)
+        if (m[static_cast<std::size_t>(vx * kViewSize + vy)]) seen.add(env->view_to_world(vx, vy));
+  }
+  bool known(Vec2 p) const { return !seen_only || seen.has(p); }
+  // Adds p to s when the expert may know it, else notes that a target is out of sight.
+  void add_known(CellSet& s, Vec2 p) {
+    if (known(p))
+      s.add(p);
+    else
+      hidden = true;
+  }
+  // No known target, but one is out of sight: face the cheapest unseen cell (the cell in
+  // front is always in view, so every call uncovers at least one).
+  Action explore() {
+    clear(fallback);
+    const Grid& g = env->grid();
+    for (int y = 0; y < g.height(); ++y)
+      for (int x = 0; x < g.width(); ++x)
+        if (!seen.has({x, y})) fallback.add({x, y});
+    if (fallback.empty()) return give_up();
+    const PathStep s = approach(fallback);
+    if (s.kind == PathStep::kMove) return take(s);
+    return give_up();
+  }
+  // The end of a target search: explore when the only targets are out of sight.
+  Action none_known() { return hidden ? explore() : give_up(); }
 
   Action give_up() {
     solvable = false;
@@ -129,7 +174,7 @@ struct Expert::Impl {
     for (int y = 0; y < g.height(); ++y)
       for (int x = 0; x < g.width(); ++x) {
         const Vec2 p{x, y};
-        if (!expert_detail::cell_free(*env, p)) continue;
+        if (!expert_detail::cell_free(*env, p) || !known(p)) continue;
         drop_any.add(p);
         if (!safe) continue;
         if (keeps_reachable(p, false)) {
@@ -161,9 +206,9 @@ struct Expert::Impl {
       if (carried_box_holds(id)) {  // put the box down, then open it
         return cell_free_front() ? Action::Drop : drop_somewhere(false);
       }
-      if (locate(id, &p, &in_box)) targets.add(p);
+      if (locate(id, &p, &in_box)) add_known(targets, p);
     }
-    if (targets.empty()) return give_up();
+    if (targets.empty()) return none_known();
     keep_reachable(targets);
     // Free the hands first: deciding it only once in front of the object would make the
     // walk to a drop spot and the walk back undo each other.
@@ -185,7 +230,8 @@ struct Expert::Impl {
 
   Action go_to(const InstrNode& n) {
     clear(targets);
-    for (Vec2 p : n.desc.obj_poss) targets.add(p);
+    for (Vec2 p : n.desc.obj_poss) add_known(targets, p);
+    if (targets.empty() && hidden) return explore();
     if (targets.empty()) {
       // Nothing on the grid the verifier tracks: open the box hiding a match (the mission's
       // positions are refreshed when the grid changes; a subgoal's are not, so a subgoal
@@ -195,6 +241,7 @@ struct Expert::Impl {
         bool in_box;
         if (carried_box_holds(id)) return cell_free_front() ? Action::Drop : drop_somewhere(false);
         if (locate(id, &p, &in_box) && in_box) {
+          if (!known(p)) return explore();
           clear(fallback);
           fallback.add(p);
           const PathStep s = approach(fallback);
@@ -231,10 +278,14 @@ struct Expert::Impl {
     for (ObjId id : n.desc.obj_set) {
       const Object& o = env->object(id);
       if (o.type != Type::Door || !o.cur_pos || o.cur_pos->x < 0) continue;
+      if (!known(*o.cur_pos)) {
+        hidden = true;
+        continue;
+      }
       targets.add(*o.cur_pos);
       if (o.is_locked && !o.is_open) locked = id;
     }
-    if (targets.empty()) return give_up();
+    if (targets.empty()) return none_known();
     keep_reachable(targets);
     const PathStep s = planner.to_facing(*env, targets, false);
     if (s.kind == PathStep::kAtGoal) {
@@ -271,9 +322,9 @@ struct Expert::Impl {
       Vec2 p;
       bool in_box;
       if (carried_box_holds(id)) return cell_free_front() ? Action::Drop : drop_somewhere(false);
-      if (locate(id, &p, &in_box)) targets.add(p);
+      if (locate(id, &p, &in_box)) add_known(targets, p);
     }
-    if (targets.empty()) return give_up();
+    if (targets.empty()) return none_known();
     keep_reachable(targets);
     const PathStep s = approach(targets);
     if (s.kind == PathStep::kNone) return give_up();
@@ -304,6 +355,10 @@ struct Expert::Impl {
       const Object& o = env->object(id);
       if (o.type != Type::Door || !o.cur_pos || o.cur_pos->x < 0) continue;
       const Vec2 d = *o.cur_pos;
+      if (!known(d)) {
+        hidden = true;
+        continue;
+      }
       fallback.add(d);
       if (o.is_locked && !o.is_open) locked = id;
       for (Dir k = 0; k < 4; ++k) {
@@ -317,7 +372,7 @@ struct Expert::Impl {
         any_good = true;
       }
     }
-    if (fallback.empty()) return give_up();
+    if (fallback.empty()) return none_known();
     keep_reachable(fallback);
     if (locked != kNoObj && !holds_key_for(env->object(locked)))
       return fetch_key(env->object(locked));
@@ -343,9 +398,9 @@ struct Expert::Impl {
     for (int y = 0; y < g.height(); ++y)
       for (int x = 0; x < g.width(); ++x) {
         const Vec2 p{x, y};
-        if (expert_detail::cell_free(*env, p) && ok(p)) targets.add(p);
+        if (expert_detail::cell_free(*env, p) && ok(p)) add_known(targets, p);
       }
-    if (targets.empty()) return give_up();
+    if (targets.empty()) return none_known();
     keep_reachable(targets);
     if (c != obj) {
       if (c != kNoObj) return drop_somewhere(true);
@@ -377,6 +432,18 @@ struct Expert::Impl {
       if (manhattan_adjacent(p, q)) return true;
     return false;
   }
+  // The fixed objects' cells the expert may know (all of them with full knowledge).
+  const std::vector<Vec2>& known_fixed(const std::vector<Vec2>& poss) {
+    fixed_known.clear();
+    for (Vec2 q : poss) {
+      if (known(q))
+        fixed_known.push_back(q);
+      else
+        hidden = true;
+    }
+    return fixed_known;
+  }
+  std::vector<Vec2> fixed_known;
 
   Action put_next(const InstrNode& n) {
     if (n.fixed.obj_poss.empty()) return give_up();
@@ -393,7 +460,9 @@ struct Expert::Impl {
       }
       if (obj == kNoObj) return give_up();
     }
-    return deliver(obj, n.pre, [&](Vec2 p) { return next_to(p, n.fixed.obj_poss); });
+    const std::vector<Vec2>& fixed = known_fixed(n.fixed.obj_poss);
+    if (fixed.empty()) return none_known();
+    return deliver(obj, n.pre, [&](Vec2 p) { return next_to(p, fixed); });
   }
 
   Action drop_leaf(const InstrNode& n) {
@@ -402,9 +471,12 @@ struct Expert::Impl {
     const Object& o = env->object(obj);
     if (!o.cur_pos && carrying() != obj) return give_up();  // it was put inside nothing
     switch (n.kind) {
-      case InstrKind::DropNext:
+      case InstrKind::DropNext: {
         if (n.fixed.obj_poss.empty()) return give_up();
-        return deliver(obj, n.pre, [&](Vec2 p) { return next_to(p, n.fixed.obj_poss); });
+        const std::vector<Vec2>& fixed = known_fixed(n.fixed.obj_poss);
+        if (fixed.empty()) return none_known();
+        return deliver(obj, n.pre, [&](Vec2 p) { return next_to(p, fixed); });
+      }
       case InstrKind::DropNotNext:
         return deliver(obj, n.pre, [&](Vec2 p) { return !next_to(p, n.fixed.obj_poss); });
       default:  // DropNothing: no non-wall object on the four sides
@@ -459,6 +531,9 @@ struct Expert::Impl {
 };
 
 Expert::Expert() : impl_(new Impl) {}
+Expert::Expert(ExpertKnowledge knowledge) : impl_(new Impl) {
+  impl_->seen_only = knowledge == ExpertKnowledge::kSeenCells;
+}
 Expert::~Expert() = default;
 Expert::Expert(Expert&&) noexcept = default;
 Expert& Expert::operator=(Expert&&) noexcept = default;
@@ -466,7 +541,9 @@ Expert& Expert::operator=(Expert&&) noexcept = default;
 Action Expert::act(const Env& env, const Instr& instr) {
   impl_->env = &env;
   impl_->solvable = true;
+  impl_->hidden = false;
   impl_->keep.reset(env.width(), env.height());
+  if (impl_->seen_only) impl_->look();
   Action a = Action::Done;
   if (instr.empty())
     impl_->solvable = false;

@@ -18,6 +18,7 @@ void register_expert_eval_command(CLI::App& app) {
     std::string level;
     int episodes = 1000;
     std::uint64_t seed = 0;
+    std::string knowledge = "full";
   };
   auto opts = std::make_shared<Opts>();
   CLI::App* cmd =
@@ -27,6 +28,9 @@ void register_expert_eval_command(CLI::App& app) {
   cmd->add_option("--episodes", opts->episodes, "episodes (seeds seed .. seed+episodes-1)")
       ->check(CLI::PositiveNumber);
   cmd->add_option("--seed", opts->seed, "first seed (default 0)");
+  cmd->add_option("--knowledge", opts->knowledge,
+                  "full: knows every object; seen: only cells the agent has seen")
+      ->check(CLI::IsMember({"full", "seen"}));
   cmd->callback([opts] {
     std::vector<std::string> names;
     if (opts->level == "all")
@@ -40,7 +44,8 @@ void register_expert_eval_command(CLI::App& app) {
     for (std::size_t li = 0; li < levels.size(); ++li) {
       const std::string& name = names[li];
       const auto& level = levels[li];
-      Expert expert;
+      Expert expert(opts->knowledge == "seen" ? ExpertKnowledge::kSeenCells
+                                              : ExpertKnowledge::kFullGrid);
       Env env;
       long successes = 0, steps = 0;
       double total_return = 0.0;

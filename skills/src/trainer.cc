@@ -104,7 +104,10 @@ Trainer::Trainer(const TrainConfig& config, ACModel& model, Vocab& vocab)
     config_.bc_expert_frames = std::max<int64_t>(1, c.bc_frames / 4);
   const int P = c.procs;
   envs_.resize(P);
-  experts_.resize(P);
+  experts_.clear();
+  for (int p = 0; p < P; ++p)
+    experts_.emplace_back(c.bc_expert_seen_cells ? env::ExpertKnowledge::kSeenCells
+                                                 : env::ExpertKnowledge::kFullGrid);
   episode_counter_.assign(P, 0);
   episode_return_.assign(P, 0.0);
   obs_.assign(static_cast<size_t>(P) * kObsBytes, 0);

@@ -45,6 +45,10 @@ int main(int argc, char** argv) {
   train->add_flag("--bc-greedy", bc_greedy,
                   "during imitation the learner drives with its argmax action (default: sample)");
   train->add_flag("--bc-sample", bc_sample, "during imitation the learner samples (default)");
+  std::string bc_expert = "seen";
+  train->add_option("--bc-expert", bc_expert,
+                    "what the imitation expert knows: seen (cells seen so far) or full (grid)")
+      ->check(CLI::IsMember({"seen", "full"}));
   train->add_option("--bc-value-coef", job.config.bc_value_coef,
                     "value-loss weight during imitation");
   train->add_option("--init", job.init_weights,
@@ -114,6 +118,7 @@ int main(int argc, char** argv) {
       job.config.bc_frames = static_cast<int64_t>(bc_frames);
       job.config.bc_critic_detached = !critic_shared;
       job.config.bc_greedy = bc_greedy && !bc_sample;
+      job.config.bc_expert_seen_cells = bc_expert == "seen";
       job.out_dir = out_dir.empty() ? "out/skills/" + sname : out_dir;
       return skills::run_training(job);
     }

@@ -369,5 +369,53 @@ TEST(ExpertScenes, GoToAnOpenDoorAlreadyFacedTurnsAwayAndBack) {
   EXPECT_EQ(run.steps, 2);
 }
 
+// ---- ExpertKnowledge::kSeenCells ---------------------------------------------------
+
+TEST(SeenCellsExpert, SolvesEveryRegisteredLevel) {
+  for (const LevelEntry& entry : level_registry()) {
+    const auto level = entry.make();
+    Expert expert(ExpertKnowledge::kSeenCells);
+    Env env;
+    int successes = 0;
+    for (int seed = 0; seed < kSeeds; ++seed) {
+      level->reset(env, 7000 + seed);
+      successes += run_expert_episode(env, expert).success ? 1 : 0;
+    }
+    EXPECT_GE(successes, kSeeds * 99 / 100) << entry.name;
+  }
+}
+
+TEST(SeenCellsExpert, SearchesForATargetOutOfViewTheSameWayWhereverItIs) {
+  // The agent at (5,3) looks west over its room; the green ball is behind it, at the top
+  // or the bottom of column 6. Knowing the grid, the expert turns toward the ball; knowing
+  // only what it has seen, it turns the same way in both scenes.
+  const std::string go = R"({"text":"go to the green ball","instr":{"kind":"goto",
+                             "obj":{"type":"ball","color":"green"}}})";
+  Scene top = scene(R"({"x":6,"y":1,"type":"ball","color":"green"})", 5, 3, 2, go);
+  Scene bottom = scene(R"({"x":6,"y":5,"type":"ball","color":"green"})", 5, 3, 2, go);
+  Expert full_top, full_bottom;
+  EXPECT_EQ(full_top.act(top.env), Action::Right);  // west -> north, toward (6,1)
+  EXPECT_EQ(full_bottom.act(bottom.env), Action::Left);
+  Expert seen_top(ExpertKnowledge::kSeenCells), seen_bottom(ExpertKnowledge::kSeenCells);
+  EXPECT_EQ(seen_top.act(top.env), seen_bottom.act(bottom.env));
+  // Both still reach it.
+  EXPECT_TRUE(run_expert_episode(top.env, seen_top).success);
+  EXPECT_TRUE(run_expert_episode(bottom.env, seen_bottom).success);
+}
+
+TEST(SeenCellsExpert, ForgetsWhatItSawWhenTheEpisodeChanges) {
+  // One expert over many episodes of one env acts exactly like a fresh expert per episode.
+  const auto level = make_level("GoToLocalR2");
+  Expert reused(ExpertKnowledge::kSeenCells);
+  Env env, env2;
+  for (int seed = 0; seed < 30; ++seed) {
+    level->reset(env, 500 + seed);
+    level->reset(env2, 500 + seed);
+    Expert fresh(ExpertKnowledge::kSeenCells);
+    EXPECT_EQ(run_expert_episode(env, reused).actions, run_expert_episode(env2, fresh).actions)
+        << seed;
+  }
+}
+
 }  // namespace
 }  // namespace vlmhrl::env

@@ -73,6 +73,9 @@ class Env {
   void set_carrying(ObjId id);
 
   int step_count() const { return step_count_; }
+  // Changes whenever the grid is cleared (every level reset), so that observers that keep
+  // per-episode memory can tell a new episode from the next step of the old one.
+  std::uint64_t episode_serial() const { return episode_serial_; }
   void set_step_count(int n) { step_count_ = n; }
   int max_steps() const { return max_steps_; }
   void set_max_steps(int n) { max_steps_ = n; }
@@ -114,6 +117,7 @@ class Env {
   Dir agent_dir_ = 0;
   ObjId carrying_ = kNoObj;
   int step_count_ = 0;
+  std::uint64_t episode_serial_ = 0;
   int max_steps_ = 128;
   bool grid_changed_ = false;
   ObjId box_opened_ = kNoObj;

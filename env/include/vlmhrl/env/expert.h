@@ -3,7 +3,8 @@
 // toward an instruction. It re-plans from scratch on every call, so it can be asked at any
 // state, including states reached by a different acting agent (DAgger-style advice).
 //
-// Privileged means: it plans over the whole grid, not only the cells the agent has seen; it
+// Privileged means: it plans over the whole grid (by default it also knows where every
+// object is; ExpertKnowledge::kSeenCells limits that to the cells seen so far); it
 // knows what every box holds (a hidden target is reached by opening its box); and it reads
 // the verifier state the instruction carries (the pass-door state machine, the object a
 // drop instruction designated, what the verifier saw carried on the previous step).
@@ -25,9 +26,22 @@
 
 namespace vlmhrl::env {
 
+// What the expert may know about object positions.
+enum class ExpertKnowledge {
+  // The whole grid (the default; the reference traces and the oracle skills use it).
+  kFullGrid,
+  // Only cells the agent's view has covered during this episode, OR-accumulated on every
+  // act() call (so ask it at every step, as the BabyAI bot updates its vis_mask): a target
+  // not seen yet is searched for by facing the cheapest unseen cell first. Paths are still
+  // planned over the true grid. Its actions depend only on what an agent with memory could
+  // know, which makes its labels learnable for imitation.
+  kSeenCells,
+};
+
 class Expert {
  public:
   Expert();
+  explicit Expert(ExpertKnowledge knowledge);
   ~Expert();
   Expert(Expert&&) noexcept;
   Expert& operator=(Expert&&) noexcept;

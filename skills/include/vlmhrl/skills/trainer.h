@@ -67,6 +67,10 @@ struct TrainConfig {
   // deployed skill reaches, its loops included. Off by default: on GoTo (from 128k to 192k
   // frames) it lowered argmax success from 58% to 37% (100-episode evaluations).
   bool bc_greedy = false;
+  // The expert labels from the cells the agent has seen this episode, as the reference
+  // bot does (env::ExpertKnowledge::kSeenCells), rather than from the whole grid: a target
+  // out of view is searched for instead of walked to, which a learner can imitate.
+  bool bc_expert_seen_cells = true;
 };
 
 struct UpdateStats {
