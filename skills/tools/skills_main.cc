@@ -46,8 +46,9 @@ int main(int argc, char** argv) {
                   "during imitation the learner drives with its argmax action (default: sample)");
   train->add_flag("--bc-sample", bc_sample, "during imitation the learner samples (default)");
   std::string bc_expert = "seen";
-  train->add_option("--bc-expert", bc_expert,
-                    "what the imitation expert knows: seen (cells seen so far) or full (grid)")
+  train
+      ->add_option("--bc-expert", bc_expert,
+                   "what the imitation expert knows: seen (cells seen so far) or full (grid)")
       ->check(CLI::IsMember({"seen", "full"}));
   train->add_option("--bc-value-coef", job.config.bc_value_coef,
                     "value-loss weight during imitation");
