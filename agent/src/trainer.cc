@@ -87,6 +87,7 @@ HrlTrainer::HrlTrainer(HrlTrainConfig config, std::unique_ptr<SkillExecutor> exe
   ppo_ = std::make_unique<HrlPpo>(*policy_, *adam_, config_.ppo, actions_.mask());
   executor_ =
       executor ? std::move(executor) : make_skill_executor(config_.skills, config_.skills_dir);
+  executor_->check_serves(level_->subgoals());
 }
 
 HrlTrainer::~HrlTrainer() = default;

@@ -41,6 +41,9 @@ class SkillExecutor {
   // the true state for privileged executors; learned skills read only the observation.
   virtual env::Action act(const env::Env& env, std::span<const uint8_t> observation,
                           const env::SubgoalOracle& oracle) = 0;
+  // Throws std::invalid_argument naming a subgoal of the list this executor cannot run (a
+  // level's subgoals, checked before training or evaluating on it).
+  virtual void check_serves(std::span<const env::Subgoal> subgoals) const { (void)subgoals; }
 };
 
 // The privileged expert acting on the subgoal instruction ("oracle skills"). Upper bound and
