@@ -105,11 +105,24 @@ int run_training(const TrainJob& job) {
     wall = wall_at_seg +
            std::chrono::duration<double>(std::chrono::steady_clock::now() - seg_start).count();
     pol += st.policy_loss, val += st.value_loss, ent += st.entropy, ++since_eval;
+    const double fps = (st.collect_seconds + st.update_seconds) > 0
+                           ? job.config.procs * job.config.frames_per_proc /
+                                 (st.collect_seconds + st.update_seconds)
+                           : 0;
+    TrainProgress progress;
+    progress.frames = st.frames;
+    progress.updates = st.updates;
+    progress.imitation = st.imitation;
+    progress.episodes = st.episodes;
+    if (st.episodes > 0) {
+      progress.train_return_mean = st.return_sum / st.episodes;
+      progress.train_success = static_cast<double>(st.successes) / st.episodes;
+    }
+    progress.policy_loss = st.imitation ? st.bc_loss : st.policy_loss;
+    progress.value_loss = st.value_loss;
+    progress.entropy = st.entropy;
+    progress.frames_per_second = fps;
     if (job.log_every > 0 && st.updates % job.log_every == 0) {
-      const double fps = (st.collect_seconds + st.update_seconds) > 0
-                             ? job.config.procs * job.config.frames_per_proc /
-                                   (st.collect_seconds + st.update_seconds)
-                             : 0;
       std::string line = "[" + job.name + (st.imitation ? " bc" : " ppo") + "] frames " +
                          std::to_string(st.frames) + " upd " + std::to_string(st.updates) +
                          " fps " + fmt(fps, 0) + " wall " + fmt(wall, 0) + "s | ep " +
@@ -149,6 +162,8 @@ int run_training(const TrainJob& job) {
       std::fprintf(stderr, "[%s eval] frames %lld success %.3f return %.3f +- %.3f steps %.1f\n",
                    job.name.c_str(), static_cast<long long>(trainer.frames()), ev.success_rate,
                    ev.return_mean, ev.return_std, ev.steps_mean);
+      progress.evaluated = true;
+      progress.eval = ev;
       if (ev.success_rate > best_success ||
           (ev.success_rate == best_success && ev.return_mean > best_return)) {
         best_success = ev.success_rate;
@@ -178,14 +193,25 @@ int run_training(const TrainJob& job) {
           status = "done";
           save_state();
           std::fprintf(stderr, "[%s] target reached: %s\n", job.name.c_str(), final_path.c_str());
+          progress.checkpoint = state_path;
+          if (job.on_progress) job.on_progress(progress);
           return 0;
         }
       }
     }
-    if (std::chrono::duration<double>(std::chrono::steady_clock::now() - last_ckpt).count() >=
-        job.checkpoint_seconds) {
+    const bool cancelled = job.cancel && job.cancel->load();
+    if (cancelled ||
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - last_ckpt).count() >=
+            job.checkpoint_seconds) {
       save_state();
       last_ckpt = std::chrono::steady_clock::now();
+      progress.checkpoint = state_path;
+    }
+    if (job.on_progress) job.on_progress(progress);
+    if (cancelled && !last) {
+      std::fprintf(stderr, "[%s] cancelled at %lld frames; state saved\n", job.name.c_str(),
+                   static_cast<long long>(trainer.frames()));
+      return kTrainingCancelled;
     }
   }
   status = "done";

@@ -6,6 +6,7 @@
 #include <gtest/gtest.h>
 
 #include <unistd.h>
+#include <atomic>
 #include <cmath>
 #include <filesystem>
 #include <string>
@@ -80,6 +81,55 @@ TEST(TrainLoop, WarmStartTrainsFromTheGivenWeightsAndResumes) {
   const Metadata m2 = load_checkpoint(job.out_dir / "state.safetensors", again, v2);
   EXPECT_EQ(m2.at("frames"), "80");
   EXPECT_LT(mean_abs_diff(again, trained, "image_conv.1.weight"), moved * 10);
+  fs::remove_all(dir);
+}
+
+TEST(TrainLoop, ReportsProgressAndStopsWithACheckpointWhenCancelled) {
+  const fs::path dir =
+      fs::temp_directory_path() / ("vlmhrl_skills_cancel_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  TrainJob job;
+  job.name = "baseline";
+  job.config.level = "GoToLocalR2";
+  job.config.procs = 2;
+  job.config.frames_per_proc = 20;
+  job.config.recurrence = 10;
+  job.config.batch_size = 40;
+  job.frames = 200;
+  job.eval_every = 2;
+  job.eval_gate = 0.0;
+  job.eval_episodes = 2;
+  job.log_every = 0;
+  job.out_dir = dir;
+  std::atomic<bool> cancel{false};
+  std::vector<TrainProgress> seen;
+  job.cancel = &cancel;
+  job.on_progress = [&](const TrainProgress& p) {
+    seen.push_back(p);
+    if (p.updates == 2) cancel = true;  // takes effect after the third update
+  };
+  ASSERT_EQ(run_training(job), kTrainingCancelled);
+  ASSERT_EQ(seen.size(), 3u);
+  EXPECT_EQ(seen[0].frames, 40);
+  EXPECT_FALSE(seen[0].evaluated);
+  EXPECT_TRUE(seen[1].evaluated);  // every second update
+  EXPECT_EQ(seen[1].eval.episodes, 2);
+  EXPECT_EQ(seen[2].checkpoint, dir / "state.safetensors");  // written on cancel
+  EXPECT_GT(seen[2].frames_per_second, 0.0);
+  ACModel m;
+  Vocab v;
+  EXPECT_EQ(load_checkpoint(dir / "state.safetensors", m, v).at("frames"), "120");
+  EXPECT_FALSE(fs::exists(dir / "final.safetensors"));
+
+  // Running it again continues at 120 frames and finishes the budget.
+  cancel = false;
+  seen.clear();
+  job.on_progress = [&](const TrainProgress& p) { seen.push_back(p); };
+  ASSERT_EQ(run_training(job), 0);
+  ASSERT_FALSE(seen.empty());
+  EXPECT_EQ(seen.front().frames, 160);
+  EXPECT_EQ(seen.back().frames, 200);
+  EXPECT_TRUE(fs::exists(dir / "final.safetensors"));
   fs::remove_all(dir);
 }
 

@@ -10,13 +10,30 @@
 // value_loss,entropy,fps).
 #pragma once
 
+#include <atomic>
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <string>
 
+#include "vlmhrl/skills/evaluate.h"
 #include "vlmhrl/skills/trainer.h"
 
 namespace vlmhrl::skills {
+
+// What the driver reports to a host after every update (and with the evaluation, when one
+// ran after it).
+struct TrainProgress {
+  int64_t frames = 0, updates = 0;
+  bool imitation = false;
+  int episodes = 0;  // training episodes that ended in this update
+  double train_return_mean = 0.0, train_success = 0.0;
+  double policy_loss = 0.0, value_loss = 0.0, entropy = 0.0;
+  double frames_per_second = 0.0;  // this update's collection + optimisation
+  bool evaluated = false;
+  EvalResult eval;
+  std::filesystem::path checkpoint;  // state.safetensors when it was just written, else empty
+};
 
 struct TrainJob {
   std::string name;   // recorded in the checkpoints ("GoTo", "baseline", ...)
@@ -39,10 +56,18 @@ struct TrainJob {
   // skill), read only when the job starts fresh (no state.safetensors). The vocabulary grows
   // with the new level's words; their embedding rows start untrained. Empty = random init.
   std::filesystem::path init_weights;
-  int log_every = 1;  // updates between progress lines
+  int log_every = 1;  // updates between progress lines (0: none)
+  // Host hooks (the server's training jobs): called on the training thread after every
+  // update; when *cancel becomes true the job checkpoints after the current update and
+  // returns kTrainingCancelled (re-running it continues).
+  std::function<void(const TrainProgress&)> on_progress;
+  const std::atomic<bool>* cancel = nullptr;
 };
 
-// Returns 0 when the job finished (budget or target), throws on errors.
+inline constexpr int kTrainingCancelled = 1;
+
+// Returns 0 when the job finished (budget or target), kTrainingCancelled when cancelled,
+// throws on errors.
 int run_training(const TrainJob& job);
 
 }  // namespace vlmhrl::skills
