@@ -20,6 +20,7 @@
 #ifdef VLMHRL_HAVE_SERVER_APP
 #include "vlmhrl/server_app/flamingo_policy.h"
 #include "vlmhrl/server_app/hrl_backend.h"
+#include "vlmhrl/server_app/skill_backend.h"
 #include "vlmhrl/server_app/skill_library_runner.h"
 #endif
 
@@ -31,8 +32,9 @@ void add(CLI::App& app, const std::string& name, std::optional<T>& slot, const s
       name, [&slot](const T& v) { slot = v; }, help);
 }
 
-// The model-backed components: the Flamingo policy (when config.policy is "flamingo") and the
-// HIGH_LEVEL training backend, or nothing when this binary was built without agent/.
+// The model-backed components: the Flamingo policy (when config.policy is "flamingo"), the
+// training backends (HIGH_LEVEL; SKILL and BASELINE with skills/), the skill library for
+// RunSkill, or nothing when this binary was built without agent/.
 vlmhrl::server::ServerComponents make_components(const vlmhrl::server::ServerConfig& c,
                                                  const std::string& skills,
                                                  const std::string& skills_dir) {
@@ -79,13 +81,16 @@ vlmhrl::server::ServerComponents make_components(const vlmhrl::server::ServerCon
   } catch (const std::exception& e) {
     spdlog::warn("skills not loaded: {}", e.what());
   }
-#endif
+  comp.backends[vlmhrl::server::TrainTarget::kSkill] =
+      std::make_shared<app::SkillTrainingBackend>(vlmhrl::server::TrainTarget::kSkill);
+  comp.backends[vlmhrl::server::TrainTarget::kBaseline] =
+      std::make_shared<app::SkillTrainingBackend>(vlmhrl::server::TrainTarget::kBaseline);
+#else
   comp.unavailable[vlmhrl::server::TrainTarget::kSkill] =
-      "not served yet: the server has no skill-training backend (skills/ trains skills offline "
-      "with vlmhrl-skills; skills/pretrained/ holds what it ships)";
+      "this server was built without skills/ (no skill-training backend)";
   comp.unavailable[vlmhrl::server::TrainTarget::kBaseline] =
-      "not served yet: the server has no baseline-training backend (skills/ trains the "
-      "primitive-action baseline offline with vlmhrl-baseline)";
+      "this server was built without skills/ (no baseline-training backend)";
+#endif
 #else
   (void)skills;
   (void)skills_dir;
