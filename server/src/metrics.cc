@@ -51,6 +51,19 @@ struct Metrics::Impl {
           .Register(*registry);
   prometheus::Counter& cache_hits = proposals.Add({{"cache", "hit"}});
   prometheus::Counter& cache_misses = proposals.Add({{"cache", "miss"}});
+  // Gauges, not counters: a newly published policy starts its cache (and counts) afresh.
+  prometheus::Family<prometheus::Gauge>& cache_entries =
+      prometheus::BuildGauge()
+          .Name("vlmhrl_policy_cache_entries")
+          .Help("Episodes held in the serving policy's per-episode cache")
+          .Register(*registry);
+  prometheus::Family<prometheus::Gauge>& cache_events =
+      prometheus::BuildGauge()
+          .Name("vlmhrl_policy_cache_events")
+          .Help(
+              "Per-episode cache events since the serving policy was published "
+              "(hit, miss, bypassed answers; evicted, expired, recycled entries)")
+          .Register(*registry);
   prometheus::Family<prometheus::Gauge>& policy_version =
       prometheus::BuildGauge()
           .Name("vlmhrl_policy_version")
@@ -121,6 +134,16 @@ void Metrics::set_job_progress(const std::string& job, std::uint64_t frames, std
   impl_->job_progress.Add({{"job", job}})
       .Set(target == 0 ? 0.0 : static_cast<double>(frames) / static_cast<double>(target));
 }
+void Metrics::set_policy_cache(const std::string& task, const PolicyCacheStats& st) {
+  const std::string t = task.empty() ? "default" : task;
+  impl_->cache_entries.Add({{"task", t}}).Set(static_cast<double>(st.entries));
+  const std::pair<const char*, std::uint64_t> events[] = {
+      {"hit", st.hits},        {"miss", st.misses},     {"bypassed", st.bypassed},
+      {"evicted", st.evicted}, {"expired", st.expired}, {"recycled", st.recycled}};
+  for (const auto& [name, n] : events)
+    impl_->cache_events.Add({{"task", t}, {"event", name}}).Set(static_cast<double>(n));
+}
+
 void Metrics::observe_proposal(bool cache_hit) {
   (cache_hit ? impl_->cache_hits : impl_->cache_misses).Increment();
 }

@@ -161,13 +161,16 @@ grpc::ServerUnaryReactor* SubgoalServiceImpl::ProposeSubgoal(
     item.query = std::move(query);
     item.deadline = proposal_deadline(*context, s.config.default_deadline_ms);
     const std::uint32_t seq = request->subgoal_seq();
-    item.done = [finish, response, seq, &s](ProposalBatcher::Result r) {
+    item.done = [finish, response, seq, &s, task = item.task_name](ProposalBatcher::Result r) {
       grpc::Status status;
       try {
         switch (r.outcome) {
           case ProposalBatcher::Outcome::kOk:
             proposal_to_proto(r.query, r.proposal, seq, response);
             s.metrics.observe_proposal(r.proposal.cache_hit);
+            if (const PolicyPtr p = s.policies.get(task)) {
+              s.metrics.set_policy_cache(task, p->cache_stats());
+            }
             break;
           case ProposalBatcher::Outcome::kNoPolicy:
             status = grpc::Status(grpc::StatusCode::FAILED_PRECONDITION, "task: " + r.error);

@@ -6,6 +6,8 @@
 #include <memory>
 #include <string>
 
+#include "vlmhrl/server/policy.h"
+
 namespace vlmhrl::server {
 
 class Metrics {
@@ -26,6 +28,8 @@ class Metrics {
   void set_batch_size(std::size_t n);
   // One answered proposal; cache_hit: the policy's per-episode cache served part of it.
   void observe_proposal(bool cache_hit);
+  // The serving policy's cache for a task ("" = the default policy), sampled after proposals.
+  void set_policy_cache(const std::string& task, const PolicyCacheStats& stats);
   void set_job_progress(const std::string& job_id, std::uint64_t frames, std::uint64_t target);
   // A configured limit was hit ("queue_depth", "deadline", ...).
   void limit_hit(const std::string& limit);

@@ -40,6 +40,17 @@ struct Proposal {
   std::string rejected;
 };
 
+// A policy's per-episode cache since this policy instance was published (zero: no cache).
+struct PolicyCacheStats {
+  std::uint64_t hits = 0;      // answers that extended a cached state
+  std::uint64_t misses = 0;    // answers that (re)built a cached state
+  std::uint64_t bypassed = 0;  // answers computed without the cache (busy entry or no cache)
+  std::uint64_t evicted = 0;   // entries dropped for the size bound
+  std::uint64_t expired = 0;   // entries dropped after the idle timeout
+  std::uint64_t recycled = 0;  // dropped entries whose model state a new episode reuses
+  std::size_t entries = 0;
+};
+
 // What GetServerInfo reports about the model behind a policy (zero/empty: not applicable).
 struct ModelSummary {
   std::string preset;  // "small" or "distilgpt2"
@@ -71,6 +82,9 @@ class SubgoalPolicy {
 
   // The model behind it; the default describes no model (a baseline).
   virtual ModelSummary model() const { return {}; }
+
+  // Its per-episode cache (metrics); the default has none.
+  virtual PolicyCacheStats cache_stats() const { return {}; }
 };
 
 using PolicyPtr = std::shared_ptr<const SubgoalPolicy>;

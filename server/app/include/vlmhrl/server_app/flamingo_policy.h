@@ -32,15 +32,7 @@ struct EpisodeCacheOptions {
   std::chrono::milliseconds idle_timeout{std::chrono::seconds(600)};
 };
 
-struct CacheStats {
-  std::uint64_t hits = 0;      // answers that extended a cached state
-  std::uint64_t misses = 0;    // answers that (re)built a cached state
-  std::uint64_t bypassed = 0;  // answers computed without the cache (busy entry or no cache)
-  std::uint64_t evicted = 0;   // entries dropped for the size bound
-  std::uint64_t expired = 0;   // entries dropped after idle_timeout
-  std::uint64_t recycled = 0;  // dropped entries whose model state a new episode reuses
-  std::size_t entries = 0;
-};
+using CacheStats = server::PolicyCacheStats;
 
 class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
  public:
@@ -55,7 +47,7 @@ class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
   std::string describe() const override;
   server::ModelSummary model() const override;
 
-  CacheStats cache_stats() const;
+  CacheStats cache_stats() const override;
   const model::FlamingoPolicy& flamingo() const { return *policy_; }
 
  private:
