@@ -32,21 +32,11 @@ grpc::Status train(Running& r, const v1::TrainRequest& req, v1::TrainJob* job) {
   return r.training->Train(&ctx, req, job);
 }
 
-v1::TrainJob get(Running& r, const std::string& id) {
-  grpc::ClientContext ctx;
-  set_deadline(ctx);
-  v1::GetTrainJobRequest req;
-  req.set_job_id(id);
-  v1::TrainJob job;
-  EXPECT_TRUE(r.training->GetTrainJob(&ctx, req, &job).ok());
-  return job;
-}
-
 // Polls until the job reaches `state` (bounded).
 v1::TrainJob wait_for(Running& r, const std::string& id, v1::JobState state, int ms = 10000) {
   v1::TrainJob job;
   for (int waited = 0; waited < ms; waited += 10) {
-    job = get(r, id);
+    job = testing::get_job(r, id);
     if (job.state() == state) return job;
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }
@@ -102,7 +92,7 @@ TEST_F(JobsTest, SucceedsStreamsProgressAndPublishes) {
   EXPECT_EQ(progress.back().frames(), 1000U);
   EXPECT_EQ(progress.back().target_frames(), 1000U);
   EXPECT_EQ(progress.back().iteration(), 5U);
-  const v1::TrainJob done = get(r, job.id());
+  const v1::TrainJob done = testing::get_job(r, job.id());
   EXPECT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED);
   EXPECT_GE(done.started_unix_ms(), done.created_unix_ms());
   EXPECT_GE(done.finished_unix_ms(), done.started_unix_ms());
@@ -124,7 +114,7 @@ TEST_F(JobsTest, CancelRunningAndQueuedJobs) {
   ASSERT_TRUE(train(r, high_level(), &first).ok());
   ASSERT_TRUE(train(r, high_level(), &second).ok());
   wait_for(r, first.id(), v1::JOB_STATE_RUNNING);
-  EXPECT_EQ(get(r, second.id()).state(), v1::JOB_STATE_QUEUED);
+  EXPECT_EQ(testing::get_job(r, second.id()).state(), v1::JOB_STATE_QUEUED);
   {
     grpc::ClientContext ctx;
     v1::CancelTrainJobRequest req;
@@ -163,7 +153,7 @@ TEST_F(JobsTest, AFailingBackendEndsFailedWithItsMessage) {
   const auto progress = watch(r, job.id(), &st);
   ASSERT_FALSE(progress.empty());
   EXPECT_EQ(progress.back().state(), v1::JOB_STATE_FAILED);
-  const v1::TrainJob failed = get(r, job.id());
+  const v1::TrainJob failed = testing::get_job(r, job.id());
   EXPECT_EQ(failed.state(), v1::JOB_STATE_FAILED);
   EXPECT_EQ(failed.error(), "diverged: value loss is NaN");
   // The manager keeps working after a failure.
@@ -240,7 +230,8 @@ TEST_F(JobsTest, JobsSurviveARestartAndInterruptedOnesResume) {
   }
   backend->iterations = 2;
   Running r(config, components());
-  EXPECT_EQ(get(r, done_id).state(), v1::JOB_STATE_SUCCEEDED) << "job records are durable";
+  EXPECT_EQ(testing::get_job(r, done_id).state(), v1::JOB_STATE_SUCCEEDED)
+      << "job records are durable";
   const v1::TrainJob resumed = wait_for(r, running_id, v1::JOB_STATE_SUCCEEDED);
   EXPECT_TRUE(backend->saw_resume.load()) << "the resumed run got its checkpoint";
   EXPECT_EQ(resumed.request().label(), "test");

@@ -189,4 +189,27 @@ inline void set_deadline(grpc::ClientContext& ctx, int ms = 5000) {
   ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::milliseconds(ms));
 }
 
+// The job's current record (a default record when the call fails).
+inline v1::TrainJob get_job(Running& r, const std::string& id) {
+  grpc::ClientContext ctx;
+  set_deadline(ctx);
+  v1::GetTrainJobRequest req;
+  req.set_job_id(id);
+  v1::TrainJob job;
+  if (!r.training->GetTrainJob(&ctx, req, &job).ok()) return {};
+  return job;
+}
+
+// Polls until the job has ended (SUCCEEDED, FAILED or CANCELLED) or `ms` have passed; the
+// caller checks the state it returns.
+inline v1::TrainJob wait_job_end(Running& r, const std::string& id, int ms = 240000) {
+  v1::TrainJob job;
+  for (int waited = 0; waited < ms; waited += 20) {
+    job = get_job(r, id);
+    if (job.state() >= v1::JOB_STATE_SUCCEEDED) return job;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return job;
+}
+
 }  // namespace vlmhrl::testing

@@ -57,21 +57,6 @@ v1::TrainRequest small_job(v1::ExperienceSource source = v1::EXPERIENCE_SOURCE_S
   return t;
 }
 
-v1::TrainJob wait_done(Running& r, const std::string& id, int ms = 240000) {
-  v1::TrainJob job;
-  for (int waited = 0; waited < ms; waited += 50) {
-    grpc::ClientContext ctx;
-    set_deadline(ctx);
-    v1::GetTrainJobRequest req;
-    req.set_job_id(id);
-    EXPECT_TRUE(r.training->GetTrainJob(&ctx, req, &job).ok());
-    if (job.state() >= v1::JOB_STATE_SUCCEEDED) return job;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  ADD_FAILURE() << id << " did not end in time";
-  return job;
-}
-
 v1::ProposeSubgoalResponse propose(Running& r) {
   v1::ProposeSubgoalRequest req = testing::propose_request("ep-x");
   req.set_history_mode(v1::HISTORY_MODE_ABSTRACT);
@@ -95,7 +80,7 @@ TEST(HrlBackend, SimulatedJobPublishesServesAndSurvivesARestart) {
     set_deadline(ctx);
     v1::TrainJob job;
     ASSERT_TRUE(r.training->Train(&ctx, small_job(), &job).ok());
-    const v1::TrainJob done = wait_done(r, job.id());
+    const v1::TrainJob done = testing::wait_job_end(r, job.id());
     ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error();
     EXPECT_GE(done.progress().frames(), 150U);
     EXPECT_GE(done.progress().iteration(), 1U);
@@ -237,7 +222,7 @@ TEST(HrlBackend, ReportedJobLearnsFromTheAgentsReports) {
       EXPECT_GT(play_episode(r, "run-b", "ep-" + std::to_string(episodes), 100 + episodes, true),
                 0);
     }
-    const v1::TrainJob done = wait_done(r, job.id(), 60000);
+    const v1::TrainJob done = testing::wait_job_end(r, job.id(), 60000);
     ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error();
     EXPECT_GE(done.progress().frames(), 150U);
     EXPECT_GE(done.progress().iteration(), 1U);
@@ -314,7 +299,7 @@ TEST(HrlBackend, UnsupportedJobsFailWithAClearMessage) {
       set_deadline(ctx);
       v1::TrainJob job;
       ASSERT_TRUE(r.training->Train(&ctx, req, &job).ok());
-      const v1::TrainJob done = wait_done(r, job.id(), 20000);
+      const v1::TrainJob done = testing::wait_job_end(r, job.id(), 20000);
       EXPECT_EQ(done.state(), v1::JOB_STATE_FAILED);
       EXPECT_NE(done.error().find(words), std::string::npos) << done.error();
     }

@@ -44,26 +44,6 @@ v1::TrainJob start(Running& r, const v1::TrainRequest& req) {
   return job;
 }
 
-v1::TrainJob get(Running& r, const std::string& id) {
-  grpc::ClientContext ctx;
-  set_deadline(ctx);
-  v1::GetTrainJobRequest req;
-  req.set_job_id(id);
-  v1::TrainJob job;
-  EXPECT_TRUE(r.training->GetTrainJob(&ctx, req, &job).ok());
-  return job;
-}
-
-v1::TrainJob wait_done(Running& r, const std::string& id) {
-  for (int waited = 0; waited < 240000; waited += 50) {
-    const v1::TrainJob job = get(r, id);
-    if (job.state() >= v1::JOB_STATE_SUCCEEDED) return job;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  ADD_FAILURE() << id << " did not end in time";
-  return get(r, id);
-}
-
 v1::TrainRequest request(v1::TrainTarget target, std::uint64_t frames) {
   v1::TrainRequest t;
   t.set_target(target);
@@ -80,7 +60,8 @@ v1::TrainRequest request(v1::TrainTarget target, std::uint64_t frames) {
 TEST(SkillBackend, SkillJobWritesASkillCheckpointAndItsCurve) {
   const auto dir = testing::temp_dir("skill-backend");
   Running r(testing::test_config(dir), components());
-  const v1::TrainJob done = wait_done(r, start(r, request(v1::TRAIN_TARGET_SKILL, 80)).id());
+  const v1::TrainJob done =
+      testing::wait_job_end(r, start(r, request(v1::TRAIN_TARGET_SKILL, 80)).id());
   ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error();
   EXPECT_EQ(done.progress().frames(), 80U);
   EXPECT_EQ(done.progress().iteration(), 2U);
@@ -100,14 +81,16 @@ TEST(SkillBackend, SkillJobWritesASkillCheckpointAndItsCurve) {
 TEST(SkillBackend, BaselineJobTrainsOnTheTestingLevelAndCancelsWithItsState) {
   const auto dir = testing::temp_dir("baseline-backend");
   Running r(testing::test_config(dir), components());
-  const v1::TrainJob done = wait_done(r, start(r, request(v1::TRAIN_TARGET_BASELINE, 40)).id());
+  const v1::TrainJob done =
+      testing::wait_job_end(r, start(r, request(v1::TRAIN_TARGET_BASELINE, 40)).id());
   ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error();
   EXPECT_EQ(done.progress().frames(), 40U);
   EXPECT_GE(done.progress().eval_success_rate(), 0.0);
 
   // A long job, cancelled once it has made progress.
   const v1::TrainJob job = start(r, request(v1::TRAIN_TARGET_BASELINE, 1'000'000));
-  for (int waited = 0; waited < 120000 && get(r, job.id()).progress().iteration() < 1; waited += 50)
+  for (int waited = 0; waited < 120000 && testing::get_job(r, job.id()).progress().iteration() < 1;
+       waited += 50)
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   {
     grpc::ClientContext ctx;
@@ -117,7 +100,7 @@ TEST(SkillBackend, BaselineJobTrainsOnTheTestingLevelAndCancelsWithItsState) {
     v1::TrainJob out;
     ASSERT_TRUE(r.training->CancelTrainJob(&ctx, req, &out).ok());
   }
-  const v1::TrainJob cancelled = wait_done(r, job.id());
+  const v1::TrainJob cancelled = testing::wait_job_end(r, job.id());
   EXPECT_EQ(cancelled.state(), v1::JOB_STATE_CANCELLED);
   EXPECT_LT(cancelled.progress().frames(), 1'000'000U);
   ASSERT_FALSE(cancelled.checkpoint().empty());
