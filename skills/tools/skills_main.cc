@@ -57,6 +57,8 @@ int main(int argc, char** argv) {
   train->add_option("--eval-gate", job.eval_gate,
                     "training success needed before a periodic evaluation");
   train->add_option("--lr", job.config.lr, "Adam learning rate during PPO");
+  train->add_option("--entropy-coef", job.config.entropy_coef,
+                    "entropy bonus during PPO (Table 2: 0.01)");
   train->add_option("--procs", job.config.procs, "parallel environments");
   train->add_option("--frames-per-proc", job.config.frames_per_proc, "steps per env per update");
   train->add_option("--recurrence", job.config.recurrence, "BPTT length");
