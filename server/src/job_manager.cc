@@ -402,7 +402,17 @@ void JobManager::run_job(const std::shared_ptr<Job>& job) {
     if (result.policy && config.target == TrainTarget::kHighLevel) {
       publish_from(job, result.policy);
     }
-    finish(job, v1::JOB_STATE_SUCCEEDED, "", "succeeded");
+    std::string message = "succeeded";
+    if (config.target == TrainTarget::kSkill && install_skill_ && !result.checkpoint.empty()) {
+      // The job's weights stand whatever the library decides; a failed install is reported.
+      try {
+        message += "; " + install_skill_(config.skill, result.checkpoint);
+      } catch (const std::exception& e) {
+        message += std::string("; not installed: ") + e.what();
+      }
+      spdlog::info("job {}: {}", id, message);
+    }
+    finish(job, v1::JOB_STATE_SUCCEEDED, "", message);
   } catch (const std::exception& e) {
     finish(job, v1::JOB_STATE_FAILED, e.what(), std::string("failed: ") + e.what());
   } catch (...) {

@@ -105,6 +105,12 @@ Server::Server(ServerConfig config, ServerComponents components)
   for (const auto& [target, reason] : m.components.unavailable) {
     m.jobs.set_unavailable_reason(target, reason);
   }
+  if (m.components.skills) {
+    m.jobs.set_skill_installer(
+        [skills = m.components.skills](const std::string& skill, const std::string& checkpoint) {
+          return skills->install(skill, checkpoint);
+        });
+  }
   m.metrics.set_reports_total(m.store.count_reports());
 }
 

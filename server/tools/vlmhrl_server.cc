@@ -66,18 +66,23 @@ vlmhrl::server::ServerComponents make_components(const vlmhrl::server::ServerCon
   comp.backends[vlmhrl::server::TrainTarget::kHighLevel] =
       std::make_shared<app::HrlTrainingBackend>(tokenizer, hrl);
 #ifdef VLMHRL_HAVE_SKILLS
-  // RunSkill serves the trained skills that exist (none: RunSkill answers
-  // FAILED_PRECONDITION).
+  // RunSkill serves the trained skills of --skills-dir, plus those finished SKILL jobs
+  // installed into <checkpoint-dir>/skills (kept across restarts).
   try {
     const std::filesystem::path dir = skills_dir.empty()
                                           ? vlmhrl::skills::SkillLibrary::default_dir()
                                           : std::filesystem::path(skills_dir);
-    auto library = vlmhrl::skills::SkillLibrary::load(dir);
-    if (!library->skills().empty()) {
-      comp.skills = std::make_shared<app::SkillLibraryRunner>(library);
-    } else {
-      spdlog::info("no trained skills in {}: RunSkill is unavailable", dir.string());
+    app::SkillInstallOptions install;
+    install.install_dir = std::filesystem::path(c.checkpoint_dir) / "skills";
+    auto runner =
+        std::make_shared<app::SkillLibraryRunner>(vlmhrl::skills::SkillLibrary::load(dir), install);
+    if (runner->skills().empty()) {
+      spdlog::info(
+          "no trained skills in {} or {}: RunSkill serves none until a SKILL job "
+          "installs one",
+          dir.string(), install.install_dir.string());
     }
+    comp.skills = std::move(runner);
   } catch (const std::exception& e) {
     spdlog::warn("skills not loaded: {}", e.what());
   }

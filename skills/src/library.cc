@@ -59,6 +59,37 @@ std::filesystem::path SkillLibrary::default_dir() {
   return std::filesystem::path(VLMHRL_SKILLS_PRETRAINED);
 }
 
+namespace {
+
+// One skill checkpoint, checked to hold `skill`, added to lib.
+void add_file(SkillLibrary& lib, env::Skill skill, const std::filesystem::path& path) {
+  const std::string name(env::skill_name(skill));
+  ACModel model;
+  Vocab vocab;
+  Metadata meta;
+  try {
+    meta = load_checkpoint(path, model, vocab);
+  } catch (const std::exception& e) {
+    throw std::runtime_error("skill library: cannot load " + path.string() + ": " + e.what());
+  }
+  auto it = meta.find("skill");
+  if (it != meta.end() && it->second != name) {
+    throw std::runtime_error("skill library: " + path.string() + " holds skill '" + it->second +
+                             "', not " + name);
+  }
+  SkillInfo info;
+  info.skill = skill;
+  info.path = path;
+  info.level = meta.count("level") ? meta.at("level") : "";
+  info.frames = static_cast<int64_t>(meta_number(meta, "frames", 0));
+  info.eval_success = meta_number(meta, "eval_success", -1.0);
+  info.eval_episodes = static_cast<int>(meta_number(meta, "eval_episodes", 0));
+  info.metadata = std::move(meta);
+  lib.add(skill, model, vocab, std::move(info));
+}
+
+}  // namespace
+
 std::shared_ptr<const SkillLibrary> SkillLibrary::load(const std::filesystem::path& dir,
                                                        std::span<const env::Skill> required) {
   auto lib = std::make_shared<SkillLibrary>();
@@ -74,34 +105,21 @@ std::shared_ptr<const SkillLibrary> SkillLibrary::load(const std::filesystem::pa
       }
       continue;
     }
-    ACModel model;
-    Vocab vocab;
-    Metadata meta;
-    try {
-      meta = load_checkpoint(path, model, vocab);
-    } catch (const std::exception& e) {
-      throw std::runtime_error("skill library: cannot load " + path.string() + ": " + e.what());
-    }
-    auto it = meta.find("skill");
-    if (it != meta.end() && it->second != name) {
-      throw std::runtime_error("skill library: " + path.string() + " holds skill '" + it->second +
-                               "', not " + name);
-    }
-    SkillInfo info;
-    info.skill = skill;
-    info.path = path;
-    info.level = meta.count("level") ? meta.at("level") : "";
-    info.frames = static_cast<int64_t>(meta_number(meta, "frames", 0));
-    info.eval_success = meta_number(meta, "eval_success", -1.0);
-    info.eval_episodes = static_cast<int>(meta_number(meta, "eval_episodes", 0));
-    info.metadata = std::move(meta);
-    lib->add(skill, model, vocab, std::move(info));
+    add_file(*lib, skill, path);
   }
   return lib;
 }
 
+std::shared_ptr<const SkillLibrary> SkillLibrary::with_file(
+    env::Skill skill, const std::filesystem::path& checkpoint) const {
+  auto lib = std::make_shared<SkillLibrary>();
+  lib->entries_ = entries_;
+  add_file(*lib, skill, checkpoint);
+  return lib;
+}
+
 void SkillLibrary::add(env::Skill skill, ACModel& model, const Vocab& vocab, SkillInfo info) {
-  auto e = std::make_unique<Entry>();
+  auto e = std::make_shared<Entry>();
   e->model = std::make_unique<ACModel>();
   e->model->copy_from(model);
   e->vocab = vocab;

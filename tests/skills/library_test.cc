@@ -114,6 +114,28 @@ std::vector<uint8_t> first_observations(const std::string& level, int n, uint64_
   return obs;
 }
 
+TEST(SkillLibrary, WithFileAddsOrReplacesOneSkillAndLeavesTheOriginal) {
+  const fs::path dir = temp_dir("with");
+  write_skill(dir, env::Skill::GoTo, 1);
+  const auto lib = SkillLibrary::load(dir);
+  const fs::path extra = temp_dir("with_extra");
+  write_skill(extra, env::Skill::Pickup, 3);
+  const auto more = lib->with_file(env::Skill::Pickup, extra / "Pickup.safetensors");
+  EXPECT_TRUE(more->has(env::Skill::Pickup));
+  EXPECT_TRUE(more->has(env::Skill::GoTo));
+  EXPECT_FALSE(lib->has(env::Skill::Pickup)) << "the original is unchanged";
+  EXPECT_EQ(more->info(env::Skill::GoTo).path, lib->info(env::Skill::GoTo).path);
+  EXPECT_EQ(more->info(env::Skill::Pickup).path, extra / "Pickup.safetensors");
+  // Replacing a skill; a file that holds another skill is refused.
+  write_skill(extra, env::Skill::GoTo, 4);
+  const auto replaced = more->with_file(env::Skill::GoTo, extra / "GoTo.safetensors");
+  EXPECT_EQ(replaced->info(env::Skill::GoTo).path, extra / "GoTo.safetensors");
+  EXPECT_EQ(more->info(env::Skill::GoTo).path, dir / "GoTo.safetensors");
+  EXPECT_THROW(lib->with_file(env::Skill::OpenBox, extra / "GoTo.safetensors"), std::runtime_error);
+  fs::remove_all(dir);
+  fs::remove_all(extra);
+}
+
 TEST(SkillRunner, BatchedEqualsOneAtATimeAndTheMemoryRuleHolds) {
   const fs::path dir = temp_dir("runner");
   write_skill(dir, env::Skill::GoTo, 11);

@@ -2,6 +2,7 @@
 
 #ifdef VLMHRL_HAVE_SKILLS
 
+#include <cstdio>
 #include <stdexcept>
 
 #include "vlmhrl/server/convert.h"
@@ -72,15 +73,74 @@ class Session final : public server::SkillSession {
 
 }  // namespace
 
-SkillLibraryRunner::SkillLibraryRunner(std::shared_ptr<const skills::SkillLibrary> library)
-    : library_(std::move(library)) {
+SkillLibraryRunner::SkillLibraryRunner(std::shared_ptr<const skills::SkillLibrary> library,
+                                       SkillInstallOptions install)
+    : install_(std::move(install)), library_(std::move(library)) {
   if (!library_) throw std::invalid_argument("skill runner: no library");
+  if (install_.install_dir.empty() || !std::filesystem::exists(install_.install_dir)) return;
+  // Skills installed before a restart.
+  for (int k = 0; k < env::kNumSkills; ++k) {
+    const auto skill = static_cast<env::Skill>(k);
+    const auto path = install_.install_dir / (std::string(env::skill_name(skill)) + ".safetensors");
+    if (!std::filesystem::exists(path)) continue;
+    auto candidate = library_->with_file(skill, path);
+    if (refusal(*library_, *candidate, skill).empty()) library_ = std::move(candidate);
+  }
+}
+
+std::shared_ptr<const skills::SkillLibrary> SkillLibraryRunner::library() const {
+  std::lock_guard lock(mu_);
+  return library_;
+}
+
+std::string SkillLibraryRunner::refusal(const skills::SkillLibrary& current,
+                                        const skills::SkillLibrary& candidate,
+                                        env::Skill skill) const {
+  const double got = candidate.info(skill).eval_success;
+  char buf[160];
+  if (!current.has(skill)) {
+    if (got >= install_.min_success) return "";
+    std::snprintf(buf, sizeof buf, "its recorded success %.3f is below the %.3f needed", got,
+                  install_.min_success);
+    return buf;
+  }
+  const double have = current.info(skill).eval_success;
+  if (got > have) return "";
+  std::snprintf(buf, sizeof buf, "its recorded success %.3f does not beat the loaded %.3f", got,
+                have);
+  return buf;
+}
+
+std::string SkillLibraryRunner::install(const std::string& skill_name,
+                                        const std::string& checkpoint) {
+  const auto skill = env::parse_skill(skill_name);
+  if (!skill) throw std::invalid_argument("install: unknown skill \"" + skill_name + "\"");
+  std::lock_guard lock(mu_);  // one install at a time; readers keep their snapshots
+  auto candidate = library_->with_file(*skill, checkpoint);
+  const std::string why = refusal(*library_, *candidate, *skill);
+  if (!why.empty()) return "not installed: " + why;
+  if (!install_.install_dir.empty()) {
+    namespace fs = std::filesystem;
+    fs::create_directories(install_.install_dir);
+    const fs::path dst = install_.install_dir / (skill_name + ".safetensors");
+    const fs::path tmp = dst.string() + ".tmp";
+    fs::copy_file(checkpoint, tmp, fs::copy_options::overwrite_existing);
+    fs::rename(tmp, dst);
+    candidate = library_->with_file(*skill, dst);
+  }
+  library_ = std::move(candidate);
+  char buf[200];
+  const skills::SkillInfo& info = library_->info(*skill);
+  std::snprintf(buf, sizeof buf, "installed %s (recorded success %.3f over %d episodes)",
+                skill_name.c_str(), info.eval_success, info.eval_episodes);
+  return buf;
 }
 
 std::vector<server::SkillDescription> SkillLibraryRunner::skills() const {
+  const auto lib = library();
   std::vector<server::SkillDescription> out;
-  for (env::Skill s : library_->skills()) {
-    const skills::SkillInfo& info = library_->info(s);
+  for (env::Skill s : lib->skills()) {
+    const skills::SkillInfo& info = lib->info(s);
     out.push_back({std::string(env::skill_name(s)), info.level,
                    info.eval_success < 0 ? 0.0 : info.eval_success, info.path.string()});
   }
@@ -89,16 +149,17 @@ std::vector<server::SkillDescription> SkillLibraryRunner::skills() const {
 
 std::string SkillLibraryRunner::skill_for(const std::string& subgoal_text) const {
   const auto sg = subgoal_for_text(subgoal_text);
-  if (!sg || !library_->has(sg->skill)) return "";
+  if (!sg || !library()->has(sg->skill)) return "";
   return std::string(env::skill_name(sg->skill));
 }
 
 std::unique_ptr<server::SkillSession> SkillLibraryRunner::open(const std::string& skill) const {
   const auto s = env::parse_skill(skill);
-  if (!s || !library_->has(*s)) {
+  auto lib = library();
+  if (!s || !lib->has(*s)) {
     throw std::invalid_argument("skill: \"" + skill + "\" is not loaded on this server");
   }
-  return std::make_unique<Session>(library_, *s);
+  return std::make_unique<Session>(std::move(lib), *s);
 }
 
 }  // namespace vlmhrl::server_app

@@ -3,6 +3,8 @@
 // job ends CANCELLED with its training state saved.
 #include "vlmhrl/server_app/skill_backend.h"
 
+#include "vlmhrl/server_app/skill_library_runner.h"
+
 #include <gtest/gtest.h>
 
 #include <thread>
@@ -57,9 +59,17 @@ v1::TrainRequest request(v1::TrainTarget target, std::uint64_t frames) {
   return t;
 }
 
-TEST(SkillBackend, SkillJobWritesASkillCheckpointAndItsCurve) {
+TEST(SkillBackend, SkillJobWritesASkillCheckpointAndItsCurveAndInstallsIt) {
   const auto dir = testing::temp_dir("skill-backend");
-  Running r(testing::test_config(dir), components());
+  // RunSkill's library starts empty; any evaluated skill may be installed.
+  SkillInstallOptions install;
+  install.install_dir = dir / "installed";
+  install.min_success = 0.0;
+  auto library =
+      std::make_shared<SkillLibraryRunner>(std::make_shared<skills::SkillLibrary>(), install);
+  server::ServerComponents comp = components();
+  comp.skills = library;
+  Running r(testing::test_config(dir), std::move(comp));
   const v1::TrainJob done =
       testing::wait_job_end(r, start(r, request(v1::TRAIN_TARGET_SKILL, 80)).id());
   ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error();
@@ -74,6 +84,17 @@ TEST(SkillBackend, SkillJobWritesASkillCheckpointAndItsCurve) {
   const skills::Metadata meta = skills::load_checkpoint(ckpt, m, v);
   EXPECT_EQ(meta.at("skill"), "GoTo");
   EXPECT_EQ(meta.at("level"), "GoToLocalR2");
+
+  // The finished job installed its skill: RunSkill serves it, and a copy survives a restart.
+  EXPECT_NE(done.progress().message().find("installed GoTo"), std::string::npos)
+      << done.progress().message();
+  ASSERT_EQ(library->skills().size(), 1u);
+  EXPECT_EQ(library->skill_for("go to the red ball"), "GoTo");
+  EXPECT_EQ(fs::path(library->skills()[0].checkpoint), install.install_dir / "GoTo.safetensors");
+  SkillLibraryRunner restarted(std::make_shared<skills::SkillLibrary>(), install);
+  EXPECT_EQ(restarted.skill_for("go to the red ball"), "GoTo");
+  // The same weights again do not beat themselves.
+  EXPECT_NE(library->install("GoTo", done.checkpoint()).find("not installed"), std::string::npos);
   r.server->shutdown();
   fs::remove_all(dir);
 }

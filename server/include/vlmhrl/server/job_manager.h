@@ -45,6 +45,10 @@ class JobManager {
   bool has_backend(TrainTarget target) const;
   // Before start(): why `target` has no backend here (the FAILED_PRECONDITION message).
   void set_unavailable_reason(TrainTarget target, std::string reason);
+  // Before start(): offered every SKILL job's final checkpoint when the job succeeds, as
+  // (skill, checkpoint); returns what it did, which ends the job's message.
+  using SkillInstaller = std::function<std::string(const std::string&, const std::string&)>;
+  void set_skill_installer(SkillInstaller installer) { install_skill_ = std::move(installer); }
 
   // Loads the persisted jobs, queues the unfinished ones again, reloads the newest
   // published policy of each level (TrainingBackend::load_policy), starts the workers.
@@ -91,6 +95,7 @@ class JobManager {
   std::map<TrainTarget, std::shared_ptr<TrainingBackend>> backends_;
   std::shared_ptr<const ReportedExperience> reported_;
   std::map<TrainTarget, std::string> unavailable_;
+  SkillInstaller install_skill_;
 
   mutable std::mutex mu_;
   mutable std::condition_variable cv_;

@@ -31,7 +31,8 @@ struct ServerComponents {
   // Why a target without a backend cannot be trained here; Train answers FAILED_PRECONDITION
   // with it (instead of the generic "no training backend is linked").
   std::map<TrainTarget, std::string> unavailable;
-  std::shared_ptr<const SkillRunner> skills;
+  // RunSkill's library; finished SKILL jobs offer it their weights (SkillRunner::install).
+  std::shared_ptr<SkillRunner> skills;
 };
 
 // The readiness service name of grpc.health.v1 ("" is liveness).

@@ -43,6 +43,14 @@ class SkillRunner {
   virtual std::string skill_for(const std::string& subgoal_text) const = 0;
   // Opens a session of a skill; throws std::invalid_argument for an unknown skill.
   virtual std::unique_ptr<SkillSession> open(const std::string& skill) const = 0;
+  // Offers a trained checkpoint of `skill` (a finished SKILL job's). The library decides
+  // whether it serves from now on (open sessions keep the skill they opened) and returns
+  // what it did, in words. Throws std::exception when the checkpoint cannot be read.
+  virtual std::string install(const std::string& skill, const std::string& checkpoint) {
+    (void)skill;
+    (void)checkpoint;
+    return "not installed: this skill library takes no new skills";
+  }
 };
 
 }  // namespace vlmhrl::server

@@ -67,6 +67,11 @@ class SkillLibrary {
 
   // Adds (or replaces) a skill with a copy of model's weights and running statistics.
   void add(env::Skill skill, ACModel& model, const Vocab& vocab, SkillInfo info);
+  // A new library: this one's skills plus `skill` loaded from `checkpoint` (replacing this
+  // library's, if any). The two share the other skills' weights; this one is unchanged.
+  // Throws std::runtime_error as load() does.
+  std::shared_ptr<const SkillLibrary> with_file(env::Skill skill,
+                                                const std::filesystem::path& checkpoint) const;
 
   bool has(env::Skill skill) const { return entries_[index(skill)] != nullptr; }
   // Loaded skills in vocabulary order.
@@ -87,7 +92,8 @@ class SkillLibrary {
   static size_t index(env::Skill skill) { return static_cast<size_t>(skill); }
   const Entry& entry(env::Skill skill) const;
 
-  std::array<std::unique_ptr<Entry>, env::kNumSkills> entries_;
+  // Read-only once added, so libraries made by with_file() share them.
+  std::array<std::shared_ptr<const Entry>, env::kNumSkills> entries_;
 };
 
 class SkillRunner {
