@@ -41,13 +41,17 @@ void PretrainedSkillExecutor::check_serves(std::span<const env::Subgoal> subgoal
   }
 }
 
-std::unique_ptr<PretrainedSkillExecutor> load_pretrained_skills(const std::filesystem::path& dir) {
+std::shared_ptr<const skills::SkillLibrary> load_skill_library(const std::filesystem::path& dir) {
   const std::filesystem::path d = dir.empty() ? skills::SkillLibrary::default_dir() : dir;
   auto library = skills::SkillLibrary::load(d);
   if (library->skills().empty())
     throw std::runtime_error("skills: no <Skill>.safetensors in \"" + d.string() +
                              "\" (train them with vlmhrl-skills, or use --skills oracle)");
-  return std::make_unique<PretrainedSkillExecutor>(std::move(library));
+  return library;
+}
+
+std::unique_ptr<PretrainedSkillExecutor> load_pretrained_skills(const std::filesystem::path& dir) {
+  return std::make_unique<PretrainedSkillExecutor>(load_skill_library(dir));
 }
 
 }  // namespace vlmhrl::agent

@@ -8,9 +8,9 @@
 // result with ReportSubgoalResult (the first report carries the EpisodeStart).
 //
 // Skills: "oracle" (default), the env's privileged expert planner acting on the subgoal's
-// instruction, run locally (an upper bound, not the paper's setting); or "server", every
-// primitive action from the server's trained skills through a RunSkill stream per episode
-// (the server needs skills in its --skills-dir; skills/pretrained/ ships none yet). Either
+// instruction, run locally (an upper bound, not the paper's setting); "pretrained", the
+// trained skill networks of --skills-dir run locally; or "server", every primitive action
+// from the server's trained skills through a RunSkill stream per episode. Either
 // way the step budget per subgoal is 16 and the oracle Psi decides success, as in the
 // trainer (agent::run_subgoal).
 //
@@ -37,6 +37,7 @@
 #include <thread>
 #include <vector>
 
+#include "vlmhrl/agent/pretrained_skills.h"
 #include "vlmhrl/agent/skill_executor.h"
 #include "vlmhrl/client/client.h"
 #include "vlmhrl/env/levels.h"
@@ -59,6 +60,7 @@ struct Options {
   bool eval = false;  // training_enabled = false
   int budget = 16;
   std::string skills = "oracle";
+  std::string skills_dir;
   std::string record;
   std::string run_id;
   std::string ack_log;
@@ -215,6 +217,9 @@ struct Shared {
   std::atomic<std::uint64_t> retries{0};
   std::atomic<std::uint64_t> reports{0}, duplicates{0}, cache_hits{0}, proposals{0};
   std::atomic<std::uint64_t> max_version{0};
+#ifdef VLMHRL_HAVE_SKILLS
+  std::shared_ptr<const skills::SkillLibrary> library{};  // --skills pretrained
+#endif
 };
 
 EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
@@ -226,6 +231,10 @@ EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
   std::unique_ptr<agent::SkillExecutor> oracle;
   if (o.skills == "server") {
     oracle = std::make_unique<ServerSkillExecutor>(*s.stub, episode_id);
+#ifdef VLMHRL_HAVE_SKILLS
+  } else if (s.library) {
+    oracle = std::make_unique<agent::PretrainedSkillExecutor>(s.library);
+#endif
   } else {
     oracle = agent::make_skill_executor(o.skills);
   }
@@ -488,8 +497,8 @@ int run(const Options& o) {
   if (o.episodes < 0 || o.concurrency < 1) {
     throw std::invalid_argument("--episodes must be >= 0 and --concurrency >= 1");
   }
-  if (o.skills != "oracle" && o.skills != "server") {
-    throw std::invalid_argument("--skills: expected oracle or server");
+  if (o.skills != "oracle" && o.skills != "server" && o.skills != "pretrained") {
+    throw std::invalid_argument("--skills: expected oracle, pretrained or server");
   }
   if (o.history != "abstract" && o.history != "full") {
     throw std::invalid_argument("--history: expected abstract or full");
@@ -514,6 +523,14 @@ int run(const Options& o) {
   s.task.set_name(o.task.empty() ? o.level : o.task);
   s.mode = o.history == "full" ? v1::HISTORY_MODE_FULL : v1::HISTORY_MODE_ABSTRACT;
   if (!o.ack_log.empty()) s.ack.open(o.ack_log, std::ios::app);
+  if (o.skills == "pretrained") {
+#ifdef VLMHRL_HAVE_SKILLS
+    s.library = agent::load_skill_library(o.skills_dir);
+    agent::PretrainedSkillExecutor(s.library).check_serves(level->subgoals());
+#else
+    throw std::invalid_argument("--skills pretrained: this build has no skills module");
+#endif
+  }
 
   // The task's subgoal set must be the level's, in order (ids index both).
   v1::ServerInfo info;
@@ -623,9 +640,12 @@ int main(int argc, char** argv) {
   app.add_flag("--eval", o.eval, "mark episodes as evaluation (training_enabled false)");
   app.add_option("--budget", o.budget, "primitive steps per subgoal")->capture_default_str();
   app.add_option("--skills", o.skills,
-                 "oracle (the env's privileged planner, local) or server (RunSkill: the "
-                 "server's trained skills)")
+                 "oracle (the env's privileged planner, local), pretrained (trained skill "
+                 "networks of --skills-dir, local) or server (RunSkill: the server's trained "
+                 "skills)")
       ->capture_default_str();
+  app.add_option("--skills-dir", o.skills_dir,
+                 "trained skills for --skills pretrained (default skills/pretrained)");
   app.add_option("--record", o.record, "write episode 0 as a GIF (or .mp4)");
   app.add_option("--run-id", o.run_id, "run id (default: random per process)");
   app.add_option("--ack-log", o.ack_log, "append every acknowledged report to this file");

@@ -34,6 +34,8 @@ class PretrainedSkillExecutor final : public SkillExecutor {
 
 // Loads the skills in `dir` (empty: the shipped skills/pretrained). Throws std::runtime_error
 // naming the folder when it holds no skill.
+std::shared_ptr<const skills::SkillLibrary> load_skill_library(const std::filesystem::path& dir);
+// An executor over load_skill_library(dir).
 std::unique_ptr<PretrainedSkillExecutor> load_pretrained_skills(const std::filesystem::path& dir);
 
 }  // namespace vlmhrl::agent
