@@ -5,10 +5,15 @@
 #include <new>
 #include <stdexcept>
 
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
+
 namespace vlmhrl::model {
 
 namespace {
 constexpr size_t kAlignFloats = 16;  // 64 bytes
+constexpr size_t kHugePage = size_t{2} << 20;
 size_t round_up(size_t n) {
   return (n + kAlignFloats - 1) / kAlignFloats * kAlignFloats;
 }
@@ -20,9 +25,19 @@ void FloatBuffer::Free::operator()(float* p) const {
 
 FloatBuffer::FloatBuffer(size_t n) : size_(n) {
   if (n == 0) return;
-  void* p = std::aligned_alloc(64, round_up(n) * sizeof(float));
+  const size_t bytes = round_up(n) * sizeof(float);
+  // Buffers of 2 MiB or more (arenas, parameters, gradients, optimizer moments) are aligned to
+  // 2 MiB and asked for transparent huge pages (the kernel's default here is "madvise"): a
+  // training step streams GiBs through them, and packing a GEMM operand touches one page per
+  // row, so with 4 KiB pages TLB misses and page faults cost several percent of a PPO step.
+  const bool huge = bytes >= kHugePage;
+  const size_t size = huge ? (bytes + kHugePage - 1) / kHugePage * kHugePage : bytes;
+  void* p = std::aligned_alloc(huge ? kHugePage : 64, size);
   if (p == nullptr) throw std::bad_alloc();
-  std::memset(p, 0, round_up(n) * sizeof(float));  // touch every page once, here
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+  if (huge) madvise(p, size, MADV_HUGEPAGE);  // advice only: if refused, 4 KiB pages
+#endif
+  std::memset(p, 0, bytes);  // touch every page once, here
   data_.reset(static_cast<float*>(p));
 }
 

@@ -332,7 +332,15 @@ void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_
   for (int64_t p = 0; p < mc; p += kMR) {
     const int64_t rows = std::min(kMR, mc - p);
     float* d = dst + p * kc;
-    if (ta) {  // A stored [K, M]: the kMR values of one k are contiguous
+    if (ta && rows == kMR) {  // A stored [K, M]: the 6 values of one k are contiguous (4 + 2)
+      for (int64_t k = 0; k < kc; ++k) {
+        const float* s = A + (k0 + k) * lda + i0 + p;
+        float* o = d + k * kMR;
+        _mm_storeu_ps(o, _mm_loadu_ps(s));
+        _mm_storel_pi(reinterpret_cast<__m64*>(o + 4),
+                      _mm_loadl_pi(_mm_setzero_ps(), reinterpret_cast<const __m64*>(s + 4)));
+      }
+    } else if (ta) {
       for (int64_t k = 0; k < kc; ++k) {
         const float* s = A + (k0 + k) * lda + i0 + p;
         float* o = d + k * kMR;

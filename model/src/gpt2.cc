@@ -208,7 +208,8 @@ TensorView Gpt2::block(int i, Gpt2Pass& pass, TensorView x, Arena& arena) const 
   a.fc = arena.alloc({T, I});
   linear_forward(a.fc, a.ln2, value(p.fc_w), value(p.fc_b), kConv1D);
   a.fc_gelu = arena.alloc({T, I});
-  gelu_forward(a.fc_gelu, a.fc, GeluKind::kTanh);
+  a.fc_tanh = arena.alloc({T, I});
+  gelu_forward(a.fc_gelu, a.fc, GeluKind::kTanh, a.fc_tanh);
   a.out = arena.alloc({T, C});
   linear_forward(a.out, a.fc_gelu, value(p.mproj_w), value(p.mproj_b), kConv1D);
   a.mlp_mask = {};
@@ -238,11 +239,12 @@ TensorView Gpt2::block_backward(int i, Gpt2Pass& pass, TensorView dout, Arena& a
     dmlp = arena.alloc_zero({T, C});
     dropout_backward(dmlp, dout, a.mlp_mask);
   }
-  TensorView dg = arena.alloc_zero({T, I});
-  linear_backward(dg, s.grad(p.mproj_w), s.grad(p.mproj_b), dmlp, a.fc_gelu, value(p.mproj_w),
+  // d(fc_gelu), then d(fc) in its place: written, not zeroed and accumulated.
+  TensorView dfc = arena.alloc({T, I});
+  linear_backward_input_set(dfc, dmlp, value(p.mproj_w), kConv1D);
+  linear_backward({}, s.grad(p.mproj_w), s.grad(p.mproj_b), dmlp, a.fc_gelu, value(p.mproj_w),
                   kConv1D);
-  TensorView dfc = arena.alloc_zero({T, I});
-  gelu_backward(dfc, dg, a.fc, GeluKind::kTanh);
+  gelu_backward_set(dfc, dfc, a.fc, GeluKind::kTanh, a.fc_tanh);
   TensorView dln2 = arena.alloc_zero({T, C});
   linear_backward(dln2, s.grad(p.fc_w), s.grad(p.fc_b), dfc, a.ln2, value(p.fc_w), kConv1D);
   layernorm_backward(dh1, s.grad(p.ln2_w), s.grad(p.ln2_b), dln2, a.h1, value(p.ln2_w), a.ln2_mean,

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include "gradcheck.h"
@@ -52,6 +53,10 @@ TEST_P(LinearTest, MatchesLoopsAndFiniteDifferences) {
                   view(x, {B, T, IC}), W(), layout);
   EXPECT_GRADCHECK(gradcheck("linear dinp", forward, x, dx));
   EXPECT_GRADCHECK(gradcheck("linear dweight", forward, w, dw));
+  // The overwriting form (over garbage) gives the accumulating one's values into zeros.
+  auto dset = std::vector<float>(x.size(), 1e30f);
+  linear_backward_input_set(view(dset, {B, T, IC}), view(dy, {B, T, OC}), W(), layout);
+  for (size_t i = 0; i < x.size(); ++i) EXPECT_EQ(dset[i], dx[i]) << i;
   if (has_bias) {
     EXPECT_GRADCHECK(gradcheck("linear dbias", forward, b, db));
   }
@@ -158,6 +163,26 @@ TEST(Gelu, BothFormsMatchReferenceValuesAndFiniteDifferences) {
     auto dx = zeros(24);
     gelu_backward(view(dx, {4, 6}), view(dy, {4, 6}), view(x, {4, 6}), kind);
     EXPECT_GRADCHECK(gradcheck(kind == GeluKind::kErf ? "gelu erf" : "gelu tanh", forward, x, dx));
+  }
+}
+
+// The forward's stored erf/tanh term gives the backward bit for bit what recomputing it does.
+TEST(Gelu, StoredTermGivesTheSameResultsBitForBit) {
+  for (GeluKind kind : {GeluKind::kErf, GeluKind::kTanh}) {
+    const int64_t n = 10000;
+    auto x = random_vector(n, 23, -8.0f, 8.0f), dy = random_vector(n, 24);
+    auto y0 = zeros(n), y1 = zeros(n), t = zeros(n), dx0 = random_vector(n, 25), dx1 = dx0;
+    gelu_forward(view(y0, {n}), view(x, {n}), kind);
+    gelu_forward(view(y1, {n}), view(x, {n}), kind, view(t, {n}));
+    gelu_backward(view(dx0, {n}), view(dy, {n}), view(x, {n}), kind);
+    gelu_backward(view(dx1, {n}), view(dy, {n}), view(x, {n}), kind, view(t, {n}));
+    EXPECT_EQ(0, std::memcmp(y0.data(), y1.data(), sizeof(float) * n));
+    EXPECT_EQ(0, std::memcmp(dx0.data(), dx1.data(), sizeof(float) * n));
+    // gelu_backward_set (here in place over a copy of dy) equals gelu_backward into zeros.
+    auto z = zeros(n), dset = dy;
+    gelu_backward(view(z, {n}), view(dy, {n}), view(x, {n}), kind, view(t, {n}));
+    gelu_backward_set(view(dset, {n}), view(dset, {n}), view(x, {n}), kind, view(t, {n}));
+    for (int64_t i = 0; i < n; ++i) ASSERT_EQ(z[i], dset[i]) << i;  // == : a zero's sign aside
   }
 }
 

@@ -31,7 +31,8 @@ TensorView FeedForward::forward(Pass& p, TensorView x, Arena& arena) const {
   p.h = arena.alloc({R, hidden_});
   linear_forward(p.h, p.ln, s_->value(w1_), {});
   p.g = arena.alloc({R, hidden_});
-  gelu_forward(p.g, p.h, GeluKind::kErf);
+  p.erf = arena.alloc({R, hidden_});
+  gelu_forward(p.g, p.h, GeluKind::kErf, p.erf);
   TensorView out = arena.alloc({R, d_});
   linear_forward(out, p.g, s_->value(w2_), {});
   return out;
@@ -39,10 +40,13 @@ TensorView FeedForward::forward(Pass& p, TensorView x, Arena& arena) const {
 
 void FeedForward::backward(const Pass& p, TensorView dout, TensorView dx, Arena& arena) const {
   const int64_t R = p.ln.rows();
-  TensorView dg = arena.alloc_zero({R, hidden_});
-  linear_backward(dg, s_->grad(w2_), {}, dout.reshape({R, d_}), p.g, s_->value(w2_));
-  TensorView dh = arena.alloc_zero({R, hidden_});
-  gelu_backward(dh, dg, p.h, GeluKind::kErf);
+  // dg and dh [R, hidden] are the largest gradients of a resampler step: written, not zeroed
+  // and accumulated, and dh overwrites dg in place.
+  TensorView dg = arena.alloc({R, hidden_});
+  linear_backward_input_set(dg, dout.reshape({R, d_}), s_->value(w2_));
+  linear_backward({}, s_->grad(w2_), {}, dout.reshape({R, d_}), p.g, s_->value(w2_));
+  TensorView dh = dg;
+  gelu_backward_set(dh, dg, p.h, GeluKind::kErf, p.erf);
   TensorView dln = arena.alloc_zero({R, d_});
   linear_backward(dln, s_->grad(w1_), {}, dh, p.ln, s_->value(w1_));
   layernorm_backward(dx.empty() ? TensorView{} : dx.reshape({R, d_}), s_->grad(ln_.w),

@@ -80,15 +80,19 @@ TensorView PerceiverResampler::attn_forward(const LayerIds& l, AttnPass& a, Tens
 void PerceiverResampler::attn_backward(const LayerIds& l, const AttnPass& a, TensorView dout,
                                        TensorView dx, TensorView dlat, Arena& arena) const {
   const int64_t N = a.x.dim(0), n = a.x.dim(1), L = a.lat.dim(1), I = inner_;
-  TensorView dO = arena.alloc_zero({N, L, I});
-  linear_backward(dO, s_->grad(l.to_out), {}, dout, a.o, s_->value(l.to_out));
+  // Gradients that a product fills from scratch are written (no memset, no read of zeros).
+  TensorView dO = arena.alloc({N, L, I});
+  linear_backward_input_set(dO, dout, s_->value(l.to_out));
+  linear_backward({}, s_->grad(l.to_out), {}, dout, a.o, s_->value(l.to_out));
   TensorView dq = arena.alloc_zero({N, L, I});
   TensorView dkv = arena.alloc_zero({N, n + L, 2 * I});
   cross_attention_backward(dq, dkv, dO, a.q, a.kv, a.att, cfg_.heads);
-  TensorView dkvin = arena.alloc_zero({N, n + L, d_});
-  linear_backward(dkvin, s_->grad(l.to_kv), {}, dkv, a.kvin, s_->value(l.to_kv));
-  TensorView dln = arena.alloc_zero({N, L, d_});
-  linear_backward(dln, s_->grad(l.to_q), {}, dq, a.ln, s_->value(l.to_q));
+  TensorView dkvin = arena.alloc({N, n + L, d_});
+  linear_backward_input_set(dkvin, dkv, s_->value(l.to_kv));
+  linear_backward({}, s_->grad(l.to_kv), {}, dkv, a.kvin, s_->value(l.to_kv));
+  TensorView dln = arena.alloc({N, L, d_});
+  linear_backward_input_set(dln, dq, s_->value(l.to_q));
+  linear_backward({}, s_->grad(l.to_q), {}, dq, a.ln, s_->value(l.to_q));
   // Split d(kv_in): media rows to d(LN_m(x)), latent rows added to d(LN_l(lat)).
   TensorView dxn = arena.alloc({N, n, d_});
   for (int64_t i = 0; i < N; ++i) {

@@ -26,50 +26,79 @@ void map_parallel(int64_t n, F f) {
   });
 }
 
+// The term under the GELU's 0.5 (1 + .): tanh(k (x + c x^3)) or erf(x / sqrt 2).
+inline float gelu_term(float v, GeluKind kind) {
+  return kind == GeluKind::kTanh ? std::tanh(kSqrt2OverPi * (v + kGeluC * v * v * v))
+                                 : std::erf(v * kInvSqrt2);
+}
+
 }  // namespace
 
-void gelu_forward(TensorView out, TensorView inp, GeluKind kind) {
+void gelu_forward(TensorView out, TensorView inp, GeluKind kind, TensorView t) {
   check_unary("gelu_forward", inp, "inp", out, "out");
+  if (!t.empty()) check_numel("gelu_forward", "t", t, inp.numel());
   const float* x = inp.data;
   float* y = out.data;
+  float* tt = t.data;
+  auto run = [&](auto k) {
+    map_parallel(inp.numel(), [&](int64_t i) {
+      const float v = x[i];
+      const float e = gelu_term(v, k());
+      if (tt) tt[i] = e;
+      y[i] = 0.5f * v * (1.0f + e);
+    });
+  };
   if (kind == GeluKind::kTanh) {
-    map_parallel(inp.numel(), [&](int64_t i) {
-      const float v = x[i];
-      y[i] = 0.5f * v * (1.0f + std::tanh(kSqrt2OverPi * (v + kGeluC * v * v * v)));
-    });
+    run([] { return GeluKind::kTanh; });
   } else {
-    map_parallel(inp.numel(), [&](int64_t i) {
-      const float v = x[i];
-      y[i] = 0.5f * v * (1.0f + std::erf(v * kInvSqrt2));
-    });
+    run([] { return GeluKind::kErf; });
   }
 }
 
 // tanh form: y' = 0.5 (1 + t) + 0.5 x (1 - t^2) k (1 + 3 c x^2), t = tanh(k (x + c x^3)).
-// erf form:  y' = Phi(x) + x phi(x).
-void gelu_backward(TensorView dinp, TensorView dout, TensorView inp, GeluKind kind) {
+// erf form:  y' = Phi(x) + x phi(x) = 0.5 (1 + erf(x / sqrt 2)) + x exp(-x^2 / 2) / sqrt(2 pi).
+// kSet: dx = dy y' (dx may alias dy); otherwise dx += dy y'.
+template <bool kSet>
+void gelu_backward_impl(const char* op, TensorView dinp, TensorView dout, TensorView inp,
+                        GeluKind kind, TensorView t) {
   if (dinp.empty()) return;
-  check_unary("gelu_backward", inp, "inp", dout, "dout");
-  check_numel("gelu_backward", "dinp", dinp, inp.numel());
+  check_unary(op, inp, "inp", dout, "dout");
+  check_numel(op, "dinp", dinp, inp.numel());
+  if (!t.empty()) check_numel(op, "t", t, inp.numel());
   const float* x = inp.data;
   const float* g = dout.data;
+  const float* tt = t.data;
   float* dx = dinp.data;
+  auto put = [&](int64_t i, float d) {
+    if constexpr (kSet) {
+      dx[i] = g[i] * d;
+    } else {
+      dx[i] += g[i] * d;
+    }
+  };
   if (kind == GeluKind::kTanh) {
     map_parallel(inp.numel(), [&](int64_t i) {
       const float v = x[i];
-      const float t = std::tanh(kSqrt2OverPi * (v + kGeluC * v * v * v));
-      const float d = 0.5f * (1.0f + t) +
-                      0.5f * v * (1.0f - t * t) * kSqrt2OverPi * (1.0f + 3.0f * kGeluC * v * v);
-      dx[i] += g[i] * d;
+      const float e = tt ? tt[i] : gelu_term(v, GeluKind::kTanh);
+      put(i, 0.5f * (1.0f + e) +
+                 0.5f * v * (1.0f - e * e) * kSqrt2OverPi * (1.0f + 3.0f * kGeluC * v * v));
     });
   } else {
     map_parallel(inp.numel(), [&](int64_t i) {
       const float v = x[i];
-      const float d =
-          0.5f * (1.0f + std::erf(v * kInvSqrt2)) + v * kInvSqrt2Pi * std::exp(-0.5f * v * v);
-      dx[i] += g[i] * d;
+      const float e = tt ? tt[i] : gelu_term(v, GeluKind::kErf);
+      put(i, 0.5f * (1.0f + e) + v * kInvSqrt2Pi * std::exp(-0.5f * v * v));
     });
   }
+}
+
+void gelu_backward(TensorView dinp, TensorView dout, TensorView inp, GeluKind kind, TensorView t) {
+  gelu_backward_impl<false>("gelu_backward", dinp, dout, inp, kind, t);
+}
+
+void gelu_backward_set(TensorView dinp, TensorView dout, TensorView inp, GeluKind kind,
+                       TensorView t) {
+  gelu_backward_impl<true>("gelu_backward_set", dinp, dout, inp, kind, t);
 }
 
 void relu_forward(TensorView out, TensorView inp) {

@@ -11,6 +11,21 @@
 namespace vlmhrl::model {
 
 namespace {
+
+// sum_c f(c) over [0, n) in 8 partial sums (lane l takes c = l mod 8), combined pairwise in a
+// fixed order: the compiler vectorizes it (a single running sum is one add chain of n
+// latencies, most of the op's time at C = 768), and the order does not depend on threads.
+template <class F>
+float lane_sum(int64_t n, F f) {
+  float acc[8] = {};
+  int64_t c = 0;
+  for (; c + 8 <= n; c += 8) {
+    for (int l = 0; l < 8; ++l) acc[l] += f(c + l);
+  }
+  for (int l = 0; c < n; ++c, ++l) acc[l] += f(c);
+  return ((acc[0] + acc[4]) + (acc[2] + acc[6])) + ((acc[1] + acc[5]) + (acc[3] + acc[7]));
+}
+
 void check_ln(const char* op, TensorView x, TensorView y, TensorView weight, TensorView bias,
               TensorView mean, TensorView rstd) {
   check_same_shape(op, "inp", x, "out/dout", y);
@@ -30,12 +45,9 @@ void layernorm_forward(TensorView out, TensorView mean, TensorView rstd, TensorV
     for (int64_t r = r0; r < r1; ++r) {
       const float* x = inp.data + r * C;
       float* y = out.data + r * C;
-      float m = 0.0f;
-      for (int64_t c = 0; c < C; ++c) m += x[c];
-      m /= static_cast<float>(C);
-      float v = 0.0f;
-      for (int64_t c = 0; c < C; ++c) v += (x[c] - m) * (x[c] - m);
-      v /= static_cast<float>(C);
+      const float m = lane_sum(C, [&](int64_t c) { return x[c]; }) / static_cast<float>(C);
+      const float v =
+          lane_sum(C, [&](int64_t c) { return (x[c] - m) * (x[c] - m); }) / static_cast<float>(C);
       const float s = 1.0f / std::sqrt(v + eps);
       for (int64_t c = 0; c < C; ++c) {
         const float xh = (x[c] - m) * s;
@@ -70,19 +82,23 @@ void layernorm_backward(TensorView dinp, TensorView dweight, TensorView dbias, T
         const float* x = inp.data + r * C;
         const float* g = dout.data + r * C;
         const float m = mean.data[r], s = rstd.data[r];
-        float mg = 0.0f, mgx = 0.0f;
-        for (int64_t c = 0; c < C; ++c) {
-          const float xh = (x[c] - m) * s;
-          const float gw = g[c] * (weight.empty() ? 1.0f : weight.data[c]);
-          mg += gw;
-          mgx += gw * xh;
-          if (params) {
-            pw[c] += g[c] * xh;
+        float mg, mgx;
+        auto means = [&](auto gw) {
+          mg = lane_sum(C, gw) / static_cast<float>(C);
+          mgx = lane_sum(C, [&](int64_t c) { return gw(c) * ((x[c] - m) * s); }) /
+                static_cast<float>(C);
+        };
+        if (weight.empty()) {
+          means([&](int64_t c) { return g[c]; });
+        } else {
+          means([&](int64_t c) { return g[c] * weight.data[c]; });
+        }
+        if (params) {
+          for (int64_t c = 0; c < C; ++c) {
+            pw[c] += g[c] * ((x[c] - m) * s);
             pb[c] += g[c];
           }
         }
-        mg /= static_cast<float>(C);
-        mgx /= static_cast<float>(C);
         if (!dinp.empty()) {
           float* dx = dinp.data + r * C;
           for (int64_t c = 0; c < C; ++c) {

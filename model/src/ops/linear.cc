@@ -90,4 +90,18 @@ void linear_backward(TensorView dinp, TensorView dweight, TensorView dbias, Tens
   }
 }
 
+// Beta 0 instead of beta 1 over zeros: the same value in every element (a zero may differ in
+// sign), without reading C.
+void linear_backward_input_set(TensorView dinp, TensorView dout, TensorView weight,
+                               WeightLayout layout) {
+  const auto d = check_linear("linear_backward_input_set", dout, dinp, weight, {}, layout);
+  if (layout == WeightLayout::kOutIn) {
+    gemm(false, false, d.rows, d.in, d.out, 1.0f, dout.data, d.out, weight.data, d.in, 0.0f,
+         dinp.data, d.in);
+  } else {
+    gemm(false, true, d.rows, d.in, d.out, 1.0f, dout.data, d.out, weight.data, d.out, 0.0f,
+         dinp.data, d.in);
+  }
+}
+
 }  // namespace vlmhrl::model

@@ -77,7 +77,7 @@ struct Gpt2Pass {
     TensorView ln1, ln1_mean, ln1_rstd, qkv, att, atty;
     TensorView attn_mask;  // resid dropout mask after c_proj (empty without dropout)
     TensorView h1;         // x + attention branch [T,C]
-    TensorView ln2, ln2_mean, ln2_rstd, fc, fc_gelu;
+    TensorView ln2, ln2_mean, ln2_rstd, fc, fc_gelu, fc_tanh;  // fc_tanh: the GELU's tanh
     TensorView mlp_mask;
     TensorView out;  // [T,C]
   };

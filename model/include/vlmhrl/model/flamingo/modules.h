@@ -33,7 +33,7 @@ class FeedForward {
   void register_params(ParamStore& store, const std::string& prefix, int64_t d, int mult);
   void init(Rng& rng);  // LN 1/0, Linears U(+-1/sqrt(fan_in))
   struct Pass {
-    TensorView x, ln, mean, rstd, h, g;
+    TensorView x, ln, mean, rstd, h, g, erf;  // erf: the GELU's erf(h / sqrt 2), for backward
   };
   TensorView forward(Pass& p, TensorView x, Arena& arena) const;
   // dx += d(FF)/dx^T dout.

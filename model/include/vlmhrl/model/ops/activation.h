@@ -10,8 +10,17 @@ namespace vlmhrl::model {
 // kTanh: GPT-2's gelu_new 0.5 x (1 + tanh(sqrt(2/pi) (x + 0.044715 x^3))).
 enum class GeluKind { kErf, kTanh };
 
-void gelu_forward(TensorView out, TensorView inp, GeluKind kind);
-void gelu_backward(TensorView dinp, TensorView dout, TensorView inp, GeluKind kind);
+// With t (inp's shape) the forward also stores the transcendental term (erf(x / sqrt 2) or the
+// tanh) and the backward reads it instead of recomputing it: the same value, so the gradient is
+// bitwise the same with or without t (the erff / tanhf calls are most of the op's time).
+void gelu_forward(TensorView out, TensorView inp, GeluKind kind, TensorView t = {});
+void gelu_backward(TensorView dinp, TensorView dout, TensorView inp, GeluKind kind,
+                   TensorView t = {});
+// dinp = dout * gelu'(inp), overwriting dinp, which may alias dout (the += convention's
+// exception for a fresh buffer: no memset, or no buffer at all in place). The values are those
+// of gelu_backward into a zeroed dinp.
+void gelu_backward_set(TensorView dinp, TensorView dout, TensorView inp, GeluKind kind,
+                       TensorView t = {});
 
 // relu/tanh/sigmoid backward read the forward OUTPUT (so the forward may run in place).
 void relu_forward(TensorView out, TensorView inp);

@@ -16,5 +16,10 @@ void linear_forward(TensorView out, TensorView inp, TensorView weight, TensorVie
 // dbias += column sums of dout. Any gradient may be empty (skipped).
 void linear_backward(TensorView dinp, TensorView dweight, TensorView dbias, TensorView dout,
                      TensorView inp, TensorView weight, WeightLayout layout = WeightLayout::kOutIn);
+// dinp = dout W^(T), overwriting dinp (an exception to the += convention, for a fresh buffer
+// that would otherwise be zeroed first: it saves the memset and a read of the zeros). The
+// values are those of linear_backward into a zeroed dinp.
+void linear_backward_input_set(TensorView dinp, TensorView dout, TensorView weight,
+                               WeightLayout layout = WeightLayout::kOutIn);
 
 }  // namespace vlmhrl::model
