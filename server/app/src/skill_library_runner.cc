@@ -115,9 +115,11 @@ std::string SkillLibraryRunner::install(const std::string& skill_name,
                                         const std::string& checkpoint) {
   const auto skill = env::parse_skill(skill_name);
   if (!skill) throw std::invalid_argument("install: unknown skill \"" + skill_name + "\"");
-  std::lock_guard lock(mu_);  // one install at a time; readers keep their snapshots
-  auto candidate = library_->with_file(*skill, checkpoint);
-  const std::string why = refusal(*library_, *candidate, *skill);
+  // One install at a time; the file loads happen outside mu_, so RunSkill never waits on them.
+  std::lock_guard installing(install_mu_);
+  const auto current = library();
+  auto candidate = current->with_file(*skill, checkpoint);
+  const std::string why = refusal(*current, *candidate, *skill);
   if (!why.empty()) return "not installed: " + why;
   if (!install_.install_dir.empty()) {
     namespace fs = std::filesystem;
@@ -126,11 +128,14 @@ std::string SkillLibraryRunner::install(const std::string& skill_name,
     const fs::path tmp = dst.string() + ".tmp";
     fs::copy_file(checkpoint, tmp, fs::copy_options::overwrite_existing);
     fs::rename(tmp, dst);
-    candidate = library_->with_file(*skill, dst);
+    candidate = current->with_file(*skill, dst);
   }
-  library_ = std::move(candidate);
+  {
+    std::lock_guard lock(mu_);
+    library_ = candidate;
+  }
   char buf[200];
-  const skills::SkillInfo& info = library_->info(*skill);
+  const skills::SkillInfo& info = candidate->info(*skill);
   std::snprintf(buf, sizeof buf, "installed %s (recorded success %.3f over %d episodes)",
                 skill_name.c_str(), info.eval_success, info.eval_episodes);
   return buf;

@@ -43,6 +43,7 @@ class SkillLibraryRunner final : public server::SkillRunner {
                       env::Skill skill) const;
 
   SkillInstallOptions install_;
+  std::mutex install_mu_;  // serialises install()
   mutable std::mutex mu_;  // guards library_ (readers take a snapshot)
   std::shared_ptr<const skills::SkillLibrary> library_;
 };
