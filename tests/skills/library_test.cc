@@ -14,6 +14,7 @@
 #include "vlmhrl/env/env.h"
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/skills/checkpoint.h"
+#include "vlmhrl/skills/evaluate.h"
 
 namespace vlmhrl::skills {
 namespace {
@@ -244,6 +245,23 @@ TEST(SkillLibrary, ShippedSkillsLoadAndRecordTheirEvaluation) {
     EXPECT_GE(info.eval_episodes, 1000) << env::skill_name(s);
     EXPECT_GE(info.eval_success, 0.95) << env::skill_name(s);
   }
+}
+
+// The shipped weights themselves, not only their metadata: 200 fresh episodes of each basic
+// level (seeds apart from the recorded evaluation's) in eval mode with argmax actions.
+TEST(SkillLibrary, ShippedSkillsSolveTheirBasicLevels) {
+  const auto files = std::filesystem::directory_iterator(SkillLibrary::default_dir());
+  int checked = 0;
+  for (const auto& f : files) {
+    if (f.path().extension() != ".safetensors") continue;
+    ACModel net;
+    Vocab vocab;
+    const Metadata meta = load_checkpoint(f.path().string(), net, vocab);
+    const EvalResult r = evaluate(net, vocab, meta.at("level"), 200, /*seed=*/1234);
+    EXPECT_GE(r.success_rate, 0.93) << f.path();
+    ++checked;
+  }
+  if (checked == 0) GTEST_SKIP() << "no skills in " << SkillLibrary::default_dir();
 }
 
 }  // namespace
