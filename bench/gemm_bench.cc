@@ -64,6 +64,13 @@ const Shape kShapes[] = {
     {784, 1152, 128, "skill conv fwd, B^T", true},
     {784, 128, 1152, "skill conv dcols"},
     {128, 784, 1152, "skill conv dW, A^T", false, true},
+    // A cached proposal: only the new subgoal's ~7 tokens go through the LM (Conv1D layout).
+    {7, 128, 384, "small-LM c_attn, 7 new tok"},
+    {7, 128, 512, "small-LM c_fc, 7 new tok"},
+    {7, 512, 128, "small-LM mlp proj, 7 new tok"},
+    {7, 768, 2304, "GPT-2 c_attn, 7 new tok"},
+    {12, 768, 3072, "GPT-2 c_fc, 12 new tok"},
+    {7, 128, 384, "same, B^T (nn.Linear layout)", true},
 };
 
 // Thread CPU time excludes time this thread was descheduled, which makes single-thread

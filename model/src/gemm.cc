@@ -448,10 +448,13 @@ inline __m256 apply_c(__m256 acc, __m256 va, __m256 vb, int beta_mode, __m256 cv
 }
 
 // C[R rows, cols <= kNR] (op)= alpha * Apanel * Bpanel, R <= kMR. Full and partial tiles do
-// the same arithmetic per element (partial ones only mask the C loads and stores).
-template <int R>
-void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, float* c,
-                  int64_t ldc, int64_t cols, float alpha, int beta_mode, float beta) {
+// the same arithmetic per element (partial ones only mask the C loads and stores). kDirect:
+// b is B itself (stored [K,N], k-th row at b + k * ldbk, kNR columns), not a packed panel; the
+// arithmetic is the same.
+template <int R, bool kDirect>
+void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, int64_t ldbk,
+                  float* c, int64_t ldc, int64_t cols, float alpha, int beta_mode, float beta) {
+  const int64_t sb = kDirect ? ldbk : kNR;
   __m256 acc[R][kNV];
 #pragma GCC unroll 6
   for (int r = 0; r < R; ++r) {  // the C tile is read or written after the k loop
@@ -464,7 +467,9 @@ void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict
   for (int64_t k = 0; k < kc; ++k) {
     __m256 bv[kNV];
 #pragma GCC unroll 4
-    for (int v = 0; v < kNV; ++v) bv[v] = _mm256_load_ps(b + k * kNR + 8 * v);
+    for (int v = 0; v < kNV; ++v) {
+      bv[v] = kDirect ? _mm256_loadu_ps(b + k * sb + 8 * v) : _mm256_load_ps(b + k * kNR + 8 * v);
+    }
     const float* ak = a + k * kMR;
 #pragma GCC unroll 6
     for (int r = 0; r < R; ++r) {
@@ -501,11 +506,30 @@ void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict
   }
 }
 
-using Kernel = void (*)(int64_t, const float*, const float*, float*, int64_t, int64_t, float, int,
-                        float);
-constexpr Kernel kKernels[kMR + 1] = {nullptr,         micro_kernel<1>, micro_kernel<2>,
-                                      micro_kernel<3>, micro_kernel<4>, micro_kernel<5>,
-                                      micro_kernel<6>};
+using Kernel = void (*)(int64_t, const float*, const float*, int64_t, float*, int64_t, int64_t,
+                        float, int, float);
+constexpr Kernel kKernels[kMR + 1] = {nullptr,
+                                      micro_kernel<1, false>,
+                                      micro_kernel<2, false>,
+                                      micro_kernel<3, false>,
+                                      micro_kernel<4, false>,
+                                      micro_kernel<5, false>,
+                                      micro_kernel<6, false>};
+constexpr Kernel kDirectKernels[kMR + 1] = {nullptr,
+                                            micro_kernel<1, true>,
+                                            micro_kernel<2, true>,
+                                            micro_kernel<3, true>,
+                                            micro_kernel<4, true>,
+                                            micro_kernel<5, true>,
+                                            micro_kernel<6, true>};
+
+// Products with few rows (a few new tokens through the LM on a cached proposal) read B [K,N]
+// in place when it lies in L2: each B panel serves at most two row panels, so packing it (one
+// more read and a write of the whole matrix) cost more than the products: 7 x 128 x 384 ran at
+// 38 against 28 GFLOP/s (vlmhrl-bench-gemm, 1 thread). A B beyond L2 (GPT-2's 768 x 2304) ran
+// about 20% slower in place, its strided rows defeating the prefetcher, so it is still packed.
+constexpr int64_t kDirectBMaxM = 2 * kMR;
+constexpr int64_t kDirectBMaxFloats = int64_t{1} << 17;  // 512 KiB: the L2 of a Zen 2 core
 
 // One thread's share: C[0:m, 0:n] with A, B, C already offset to the share.
 void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, const float* A,
@@ -532,10 +556,13 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, 
       pack_a(ta, A, lda, 0, m, pc, kc, ap);
       for (int64_t jr = 0; jr < n; jr += kNR) {
         const int64_t cols = std::min(kNR, n - jr);
-        pack_b(tb, B, ldb, pc, kc, jr, cols, bp);
+        const bool direct = !tb && m <= kDirectBMaxM && K * ldb <= kDirectBMaxFloats && cols == kNR;
+        if (!direct) pack_b(tb, B, ldb, pc, kc, jr, cols, bp);
+        const float* b = direct ? B + pc * ldb + jr : bp;
+        const Kernel* kernels = direct ? kDirectKernels : kKernels;
         for (int64_t ir = 0; ir < m; ir += kMR) {
           const int64_t rows = std::min(kMR, m - ir);
-          kKernels[rows](kc, ap + ir * kc, bp, C + ir * ldc + jr, ldc, cols, alpha, mode, beta);
+          kernels[rows](kc, ap + ir * kc, b, ldb, C + ir * ldc + jr, ldc, cols, alpha, mode, beta);
         }
       }
     }
@@ -554,8 +581,8 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, 
           const int64_t cols = std::min(kNR, nc - jr);
           for (int64_t ir = 0; ir < mc; ir += kMR) {
             const int64_t rows = std::min(kMR, mc - ir);
-            kKernels[rows](kc, ap + ir * kc, bp + jr * kc, C + (ic + ir) * ldc + jc + jr, ldc, cols,
-                           alpha, mode, beta);
+            kKernels[rows](kc, ap + ir * kc, bp + jr * kc, kNR, C + (ic + ir) * ldc + jc + jr, ldc,
+                           cols, alpha, mode, beta);
           }
         }
       }

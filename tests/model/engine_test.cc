@@ -222,6 +222,29 @@ TEST(Gemm, BitwiseIdenticalForAnyThreadCount) {
     }
   }
 }
+
+// A product with few rows reads a small B [K,N] in place instead of packing it; each C element
+// must still get exactly the arithmetic of a taller (packed) product, so a cached proposal
+// (a few new tokens) gives the bits of the full recompute.
+TEST(Gemm, FewRowProductsEqualTheirRowsOfATallerProduct) {
+  const int64_t N = 40, K = 300, tall = 30;  // two k blocks; panels of 16, 16 and 8 columns
+  auto A = random_vector(tall * K, 10), B = random_vector(K * N, 11),
+       C0 = random_vector(tall * N, 12);
+  for (int threads : {1, 2}) {
+    set_num_threads(threads);
+    for (float beta : {0.0f, 1.0f, 0.5f}) {
+      std::vector<float> ref = C0;
+      gemm(false, false, tall, N, K, 0.75f, A.data(), K, B.data(), N, beta, ref.data(), N);
+      for (int64_t m = 2; m <= 13; ++m) {
+        std::vector<float> c(C0.begin(), C0.begin() + m * N);
+        gemm(false, false, m, N, K, 0.75f, A.data(), K, B.data(), N, beta, c.data(), N);
+        EXPECT_EQ(0, std::memcmp(c.data(), ref.data(), c.size() * sizeof(float)))
+            << m << " rows, beta " << beta << ", threads " << threads;
+      }
+    }
+  }
+  set_num_threads(2);
+}
 #endif
 
 // Odd shapes around the register-tile (6 or 12 rows, 16 or 32 columns) and block (k 256,
