@@ -223,7 +223,7 @@ server::TrainResult HrlTrainingBackend::run_reported(const server::TrainConfig& 
   std::int64_t since = now_ms();
   std::set<std::pair<std::string, std::string>> seen;
   std::uint64_t frames = 0, iteration = 0, next_version = config.next_policy_version;
-  std::uint64_t skipped = 0;
+  std::uint64_t skipped = 0, stale = 0;
   std::vector<agent::HrlEpisode> batch;
   const auto t0 = std::chrono::steady_clock::now();
   auto last_wait_report = t0 - std::chrono::seconds(10);
@@ -256,6 +256,14 @@ server::TrainResult HrlTrainingBackend::run_reported(const server::TrainConfig& 
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
       continue;
     }
+    // Many agents report faster than PPO updates: learn from the newest N (played by the
+    // policies closest to the current one) and drop the older ones, which would otherwise
+    // grow every update and make it ever more off-policy.
+    if (batch.size() > config.episodes_per_iteration) {
+      const std::size_t drop = batch.size() - config.episodes_per_iteration;
+      stale += drop;
+      batch.erase(batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(drop));
+    }
     double ret = 0.0;
     for (agent::HrlEpisode& ep : batch) {
       agent::compute_advantages(ep, gamma, lambda);
@@ -277,10 +285,10 @@ server::TrainResult HrlTrainingBackend::run_reported(const server::TrainConfig& 
     char line[256];
     std::snprintf(line, sizeof line,
                   "[reported] iter %llu: %zu episodes, reported return %.3f | pol %.4f val %.4f "
-                  "ent %.4f | %llu skipped",
+                  "ent %.4f | %llu skipped, %llu older dropped",
                   static_cast<unsigned long long>(iteration), batch.size(), u.train_return_mean,
                   st.terms.policy, st.terms.value, st.terms.entropy,
-                  static_cast<unsigned long long>(skipped));
+                  static_cast<unsigned long long>(skipped), static_cast<unsigned long long>(stale));
     u.message = line;
     sink.report(u);
     batch.clear();
