@@ -63,6 +63,12 @@ TensorView ParamStore::value(Id id) {
   return make_view(params_.data(), info(id));
 }
 
+std::span<const float> ParamStore::values(Id id) const {
+  if (!finalized_) throw std::logic_error("ParamStore::values before finalize()");
+  const ParamInfo& p = info(id);
+  return {params_.data() + p.offset, static_cast<size_t>(p.numel)};
+}
+
 TensorView ParamStore::grad(Id id) {
   if (info(id).frozen) return {};
   return grad_storage(id);

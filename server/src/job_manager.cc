@@ -348,6 +348,23 @@ void JobManager::work() {
   }
 }
 
+void JobManager::start_from_served_policy(TrainConfig& config) const {
+  if (config.target != TrainTarget::kHighLevel || config.source != ExperienceSource::kReported ||
+      !config.init_checkpoint.empty() || !config.resume_checkpoint.empty() || !config.task) {
+    return;
+  }
+  // The reported episodes are played by the served policy; PPO's ratios and the learning
+  // itself must start from its weights, not from fresh ones.
+  const PolicyPtr served = policies_.get(config.task->name);
+  if (!served) return;
+  std::filesystem::create_directories(config.checkpoint_dir);
+  const std::string path =
+      (std::filesystem::path(config.checkpoint_dir) /
+       ("served-policy-v" + std::to_string(served->version()) + ".safetensors"))
+          .string();
+  if (served->save_weights(path)) config.init_checkpoint = path;
+}
+
 void JobManager::run_job(const std::shared_ptr<Job>& job) {
   std::shared_ptr<TrainingBackend> backend;
   TrainConfig config;
@@ -373,6 +390,7 @@ void JobManager::run_job(const std::shared_ptr<Job>& job) {
   spdlog::info("job {}: running on {}", id, backend->describe());
   Sink sink(*this, job);
   try {
+    start_from_served_policy(config);
     TrainResult result = backend->run(config, sink, job->cancel);
     bool interrupted = false;
     bool cancelled = false;

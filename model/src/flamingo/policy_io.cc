@@ -16,16 +16,15 @@ std::string bn_name(int k, const char* what) {
 }  // namespace
 
 void FlamingoPolicy::save(const std::filesystem::path& path,
-                          const std::map<std::string, std::string>& metadata) {
+                          const std::map<std::string, std::string>& metadata) const {
   SafetensorsWriter w;
   for (const auto& [k, v] : metadata) w.set_metadata(k, v);
   w.set_metadata("format", kFormat);
   w.set_metadata("config", config_.to_json());
   for (size_t id = 0; id < store_.count(); ++id) {
     const ParamInfo& pi = store_.info(static_cast<ParamStore::Id>(id));
-    const TensorView v = store_.value(static_cast<ParamStore::Id>(id));
     w.add_f32(pi.name, std::vector<int64_t>(pi.shape.begin(), pi.shape.begin() + pi.ndim),
-              std::span<const float>(v.data, static_cast<size_t>(pi.numel)));
+              store_.values(static_cast<ParamStore::Id>(id)));
   }
   for (int k = 0; k < 2; ++k) {
     const TensorView m = vision_.running_mean(k), v = vision_.running_var(k);

@@ -1,5 +1,6 @@
 #include "vlmhrl/server_app/flamingo_policy.h"
 
+#include <filesystem>
 #include <stdexcept>
 
 #include "vlmhrl/agent/trainer.h"
@@ -125,6 +126,13 @@ server::ModelSummary FlamingoSubgoalPolicy::model() const {
   m.max_images = static_cast<std::uint32_t>(c.resampler.num_media_embeds);
   m.max_tokens = static_cast<std::uint32_t>(c.lm.n_positions);
   return m;
+}
+
+bool FlamingoSubgoalPolicy::save_weights(const std::string& path) const {
+  const std::string tmp = path + ".tmp";
+  policy_->save(tmp, {{"origin", origin_}, {"policy_version", std::to_string(version_)}});
+  std::filesystem::rename(tmp, path);
+  return true;
 }
 
 const agent::HighLevelAgent& FlamingoSubgoalPolicy::agent_for(const server::TaskSpec& task) const {

@@ -4,6 +4,7 @@
 // pretrained-LM jobs fail with a message that says why.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <thread>
 
 #include "../test_support.h"
@@ -203,6 +204,7 @@ TEST(HrlBackend, ReportedJobLearnsFromTheAgentsReports) {
     EXPECT_GT(play_episode(r, "run-a", "before", 1, true), 0);
     v1::TrainRequest req = small_job(v1::EXPERIENCE_SOURCE_REPORTED);
     req.set_publish_during_training(true);
+    req.set_seed(7);  // fresh weights of this seed would not be the served (seed 1) policy
     grpc::ClientContext ctx;
     set_deadline(ctx);
     v1::TrainJob job;
@@ -235,6 +237,19 @@ TEST(HrlBackend, ReportedJobLearnsFromTheAgentsReports) {
     // Frames count only the training episodes reported after the job started, in whole
     // updates of 2 episodes: at most the frames of the episodes played meanwhile.
     EXPECT_LE(done.progress().iteration(), static_cast<std::uint64_t>(episodes / 2 + 1));
+    // It started from the served policy's weights, written next to its checkpoints.
+    const auto start =
+        std::filesystem::path(done.checkpoint()).parent_path() / "served-policy-v1.safetensors";
+    ASSERT_TRUE(std::filesystem::exists(start)) << start;
+    const auto written = model::FlamingoPolicy::from_checkpoint(start);
+    const auto seed1 = make_untrained_flamingo("small", 1);  // what components() serves
+    const model::ParamStore& a = written->params();
+    const model::ParamStore& b = seed1->params();
+    ASSERT_EQ(a.count(), b.count());
+    for (model::ParamStore::Id id = 0; id < static_cast<model::ParamStore::Id>(a.count()); ++id) {
+      const auto x = a.values(id), y = b.values(id);
+      ASSERT_TRUE(std::equal(x.begin(), x.end(), y.begin(), y.end())) << a.info(id).name;
+    }
   }
   std::filesystem::remove_all(dir);
 }

@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <initializer_list>
 #include <optional>
+#include <span>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -40,6 +41,8 @@ class ParamStore {
   Id at(std::string_view name) const;  // throws std::out_of_range naming the parameter
 
   TensorView value(Id id);
+  // Read-only values (checkpoint writers on a const model).
+  std::span<const float> values(Id id) const;
   // The gradient view, or an empty view when the parameter is frozen: every backward skips an
   // empty gradient output, so a frozen parameter's gradient is never computed.
   TensorView grad(Id id);

@@ -82,6 +82,8 @@ class JobManager {
   void work();
   void reload_published_policies();
   void run_job(const std::shared_ptr<Job>& job);
+  // A REPORTED high-level job without a starting checkpoint starts from the served policy.
+  void start_from_served_policy(TrainConfig& config) const;
   void persist(const Job& job);  // caller holds mu_
   void finish(const std::shared_ptr<Job>& job, v1::JobState state, const std::string& error,
               const std::string& message);

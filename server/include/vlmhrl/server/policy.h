@@ -85,6 +85,14 @@ class SubgoalPolicy {
 
   // Its per-episode cache (metrics); the default has none.
   virtual PolicyCacheStats cache_stats() const { return {}; }
+
+  // Writes the weights a training job can start from to `path` (atomically), so a job that
+  // learns from this policy's own experience (source REPORTED) starts from exactly the policy
+  // that played it. Returns false when there are none to write (a baseline).
+  virtual bool save_weights(const std::string& path) const {
+    (void)path;
+    return false;
+  }
 };
 
 using PolicyPtr = std::shared_ptr<const SubgoalPolicy>;

@@ -136,6 +136,7 @@ class FlamingoPolicy {
 
   const FlamingoConfig& config() const { return config_; }
   ParamStore& params() { return store_; }
+  const ParamStore& params() const { return store_; }
   Gpt2& lm() { return *lm_; }
   const flamingo::VisionEncoder& vision() const { return vision_; }
   flamingo::VisionEncoder& vision() { return vision_; }
@@ -211,7 +212,7 @@ class FlamingoPolicy {
   // ("vision.bnK.running_mean/var"), __metadata__ {"format": "vlmhrl-flamingo",
   // "config": FlamingoConfig JSON} plus `metadata`.
   void save(const std::filesystem::path& path,
-            const std::map<std::string, std::string>& metadata = {});
+            const std::map<std::string, std::string>& metadata = {}) const;
   // Loads weights and BN statistics (the file's config must equal this policy's, except
   // lm_mode); then applies this policy's lm_mode freezing.
   void load(const SafetensorsFile& file);
