@@ -30,8 +30,7 @@ EPISODES=${VLMHRL_DEMO_EPISODES:-40}
 PORT=${VLMHRL_DEMO_PORT:-50071}
 # The untrained policy's weights. Seed 1's greedy policy happens to open the box first and
 # solves DiscoverHiddenBallBlueBoxR2 untrained (nothing to learn); seed 2's fails every episode.
-# A REPORTED job starts from fresh weights of its own seed, so it gets the same seed: it then
-# starts from exactly the served policy.
+# (A REPORTED job starts from the served policy's weights whatever its own seed.)
 MODEL_SEED=${VLMHRL_DEMO_MODEL_SEED:-2}
 ADDR=127.0.0.1:$PORT
 SERVER_BIN=$BUILD/server/vlmhrl-server
