@@ -100,6 +100,10 @@ Trainer::Trainer(const TrainConfig& config, ACModel& model, Vocab& vocab)
         ", recurrence " + std::to_string(c.recurrence) + ", batch_size " +
         std::to_string(c.batch_size) + ")");
   }
+  if (!(c.bc_expert_floor >= 0.0 && c.bc_expert_floor <= 1.0)) {
+    throw std::invalid_argument("TrainConfig: bc_expert_floor must lie in [0, 1], got " +
+                                std::to_string(c.bc_expert_floor));
+  }
   if (config_.bc_expert_frames <= 0)
     config_.bc_expert_frames = std::max<int64_t>(1, c.bc_frames / 4);
   const int P = c.procs;
@@ -222,7 +226,7 @@ void Trainer::collect(bool imitation, UpdateStats& st) {
   double beta = 0.0;
   if (imitation) {
     beta = 1.0 - static_cast<double>(frames_) / static_cast<double>(config_.bc_expert_frames);
-    beta = std::clamp(beta, 0.0, 1.0);
+    beta = std::clamp(beta, config_.bc_expert_floor, 1.0);
   }
   st.beta = beta;
   std::vector<int32_t> packed(static_cast<size_t>(P) * kMaxWords);

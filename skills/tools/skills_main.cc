@@ -34,6 +34,8 @@ int main(int argc, char** argv) {
   train->add_option("--bc-frames", bc_frames, "frames of imitation (DAgger) before PPO");
   train->add_option("--bc-expert-frames", job.config.bc_expert_frames,
                     "frames over which the expert's share of acting decays to 0 (0: bc/4)");
+  train->add_option("--bc-expert-floor", job.config.bc_expert_floor,
+                    "the expert's share of acting never decays below this (0 to 1)");
   train->add_option("--bc-lr", job.config.bc_lr, "Adam learning rate during imitation");
   train->add_option("--bc-epochs", job.config.bc_epochs, "epochs per update during imitation");
   train->add_option("--bc-batch-size", job.config.bc_batch_size,

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "vlmhrl/skills/checkpoint.h"
+#include "vlmhrl/skills/trainer.h"
 
 namespace vlmhrl::skills {
 namespace {
@@ -82,6 +83,37 @@ TEST(TrainLoop, WarmStartTrainsFromTheGivenWeightsAndResumes) {
   EXPECT_EQ(m2.at("frames"), "80");
   EXPECT_LT(mean_abs_diff(again, trained, "image_conv.1.weight"), moved * 10);
   fs::remove_all(dir);
+}
+
+// The expert's share of acting decays linearly to bc_expert_floor and stays there; a floor
+// outside [0, 1] is refused.
+TEST(Trainer, ExpertShareDecaysToItsFloor) {
+  TrainConfig c;
+  c.level = "PickupLocalR2";
+  c.procs = 2;
+  c.frames_per_proc = 20;
+  c.recurrence = 10;
+  c.batch_size = 40;
+  c.bc_batch_size = 20;
+  c.bc_frames = 1000;
+  c.bc_expert_frames = 80;  // beta 1 at 0 frames, 0.5 at 40, 0 from 80 on
+  c.bc_expert_floor = 0.25;
+  ACModel model(3);
+  Vocab vocab;
+  Trainer tr(c, model, vocab);
+  std::vector<double> betas;
+  for (int u = 0; u < 4; ++u) betas.push_back(tr.update().beta);
+  EXPECT_DOUBLE_EQ(betas[0], 1.0);
+  EXPECT_DOUBLE_EQ(betas[1], 0.5);
+  EXPECT_DOUBLE_EQ(betas[2], 0.25);
+  EXPECT_DOUBLE_EQ(betas[3], 0.25);
+  for (double bad : {-0.1, 1.5}) {
+    TrainConfig b = c;
+    b.bc_expert_floor = bad;
+    ACModel m(3);
+    Vocab v;
+    EXPECT_THROW(Trainer(b, m, v), std::invalid_argument) << bad;
+  }
 }
 
 TEST(TrainLoop, ReportsProgressAndStopsWithACheckpointWhenCancelled) {

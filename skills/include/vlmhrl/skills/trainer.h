@@ -50,6 +50,10 @@ struct TrainConfig {
   // Imitation warm start (0 = pure PPO).
   int64_t bc_frames = 0;
   int64_t bc_expert_frames = 0;  // beta decays 1 -> 0 over these frames (0: bc_frames / 4)
+  // Beta never falls below this. On GoTo and Pickup argmax success peaked while the expert
+  // still drove a third to a half of the steps and fell as beta went to 0, when the learner's
+  // sampled actions fill the batches with long wandering episodes.
+  double bc_expert_floor = 0.0;
   double bc_lr = 5e-4;
   int bc_epochs = 1;        // fresh DAgger data beats re-use per unit of compute
   int bc_batch_size = 160;  // frames per minibatch during imitation (4 steps per update)
