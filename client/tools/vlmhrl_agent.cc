@@ -549,6 +549,18 @@ int run(const Options& o) {
     throw std::runtime_error("task " + s.task.name() + ": its subgoal set is not level " + o.level +
                              "'s");
   }
+  if (o.skills == "server") {  // refuse at once rather than fail every episode
+    for (const env::Subgoal& sg : set) {
+      const std::string_view need = env::skill_name(sg.skill);
+      bool served = false;
+      for (const auto& k : info.skills()) served = served || k.name() == need;
+      if (!served) {
+        throw std::runtime_error("--skills server: the server serves no " + std::string(need) +
+                                 " skill, which \"" + sg.text + "\" needs (RunSkill serves " +
+                                 std::to_string(info.skills_size()) + " skills)");
+      }
+    }
+  }
   std::fprintf(stderr, "[agent] %s: %d episodes of %s, %d concurrent, %s history, server %s (%s)\n",
                s.run_id.c_str(), o.episodes, o.level.c_str(), o.concurrency, o.history.c_str(),
                o.server.c_str(),

@@ -246,6 +246,16 @@ TEST(AgentServerSkills, EpisodesRunThroughRunSkill) {
   EXPECT_EQ(code, 0) << out << slurp(dir / "agent.out.err");
   EXPECT_NE(out.find("episodes 2 "), std::string::npos) << out;
   EXPECT_NE(out.find("errors 0"), std::string::npos) << out;
+  // A level whose skills the server does not serve is refused before any episode.
+  pid_t refused =
+      spawn({VLMHRL_AGENT_BIN, "--server", addr, "--level", "DiscoverHiddenBallBlueBoxR2",
+             "--episodes", "2", "--skills", "server", "--quiet"},
+            dir / "refused.out");
+  ASSERT_GT(refused, 0);
+  EXPECT_EQ(wait_exit(refused, 60000), 2);
+  const std::string err = slurp(dir / "refused.out.err");
+  EXPECT_NE(err.find("serves no OpenBox skill"), std::string::npos) << err;
+  EXPECT_EQ(slurp(dir / "refused.out").find("episodes "), std::string::npos);
   kill(server, SIGTERM);
   EXPECT_EQ(wait_exit(server, 15000), 0);
   fs::remove_all(dir);
