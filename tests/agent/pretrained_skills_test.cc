@@ -83,8 +83,20 @@ TEST(PretrainedSkills, ActLikeTheSkillRunnerAndKeepMemoryWithinOneSubgoalId) {
   EXPECT_GT(successes, 0);  // the trained network does reach its targets
 }
 
+// A folder with the partial GoTo alone, whatever else partial/ holds.
+fs::path goto_only_dir() {
+  const fs::path dir =
+      fs::temp_directory_path() / ("vlmhrl_goto_only_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  fs::copy_file(partial_dir() / "GoTo.safetensors", dir / "GoTo.safetensors",
+                fs::copy_options::overwrite_existing);
+  return dir;
+}
+
 TEST(PretrainedSkills, RejectsBadObservationsAndUnservedSubgoals) {
-  const auto exec = load_pretrained_skills(partial_dir());
+  const fs::path dir = goto_only_dir();
+  const auto exec = load_pretrained_skills(dir);
+  fs::remove_all(dir);
   env::Env e;
   env::make_level("PickupLocalR2")->reset(e, 1);
   env::SubgoalOracle oracle;
