@@ -30,6 +30,19 @@ double mean_abs_diff(ACModel& a, ACModel& b, const std::string& name) {
   return s / static_cast<double>(ta.numel());
 }
 
+// Two environments, 20 steps each, imitation throughout: one update is 40 frames.
+TrainConfig tiny_pickup_config() {
+  TrainConfig c;
+  c.level = "PickupLocalR2";
+  c.procs = 2;
+  c.frames_per_proc = 20;
+  c.recurrence = 10;
+  c.batch_size = 40;
+  c.bc_batch_size = 20;
+  c.bc_frames = 1000;
+  return c;
+}
+
 TEST(TrainLoop, WarmStartTrainsFromTheGivenWeightsAndResumes) {
   const fs::path dir =
       fs::temp_directory_path() / ("vlmhrl_skills_trainloop_" + std::to_string(::getpid()));
@@ -44,13 +57,7 @@ TEST(TrainLoop, WarmStartTrainsFromTheGivenWeightsAndResumes) {
 
   TrainJob job;
   job.name = job.skill = "Pickup";
-  job.config.level = "PickupLocalR2";
-  job.config.procs = 2;
-  job.config.frames_per_proc = 20;
-  job.config.recurrence = 10;
-  job.config.batch_size = 40;
-  job.config.bc_batch_size = 20;
-  job.config.bc_frames = 1000;
+  job.config = tiny_pickup_config();
   job.frames = 40;  // one update
   job.eval_every = 1;
   job.eval_episodes = 2;
@@ -88,14 +95,7 @@ TEST(TrainLoop, WarmStartTrainsFromTheGivenWeightsAndResumes) {
 // The expert's share of acting decays linearly to bc_expert_floor and stays there; a floor
 // outside [0, 1] is refused.
 TEST(Trainer, ExpertShareDecaysToItsFloor) {
-  TrainConfig c;
-  c.level = "PickupLocalR2";
-  c.procs = 2;
-  c.frames_per_proc = 20;
-  c.recurrence = 10;
-  c.batch_size = 40;
-  c.bc_batch_size = 20;
-  c.bc_frames = 1000;
+  TrainConfig c = tiny_pickup_config();
   c.bc_expert_frames = 80;  // beta 1 at 0 frames, 0.5 at 40, 0 from 80 on
   c.bc_expert_floor = 0.25;
   ACModel model(3);
