@@ -18,7 +18,9 @@
 # DiscoverHiddenBallBlueBoxR2), VLMHRL_DEMO_SKILLS (pretrained | oracle; default pretrained
 # when the level's skills are shipped), VLMHRL_DEMO_SOURCE (reported | simulated; default
 # reported), VLMHRL_DEMO_FRAMES (training frames, default 6000), VLMHRL_DEMO_EPISODES
-# (default 40), VLMHRL_DEMO_PORT (default 50071), VLMHRL_DEMO_MODEL_SEED (default 2).
+# (default 40), VLMHRL_DEMO_PORT (default 50071), VLMHRL_DEMO_MODEL_SEED (default 2),
+# VLMHRL_DEMO_SKILLS_DIR (the skill networks' folder, default skills/pretrained; another
+# folder, e.g. one holding a partial skill, makes the pretrained branch run with it).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BUILD=${1:-build}
@@ -32,6 +34,7 @@ PORT=${VLMHRL_DEMO_PORT:-50071}
 # solves DiscoverHiddenBallBlueBoxR2 untrained (nothing to learn); seed 2's fails every episode.
 # (A REPORTED job starts from the served policy's weights whatever its own seed.)
 MODEL_SEED=${VLMHRL_DEMO_MODEL_SEED:-2}
+SKILLS_DIR=${VLMHRL_DEMO_SKILLS_DIR:-skills/pretrained}
 ADDR=127.0.0.1:$PORT
 SERVER_BIN=$BUILD/server/vlmhrl-server
 CLI_BIN=$BUILD/client/vlmhrl
@@ -47,14 +50,14 @@ case "$LEVEL" in
   *) NEEDED="" ;;
 esac
 MISSING=""
-for s in $NEEDED; do [ -f "skills/pretrained/$s.safetensors" ] || MISSING="$MISSING $s"; done
+for s in $NEEDED; do [ -f "$SKILLS_DIR/$s.safetensors" ] || MISSING="$MISSING $s"; done
 if [ -z "${VLMHRL_DEMO_SKILLS:-}" ]; then
   if [ -n "$NEEDED" ] && [ -z "$MISSING" ]; then SKILLS=pretrained; else SKILLS=oracle; fi
 else
   SKILLS=$VLMHRL_DEMO_SKILLS
 fi
 case "$SKILLS" in
-  pretrained) SKILLS_TEXT="the shipped skill networks (skills/pretrained/: $NEEDED)" ;;
+  pretrained) SKILLS_TEXT="the skill networks of $SKILLS_DIR/ ($NEEDED)" ;;
   oracle) SKILLS_TEXT="the env's privileged expert (oracle)${MISSING:+; not shipped:$MISSING}" ;;
   *) echo "demo: VLMHRL_DEMO_SKILLS must be pretrained or oracle" >&2; exit 1 ;;
 esac
@@ -68,7 +71,7 @@ CLI() { "$CLI_BIN" --server "$ADDR" "$@"; }
 step "1. vlmhrl-server on $ADDR: Flamingo policy (small, untrained, seed $MODEL_SEED), skills: $SKILLS_TEXT"
 "$SERVER_BIN" --listen "$ADDR" --metrics-listen "" --db "$OUT/demo.db" \
   --checkpoint-dir "$OUT/checkpoints" --policy flamingo --model-preset small --model-seed "$MODEL_SEED" \
-  --skills "$SKILLS" --log-level info > "$OUT/server.stdout" 2> "$OUT/server.log" &
+  --skills "$SKILLS" --skills-dir "$SKILLS_DIR" --log-level info > "$OUT/server.stdout" 2> "$OUT/server.log" &
 SERVER_PID=$!
 cleanup() { kill "$SERVER_PID" 2>/dev/null || true; }
 trap cleanup EXIT
@@ -83,7 +86,7 @@ head -5 "$OUT/info.txt"
 
 step "2. Before training: $EPISODES greedy evaluation episodes of $LEVEL (policy v1)"
 "$AGENT_BIN" --server "$ADDR" --level "$LEVEL" --episodes "$EPISODES" --concurrency 2 \
-  --skills "$SKILLS" --seed 5000 --greedy --eval --quiet --record "$OUT/before.gif" | tee "$OUT/before.txt"
+  --skills "$SKILLS" --skills-dir "$SKILLS_DIR" --seed 5000 --greedy --eval --quiet --record "$OUT/before.gif" | tee "$OUT/before.txt"
 
 if [ "$SOURCE" = reported ]; then
   step "3. Training the high-level policy through the CLI from the agents' reports ($FRAMES frames, PPO)"
@@ -97,7 +100,7 @@ rm -f "$OUT/.train-done" "$OUT/during.txt" "$OUT/during.log"
   i=0
   while [ ! -e "$OUT/.train-done" ]; do
     "$AGENT_BIN" --server "$ADDR" --level "$LEVEL" --episodes 8 --concurrency 2 \
-      --skills "$SKILLS" --seed $(( 9000 + 8 * i )) --quiet >> "$OUT/during.txt" \
+      --skills "$SKILLS" --skills-dir "$SKILLS_DIR" --seed $(( 9000 + 8 * i )) --quiet >> "$OUT/during.txt" \
       2>> "$OUT/during.log" || true
     i=$(( i + 1 ))
   done
@@ -128,7 +131,7 @@ CLI jobs
 
 step "4. After training: the same $EPISODES greedy evaluation episodes (newest policy)"
 "$AGENT_BIN" --server "$ADDR" --level "$LEVEL" --episodes "$EPISODES" --concurrency 2 \
-  --skills "$SKILLS" --seed 5000 --greedy --eval --quiet --record "$OUT/after.gif" | tee "$OUT/after.txt"
+  --skills "$SKILLS" --skills-dir "$SKILLS_DIR" --seed 5000 --greedy --eval --quiet --record "$OUT/after.gif" | tee "$OUT/after.txt"
 
 step "5. Graceful stop (SIGTERM)"
 kill -TERM "$SERVER_PID"

@@ -33,7 +33,7 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
   std::vector<std::vector<int32_t>> words(B);
   std::vector<float> memory(static_cast<size_t>(B) * kMemorySize, 0.0f), mask(B, 0.0f);
   std::vector<int32_t> act(B), packed, lens;
-  std::vector<uint8_t> done(B);
+  std::vector<uint8_t> done(B), truncated(B);
   std::vector<double> rewards(B);
   StepCache cache;
   model::Rng rng(seed ^ 0xA5A5A5A5ull);
@@ -41,7 +41,7 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
   if (batch_stats) {
     saved_buffers.assign(model.buffers().data(), model.buffers().data() + model.buffers().size());
   }
-  int next = 0, finished = 0, successes = 0;
+  int next = 0, finished = 0, successes = 0, failed_at_step_limit = 0, failed_early = 0;
   double rsum = 0.0, rsq = 0.0, steps_sum = 0.0;
   auto start = [&](int slot) {
     episode_of[slot] = next;
@@ -107,6 +107,7 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
         const env::StepResult r = envs[s].step(static_cast<env::Action>(act[j]));
         rewards[j] = r.reward;
         done[j] = r.done();
+        truncated[j] = r.truncated;
         if (!r.done()) envs[s].observe(obs.data() + static_cast<size_t>(s) * kObsBytes);
       }
     });
@@ -120,7 +121,13 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
         ++finished;
         rsum += ret[s];
         rsq += ret[s] * ret[s];
-        if (ret[s] > 0.0) ++successes;
+        if (ret[s] > 0.0) {
+          ++successes;
+        } else if (truncated[j]) {
+          ++failed_at_step_limit;
+        } else {
+          ++failed_early;
+        }
         steps_sum += envs[s].step_count();
         if (next < episodes) {
           start(s);
@@ -139,6 +146,8 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
   r.return_mean = rsum / episodes;
   r.return_std = std::sqrt(std::max(0.0, rsq / episodes - r.return_mean * r.return_mean));
   r.steps_mean = steps_sum / episodes;
+  r.failed_at_step_limit = failed_at_step_limit;
+  r.failed_early = failed_early;
   return r;
 }
 

@@ -165,9 +165,9 @@ int main(int argc, char** argv) {
                                       eval_batch_stats);
       std::printf(
           "skill %s level %s episodes %d success_rate %.4f return_mean %.4f return_std %.4f "
-          "steps_mean %.2f\n",
+          "steps_mean %.2f failed_at_step_limit %d failed_early %d\n",
           sname.c_str(), level.c_str(), r.episodes, r.success_rate, r.return_mean, r.return_std,
-          r.steps_mean);
+          r.steps_mean, r.failed_at_step_limit, r.failed_early);
       if (!save_to.empty()) {
         for (const char* k : {"format", "config", "vocab", "adam_steps"}) meta.erase(k);
         meta["skill"] = sname;

@@ -259,6 +259,9 @@ TEST(SkillLibrary, ShippedSkillsSolveTheirBasicLevels) {
     const Metadata meta = load_checkpoint(f.path().string(), net, vocab);
     const EvalResult r = evaluate(net, vocab, meta.at("level"), 200, /*seed=*/1234);
     EXPECT_GE(r.success_rate, 0.93) << f.path();
+    // Every failure is counted once, by how it ended.
+    EXPECT_EQ(std::lround(r.success_rate * 200) + r.failed_at_step_limit + r.failed_early, 200)
+        << f.path();
     ++checked;
   }
   if (checked == 0) GTEST_SKIP() << "no skills in " << SkillLibrary::default_dir();

@@ -17,6 +17,9 @@ struct EvalResult {
   double success_rate = 0.0;  // raw return > 0
   double return_mean = 0.0, return_std = 0.0;
   double steps_mean = 0.0;
+  // Failed episodes by how they ended: at the step limit (wandering, loops) or earlier, by a
+  // terminating wrong action (e.g. picking up another object than the mission's).
+  int failed_at_step_limit = 0, failed_early = 0;
 };
 
 uint64_t eval_seed(uint64_t seed, int episode);
