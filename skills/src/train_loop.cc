@@ -33,6 +33,7 @@ int run_training(const TrainJob& job) {
   const fs::path state_path = job.out_dir / "state.safetensors";
   const fs::path best_path = job.out_dir / "best.safetensors";
   const fs::path final_path = job.out_dir / "final.safetensors";
+  const fs::path confirmed_path = job.out_dir / "confirmed.safetensors";
   const fs::path csv_path = job.out_dir / "eval.csv";
 
   ACModel model(job.config.seed);
@@ -65,6 +66,14 @@ int run_training(const TrainJob& job) {
       std::fprintf(stderr, "[%s] already finished: %s\n", job.name.c_str(), final_path.c_str());
       return 0;
     }
+  }
+  // The best confirmation so far lives in its file's metadata, so it survives restarts.
+  double best_confirmed = -1.0;
+  if (fs::exists(confirmed_path)) {
+    ACModel scratch;
+    Vocab scratch_vocab;
+    best_confirmed =
+        meta_double(load_checkpoint(confirmed_path, scratch, scratch_vocab), "eval_success", -1);
   }
   const bool new_csv = !fs::exists(csv_path);
   std::ofstream csv(csv_path, std::ios::app);
@@ -180,16 +189,20 @@ int run_training(const TrainJob& job) {
             evaluate(model, vocab, job.config.level, job.confirm_episodes, job.config.seed + 1000);
         std::fprintf(stderr, "[%s confirm] %d episodes: success %.4f return %.4f\n",
                      job.name.c_str(), conf.episodes, conf.success_rate, conf.return_mean);
+        Metadata confirmed = base_meta();
+        confirmed["eval_success"] = fmt(conf.success_rate, 4);
+        confirmed["eval_return"] = fmt(conf.return_mean, 4);
+        confirmed["eval_episodes"] = std::to_string(conf.episodes);
+        if (conf.success_rate > best_confirmed) {
+          best_confirmed = conf.success_rate;
+          save_checkpoint(confirmed_path, model, vocab, confirmed);
+        }
         if (conf.success_rate >= job.target_success) {
           best_success = conf.success_rate;
           best_return = conf.return_mean;
           best_frames = trainer.frames();
-          Metadata m = base_meta();
-          m["eval_success"] = fmt(conf.success_rate, 4);
-          m["eval_return"] = fmt(conf.return_mean, 4);
-          m["eval_episodes"] = std::to_string(conf.episodes);
-          save_checkpoint(best_path, model, vocab, m);
-          save_checkpoint(final_path, model, vocab, m);
+          save_checkpoint(best_path, model, vocab, confirmed);
+          save_checkpoint(final_path, model, vocab, confirmed);
           status = "done";
           save_state();
           std::fprintf(stderr, "[%s] target reached: %s\n", job.name.c_str(), final_path.c_str());

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "vlmhrl/skills/checkpoint.h"
+#include "vlmhrl/skills/library.h"
 #include "vlmhrl/skills/trainer.h"
 
 namespace vlmhrl::skills {
@@ -162,6 +163,53 @@ TEST(TrainLoop, ReportsProgressAndStopsWithACheckpointWhenCancelled) {
   EXPECT_EQ(seen.front().frames, 160);
   EXPECT_EQ(seen.back().frames, 200);
   EXPECT_TRUE(fs::exists(dir / "final.safetensors"));
+  fs::remove_all(dir);
+}
+
+// A confirmation run keeps its weights in confirmed.safetensors with its result, whether or
+// not it reaches the stop target: warm-started from the shipped OpenBox, a target of 1.0 is
+// met by the 4-episode evaluation but not (here) by the 40-episode confirmation, so the job
+// runs on to its budget; with a target of 0.5 the same job stops with them as final.
+TEST(TrainLoop, KeepsTheBestConfirmationRunsWeights) {
+  const fs::path shipped = SkillLibrary::default_dir() / "OpenBox.safetensors";
+  if (!fs::exists(shipped)) GTEST_SKIP() << "no " << shipped;
+  const fs::path dir =
+      fs::temp_directory_path() / ("vlmhrl_skills_confirm_" + std::to_string(::getpid()));
+  fs::remove_all(dir);
+  TrainJob job;
+  job.name = job.skill = "OpenBox";
+  job.config = tiny_pickup_config();
+  job.config.level = "OpenBoxLocalR2";
+  job.frames = 40;
+  job.eval_every = 1;
+  job.eval_gate = 0.0;
+  job.eval_episodes = 4;
+  job.confirm_episodes = 40;
+  job.target_success = 1.0;
+  job.log_every = 0;
+  job.out_dir = dir;
+  job.init_weights = shipped;
+  ASSERT_EQ(run_training(job), 0);
+  ACModel m;
+  Vocab v;
+  ASSERT_TRUE(fs::exists(dir / "confirmed.safetensors")) << "the evaluation did not reach 1.0";
+  const Metadata first = load_checkpoint(dir / "confirmed.safetensors", m, v);
+  EXPECT_EQ(first.at("eval_episodes"), "40");
+  const double confirmed = std::stod(first.at("eval_success"));
+  ASSERT_LT(confirmed, 1.0) << "all 40 confirmation episodes succeeded";
+  EXPECT_GT(confirmed, 0.5);
+  EXPECT_EQ(load_checkpoint(dir / "state.safetensors", m, v).at("status"), "done");
+
+  // The same job with a target of 0.5 stops at its first confirmation, and its final weights
+  // are the confirmed ones.
+  fs::remove_all(dir);
+  job.target_success = 0.5;
+  ASSERT_EQ(run_training(job), 0);
+  const Metadata final_meta = load_checkpoint(dir / "final.safetensors", m, v);
+  EXPECT_EQ(final_meta.at("eval_episodes"), "40");
+  EXPECT_EQ(final_meta.at("eval_success"), first.at("eval_success"));  // same seeds, same run
+  EXPECT_EQ(load_checkpoint(dir / "confirmed.safetensors", m, v).at("eval_success"),
+            first.at("eval_success"));
   fs::remove_all(dir);
 }
 

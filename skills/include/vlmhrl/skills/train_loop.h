@@ -6,8 +6,9 @@
 //
 // Files in out_dir: state.safetensors (weights, running stats, vocab, Adam, counters),
 // best.safetensors (weights of the best evaluation), final.safetensors (weights when the job
-// finished: the best), eval.csv (frames,return_mean,return_std,success_rate,policy_loss,
-// value_loss,entropy,fps).
+// finished: the best), confirmed.safetensors (weights of the best confirmation run so far,
+// with its result: a checkpoint that clears a lower bar than the target), eval.csv
+// (frames,return_mean,return_std,success_rate,policy_loss, value_loss,entropy,fps).
 #pragma once
 
 #include <atomic>
