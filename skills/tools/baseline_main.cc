@@ -6,6 +6,7 @@
 #include <exception>
 #include <string>
 
+#include "stop_signal.h"
 #include "vlmhrl/model/threads.h"
 #include "vlmhrl/skills/train_loop.h"
 
@@ -40,7 +41,9 @@ int main(int argc, char** argv) {
     job.out_dir = out_dir.empty()
                       ? "out/baseline/" + job.config.level + "-s" + std::to_string(job.config.seed)
                       : out_dir;
-    return skills::run_training(job);
+    job.cancel = skills::stop_on_signals();
+    skills::run_training(job);  // a signal stops it with its state saved: rerun to resume
+    return 0;
   } catch (const std::exception& e) {
     std::fprintf(stderr, "vlmhrl-baseline: %s\n", e.what());
     return 1;

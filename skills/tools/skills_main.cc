@@ -6,6 +6,7 @@
 #include <exception>
 #include <string>
 
+#include "stop_signal.h"
 #include "vlmhrl/model/threads.h"
 #include "vlmhrl/skills/checkpoint.h"
 #include "vlmhrl/skills/evaluate.h"
@@ -125,7 +126,9 @@ int main(int argc, char** argv) {
       job.config.bc_greedy = bc_greedy && !bc_sample;
       job.config.bc_expert_seen_cells = bc_expert == "seen";
       job.out_dir = out_dir.empty() ? "out/skills/" + sname : out_dir;
-      return skills::run_training(job);
+      job.cancel = skills::stop_on_signals();
+      skills::run_training(job);  // a signal stops it with its state saved: rerun to resume
+      return 0;
     }
     if (*probe) {
       pcfg.level = std::string(skills::basic_level(skill));
