@@ -20,8 +20,10 @@ services:
         condition: service_healthy
     deploy:
       replicas: 3
+    # The shipped OpenBox and Pickup networks run the subgoals on each robot.
     entrypoint: ["vlmhrl-agent", "--server", "server:50051",
                  "--level", "DiscoverHiddenBallBlueBoxR2",
+                 "--skills", "pretrained", "--skills-dir", "/usr/local/share/vlmhrl/skills",
                  "--episodes", "1000", "--concurrency", "4"]
 
 volumes:
