@@ -18,9 +18,9 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// The partially trained GoTo network kept in the repository (a real policy, not a random one).
-fs::path partial_dir() {
-  return skills::SkillLibrary::default_dir() / "partial";
+// The shipped skill networks (real policies, not random ones); GoTo among them.
+fs::path shipped_dir() {
+  return skills::SkillLibrary::default_dir();
 }
 
 const env::Subgoal& subgoal_with_text(const std::string& text) {
@@ -57,7 +57,7 @@ std::vector<uint8_t> by_hand(env::Env& e, const std::vector<env::Subgoal>& sgs, 
 }
 
 TEST(PretrainedSkills, ActLikeTheSkillRunnerAndKeepMemoryWithinOneSubgoalId) {
-  const auto exec = load_pretrained_skills(partial_dir());
+  const auto exec = load_pretrained_skills(shipped_dir());
   ASSERT_TRUE(exec->library().has(env::Skill::GoTo));
   const auto level = env::make_level("GoToLocalR2");
   int successes = 0;
@@ -77,18 +77,18 @@ TEST(PretrainedSkills, ActLikeTheSkillRunnerAndKeepMemoryWithinOneSubgoalId) {
       if (r.outcome == SubgoalOutcome::kSuccess || r.episode_done) break;
       previous = sg.id;
     }
-    const auto library = skills::SkillLibrary::load(partial_dir());
+    const auto library = skills::SkillLibrary::load(shipped_dir());
     EXPECT_EQ(through_executor, by_hand(copy, {sg, sg}, 6, library)) << seed;
   }
   EXPECT_GT(successes, 0);  // the trained network does reach its targets
 }
 
-// A folder with the partial GoTo alone, whatever else partial/ holds.
+// A folder with the shipped GoTo alone, whatever else ships.
 fs::path goto_only_dir() {
   const fs::path dir =
       fs::temp_directory_path() / ("vlmhrl_goto_only_" + std::to_string(::getpid()));
   fs::create_directories(dir);
-  fs::copy_file(partial_dir() / "GoTo.safetensors", dir / "GoTo.safetensors",
+  fs::copy_file(shipped_dir() / "GoTo.safetensors", dir / "GoTo.safetensors",
                 fs::copy_options::overwrite_existing);
   return dir;
 }
@@ -127,7 +127,7 @@ TEST(PretrainedSkills, FactoryNamesAFolderWithoutSkills) {
     EXPECT_NE(std::string(err.what()).find(empty.string()), std::string::npos) << err.what();
   }
   fs::remove_all(empty);
-  EXPECT_EQ(make_skill_executor("pretrained", partial_dir().string())->name(), "pretrained");
+  EXPECT_EQ(make_skill_executor("pretrained", shipped_dir().string())->name(), "pretrained");
 }
 
 }  // namespace
