@@ -33,7 +33,7 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
   std::vector<std::vector<int32_t>> words(B);
   std::vector<float> memory(static_cast<size_t>(B) * kMemorySize, 0.0f), mask(B, 0.0f);
   std::vector<int32_t> act(B), packed, lens;
-  std::vector<uint8_t> done(B), truncated(B);
+  std::vector<uint8_t> done(B);
   std::vector<double> rewards(B);
   StepCache cache;
   model::Rng rng(seed ^ 0xA5A5A5A5ull);
@@ -107,7 +107,6 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
         const env::StepResult r = envs[s].step(static_cast<env::Action>(act[j]));
         rewards[j] = r.reward;
         done[j] = r.done();
-        truncated[j] = r.truncated;
         if (!r.done()) envs[s].observe(obs.data() + static_cast<size_t>(s) * kObsBytes);
       }
     });
@@ -123,7 +122,7 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
         rsq += ret[s] * ret[s];
         if (ret[s] > 0.0) {
           ++successes;
-        } else if (truncated[j]) {
+        } else if (envs[s].step_count() >= envs[s].max_steps()) {  // the env's truncation
           ++failed_at_step_limit;
         } else {
           ++failed_early;

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <string>
 
+#include "vlmhrl/model/safetensors.h"
 #include "vlmhrl/model/threads.h"
 #include "vlmhrl/skills/checkpoint.h"
 #include "vlmhrl/skills/evaluate.h"
@@ -68,13 +69,10 @@ int run_training(const TrainJob& job) {
     }
   }
   // The best confirmation so far lives in its file's metadata, so it survives restarts.
-  double best_confirmed = -1.0;
-  if (fs::exists(confirmed_path)) {
-    ACModel scratch;
-    Vocab scratch_vocab;
-    best_confirmed =
-        meta_double(load_checkpoint(confirmed_path, scratch, scratch_vocab), "eval_success", -1);
-  }
+  double best_confirmed =
+      fs::exists(confirmed_path)
+          ? meta_double(model::SafetensorsFile::open(confirmed_path).metadata(), "eval_success", -1)
+          : -1.0;
   const bool new_csv = !fs::exists(csv_path);
   std::ofstream csv(csv_path, std::ios::app);
   if (new_csv)

@@ -8,7 +8,7 @@
 // best.safetensors (weights of the best evaluation), final.safetensors (weights when the job
 // finished: the best), confirmed.safetensors (weights of the best confirmation run so far,
 // with its result: a checkpoint that clears a lower bar than the target), eval.csv
-// (frames,return_mean,return_std,success_rate,policy_loss, value_loss,entropy,fps).
+// (frames,return_mean,return_std,success_rate,policy_loss,value_loss,entropy,fps).
 #pragma once
 
 #include <atomic>
