@@ -87,6 +87,8 @@ void apply_config_json(const std::string& json_text, ServerConfig& c) {
       read_uint(v, key, c.batch_workers);
     } else if (key == "default_deadline_ms") {
       read_uint(v, key, c.default_deadline_ms);
+    } else if (key == "retry_pushback_ms") {
+      read_uint(v, key, c.retry_pushback_ms);
     } else if (key == "episode_idle_timeout_s") {
       read_uint(v, key, c.episode_idle_timeout_s);
     } else if (key == "default_history_mode") {
@@ -112,6 +114,8 @@ void apply_config_json(const std::string& json_text, ServerConfig& c) {
       read_uint(v, key, c.max_image_side);
     } else if (key == "job_workers") {
       read_uint(v, key, c.job_workers);
+    } else if (key == "max_train_jobs") {
+      read_uint(v, key, c.max_train_jobs);
     } else if (key == "shutdown_grace_ms") {
       read_uint(v, key, c.shutdown_grace_ms);
     } else if (key == "log_level") {
@@ -174,6 +178,7 @@ std::string config_to_json(const ServerConfig& c) {
   j["max_batch_delay_us"] = c.max_batch_delay_us;
   j["batch_workers"] = c.batch_workers;
   j["default_deadline_ms"] = c.default_deadline_ms;
+  j["retry_pushback_ms"] = c.retry_pushback_ms;
   j["episode_idle_timeout_s"] = c.episode_idle_timeout_s;
   j["default_history_mode"] = mode_name(c.default_history_mode);
   j["max_history_subgoals"] = c.max_history_subgoals;
@@ -182,6 +187,7 @@ std::string config_to_json(const ServerConfig& c) {
   j["max_image_bytes"] = c.max_image_bytes;
   j["max_image_side"] = c.max_image_side;
   j["job_workers"] = c.job_workers;
+  j["max_train_jobs"] = c.max_train_jobs;
   j["shutdown_grace_ms"] = c.shutdown_grace_ms;
   j["log_level"] = c.log_level;
   json tasks = json::object();
@@ -212,6 +218,9 @@ void validate_config(const ServerConfig& c) {
   require(c.batch_workers >= 1 && c.batch_workers <= 256, "batch_workers: must be in [1, 256]");
   require(c.job_workers >= 1 && c.job_workers <= 64, "job_workers: must be in [1, 64]");
   require(c.default_deadline_ms >= 1, "default_deadline_ms: must be at least 1");
+  require(c.retry_pushback_ms >= 1, "retry_pushback_ms: must be at least 1");
+  require(c.max_train_jobs >= c.job_workers,
+          "max_train_jobs: must be at least job_workers (" + std::to_string(c.job_workers) + ")");
   require(c.max_history_subgoals >= 1, "max_history_subgoals: must be at least 1");
   require(c.max_text_bytes >= 16, "max_text_bytes: must be at least 16");
   require(c.max_image_side >= 1, "max_image_side: must be at least 1");

@@ -10,6 +10,8 @@
 #include <opencv2/imgproc.hpp>
 #include <set>
 
+#include <google/protobuf/unknown_field_set.h>
+
 #include "vlmhrl/server/rng.h"
 
 namespace vlmhrl::server {
@@ -422,6 +424,13 @@ TrainTarget target_from_proto(int t) {
 
 TrainConfig train_config_from_proto(v1::TrainRequest& r, const TaskRegistry& registry,
                                     HistoryMode default_mode) {
+  // A job costs hours: a field this server does not know (a newer client, or mangled bytes)
+  // is refused rather than silently dropped.
+  const google::protobuf::UnknownFieldSet& unknown = r.GetReflection()->GetUnknownFields(r);
+  if (unknown.field_count() > 0) {
+    throw_invalid("request: field number " + std::to_string(unknown.field(0).number()) +
+                  " is not a TrainRequest field of this server");
+  }
   TrainConfig c;
   c.target = target_from_proto(r.target());
   if (c.target == TrainTarget::kSkill) {
@@ -500,6 +509,13 @@ TrainConfig train_config_from_proto(v1::TrainRequest& r, const TaskRegistry& reg
   if (r.eval_episodes() == 0) r.set_eval_episodes(100);
   if (r.eval_episodes() > 1'000'000) throw_invalid("eval_episodes: exceeds 1000000");
   if (r.label().size() > 256) throw_invalid("label: exceeds 256 bytes");
+  for (unsigned char ch : r.label()) {
+    if (ch < 0x20 || ch == 0x7F) throw_invalid("label: must not hold control characters");
+  }
+  if (r.eval_interval_frames() > r.frames()) {
+    throw_invalid("eval_interval_frames: " + std::to_string(r.eval_interval_frames()) +
+                  " exceeds frames " + std::to_string(r.frames()));
+  }
   if (r.init_checkpoint().size() > 4096) throw_invalid("init_checkpoint: exceeds 4096 bytes");
   if (!r.init_checkpoint().empty() && !std::filesystem::is_regular_file(r.init_checkpoint())) {
     throw_not_found("init_checkpoint: no such file \"" + r.init_checkpoint() + "\"");

@@ -210,6 +210,16 @@ v1::TrainJob JobManager::submit(const v1::TrainRequest& request) {
                          target_name(config.target) + " is linked into this server");
     }
     if (stopping_) throw_precondition("the server is shutting down");
+    const auto live = std::count_if(jobs_.begin(), jobs_.end(), [](const auto& kv) {
+      return !is_terminal(kv.second->proto.state());
+    });
+    if (static_cast<std::uint64_t>(live) >= options_.max_jobs) {
+      if (metrics_) metrics_->limit_hit("train_jobs");
+      throw RpcError(grpc::StatusCode::RESOURCE_EXHAUSTED,
+                     "train: " + std::to_string(live) +
+                         " jobs are queued or running (max_train_jobs " +
+                         std::to_string(options_.max_jobs) + "); retry when one has ended");
+    }
   }
   char id[32];
   std::snprintf(id, sizeof id, "job-%06llu",

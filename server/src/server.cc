@@ -44,8 +44,8 @@ struct Server::Impl {
         metrics(config.metrics_listen),
         store(config.db_path),
         policies(registry),
-        jobs({config.job_workers, config.checkpoint_dir, config.default_history_mode,
-              ValidationLimits::from(config)},
+        jobs({config.job_workers, config.max_train_jobs, config.checkpoint_dir,
+              config.default_history_mode, ValidationLimits::from(config)},
              store, policies, registry, &metrics),
         episodes(std::chrono::seconds(config.episode_idle_timeout_s)),
         batcher(

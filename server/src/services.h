@@ -57,42 +57,62 @@ struct ServiceState {
   std::string source_revision;
 };
 
-using SubgoalServiceBase =
-    v1::SubgoalService::WithCallbackMethod_ProposeSubgoal<v1::SubgoalService::Service>;
+// Every method reads its request bytes itself (wire.h): the unary calls as streamed unary,
+// WatchTrainJob as split streaming, ProposeSubgoal as a raw callback (it completes when the
+// batcher answers) and RunSkill as a raw bidi stream (registered in the constructor).
+using SubgoalServiceBase = v1::SubgoalService::WithRawCallbackMethod_ProposeSubgoal<
+    v1::SubgoalService::WithStreamedUnaryMethod_ReportSubgoalResult<
+        v1::SubgoalService::WithStreamedUnaryMethod_GetServerInfo<v1::SubgoalService::Service>>>;
 
 class SubgoalServiceImpl final : public SubgoalServiceBase {
  public:
-  explicit SubgoalServiceImpl(ServiceState& s) : s_(s) {}
+  explicit SubgoalServiceImpl(ServiceState& s);
   grpc::ServerUnaryReactor* ProposeSubgoal(grpc::CallbackServerContext* context,
-                                           const v1::ProposeSubgoalRequest* request,
-                                           v1::ProposeSubgoalResponse* response) override;
-  grpc::Status ReportSubgoalResult(grpc::ServerContext* context,
-                                   const v1::ReportSubgoalResultRequest* request,
-                                   v1::ReportSubgoalResultResponse* response) override;
-  grpc::Status RunSkill(
+                                           const grpc::ByteBuffer* request,
+                                           grpc::ByteBuffer* response) override;
+  grpc::Status StreamedReportSubgoalResult(
       grpc::ServerContext* context,
-      grpc::ServerReaderWriter<v1::RunSkillResponse, v1::RunSkillRequest>* stream) override;
-  grpc::Status GetServerInfo(grpc::ServerContext* context, const v1::GetServerInfoRequest* request,
-                             v1::ServerInfo* response) override;
+      grpc::ServerUnaryStreamer<v1::ReportSubgoalResultRequest, v1::ReportSubgoalResultResponse>*
+          stream) override;
+  grpc::Status StreamedGetServerInfo(
+      grpc::ServerContext* context,
+      grpc::ServerUnaryStreamer<v1::GetServerInfoRequest, v1::ServerInfo>* stream) override;
 
  private:
+  grpc::Status report(const v1::ReportSubgoalResultRequest& req,
+                      v1::ReportSubgoalResultResponse* resp);
+  void server_info(v1::ServerInfo* info) const;
+  grpc::Status run_skill(grpc::ServerContext* context,
+                         grpc::ServerReaderWriter<grpc::ByteBuffer, grpc::ByteBuffer>* stream);
   ServiceState& s_;
 };
 
-class TrainingServiceImpl final : public v1::TrainingService::Service {
+using TrainingServiceBase = v1::TrainingService::WithStreamedUnaryMethod_Train<
+    v1::TrainingService::WithStreamedUnaryMethod_GetTrainJob<
+        v1::TrainingService::WithStreamedUnaryMethod_ListTrainJobs<
+            v1::TrainingService::WithSplitStreamingMethod_WatchTrainJob<
+                v1::TrainingService::WithStreamedUnaryMethod_CancelTrainJob<
+                    v1::TrainingService::Service>>>>>;
+
+class TrainingServiceImpl final : public TrainingServiceBase {
  public:
   explicit TrainingServiceImpl(ServiceState& s) : s_(s) {}
-  grpc::Status Train(grpc::ServerContext* context, const v1::TrainRequest* request,
-                     v1::TrainJob* response) override;
-  grpc::Status GetTrainJob(grpc::ServerContext* context, const v1::GetTrainJobRequest* request,
-                           v1::TrainJob* response) override;
-  grpc::Status ListTrainJobs(grpc::ServerContext* context, const v1::ListTrainJobsRequest* request,
-                             v1::ListTrainJobsResponse* response) override;
-  grpc::Status WatchTrainJob(grpc::ServerContext* context, const v1::WatchTrainJobRequest* request,
-                             grpc::ServerWriter<v1::TrainProgress>* writer) override;
-  grpc::Status CancelTrainJob(grpc::ServerContext* context,
-                              const v1::CancelTrainJobRequest* request,
-                              v1::TrainJob* response) override;
+  grpc::Status StreamedTrain(
+      grpc::ServerContext* context,
+      grpc::ServerUnaryStreamer<v1::TrainRequest, v1::TrainJob>* stream) override;
+  grpc::Status StreamedGetTrainJob(
+      grpc::ServerContext* context,
+      grpc::ServerUnaryStreamer<v1::GetTrainJobRequest, v1::TrainJob>* stream) override;
+  grpc::Status StreamedListTrainJobs(
+      grpc::ServerContext* context,
+      grpc::ServerUnaryStreamer<v1::ListTrainJobsRequest, v1::ListTrainJobsResponse>* stream)
+      override;
+  grpc::Status StreamedWatchTrainJob(
+      grpc::ServerContext* context,
+      grpc::ServerSplitStreamer<v1::WatchTrainJobRequest, v1::TrainProgress>* stream) override;
+  grpc::Status StreamedCancelTrainJob(
+      grpc::ServerContext* context,
+      grpc::ServerUnaryStreamer<v1::CancelTrainJobRequest, v1::TrainJob>* stream) override;
 
  private:
   void check_admin(const grpc::ServerContext& context) const;

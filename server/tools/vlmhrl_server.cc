@@ -117,7 +117,7 @@ int main(int argc, char** argv) {
       admin_token_file, policy, log_level, history_mode;
   std::optional<std::uint64_t> max_receive, max_send;
   std::optional<std::uint32_t> queue_depth, batch_size, batch_delay, batch_workers, deadline, idle,
-      job_workers, grace;
+      job_workers, grace, max_jobs, pushback;
   app.add_option("--config", config_file, "JSON config file (keys as printed at start)");
   add(app, "--listen", listen, "gRPC address, host:port (default 127.0.0.1:50051)");
   add(app, "--metrics-listen", metrics_listen, "Prometheus address host:port; \"\" disables");
@@ -149,9 +149,14 @@ int main(int argc, char** argv) {
   add(app, "--max-batch-delay-us", batch_delay,
       "longest wait to fill a batch, microseconds (default 0)");
   add(app, "--batch-workers", batch_workers, "threads answering proposal batches (default 2)");
-  add(app, "--default-deadline-ms", deadline, "deadline of a proposal that has none");
+  add(app, "--default-deadline-ms", deadline,
+      "deadline of a proposal whose client set none (a client's own is honoured)");
   add(app, "--episode-idle-timeout-s", idle, "idle time after which an episode is dropped");
   add(app, "--job-workers", job_workers, "training jobs run at once (default 1)");
+  add(app, "--max-train-jobs", max_jobs,
+      "queued plus running jobs before Train answers RESOURCE_EXHAUSTED (default 16)");
+  add(app, "--retry-pushback-ms", pushback,
+      "retry hint of RESOURCE_EXHAUSTED answers, milliseconds (default 1000)");
   add(app, "--shutdown-grace-ms", grace, "how long a shutdown drains in-flight calls");
   add(app, "--log-level", log_level, "trace, debug, info, warn, error, critical or off");
   app.add_flag("--print-config", print_config, "print the resolved configuration and exit");
@@ -191,6 +196,8 @@ int main(int argc, char** argv) {
     if (deadline) c.default_deadline_ms = *deadline;
     if (idle) c.episode_idle_timeout_s = *idle;
     if (job_workers) c.job_workers = *job_workers;
+    if (max_jobs) c.max_train_jobs = *max_jobs;
+    if (pushback) c.retry_pushback_ms = *pushback;
     if (grace) c.shutdown_grace_ms = *grace;
     if (log_level) c.log_level = *log_level;
     vlmhrl::server::validate_config(c);

@@ -285,5 +285,57 @@ TEST_F(JobsTest, ShutdownEndsWatchStreams) {
   EXPECT_FALSE(seen.empty());
 }
 
+TEST_F(JobsTest, QueuedPlusRunningJobsAreCappedWithARetryHint) {
+  backend->hold = true;
+  server::ServerConfig config = test_config(dir);
+  config.max_train_jobs = 2;
+  config.retry_pushback_ms = 750;
+  Running r(config, components());
+  v1::TrainJob first, second, third;
+  ASSERT_TRUE(train(r, high_level(), &first).ok());
+  ASSERT_TRUE(train(r, high_level(), &second).ok());
+  grpc::ClientContext ctx;
+  set_deadline(ctx);
+  const grpc::Status refused = r.training->Train(&ctx, high_level(), &third);
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_NE(refused.error_message().find("max_train_jobs 2"), std::string::npos)
+      << refused.error_message();
+  const auto& trailers = ctx.GetServerTrailingMetadata();
+  const auto hint = trailers.find("grpc-retry-pushback-ms");
+  ASSERT_NE(hint, trailers.end());
+  EXPECT_EQ(std::string(hint->second.data(), hint->second.size()), "750");
+  // Once a job has ended there is room again.
+  v1::TrainJob cancelled;
+  grpc::ClientContext cancel_ctx;
+  set_deadline(cancel_ctx);
+  v1::CancelTrainJobRequest cancel;
+  cancel.set_job_id(second.id());
+  ASSERT_TRUE(r.training->CancelTrainJob(&cancel_ctx, cancel, &cancelled).ok());
+  wait_for(r, second.id(), v1::JOB_STATE_CANCELLED);
+  EXPECT_TRUE(train(r, high_level(), &third).ok());
+  backend->hold = false;
+}
+
+TEST_F(JobsTest, TrainRefusesUnknownFieldsAndBadLabels) {
+  Running r(test_config(dir), components());
+  v1::TrainJob job;
+  // Field 100 (varint 1) is not a TrainRequest field.
+  v1::TrainRequest with_unknown = high_level();
+  with_unknown.GetReflection()->MutableUnknownFields(&with_unknown)->AddVarint(100, 1);
+  grpc::Status st = train(r, with_unknown, &job);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("field number 100"), std::string::npos) << st.error_message();
+  v1::TrainRequest bad_label = high_level();
+  bad_label.set_label("two\nlines");
+  st = train(r, bad_label, &job);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("label"), std::string::npos);
+  v1::TrainRequest late_eval = high_level(1000);
+  late_eval.set_eval_interval_frames(5000);
+  st = train(r, late_eval, &job);
+  EXPECT_EQ(st.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
+  EXPECT_NE(st.error_message().find("eval_interval_frames"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace vlmhrl::server

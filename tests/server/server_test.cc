@@ -41,33 +41,14 @@ grpc::Status report(Running& r, const v1::ReportSubgoalResultRequest& req,
 
 // grpc.health.v1 Check through a generic call (HealthCheckRequest{string service = 1}).
 int health_status(Running& r, const std::string& service) {
-  grpc::GenericStub stub(r.channel);
   std::string req;
   req.push_back(0x0A);
   req.push_back(static_cast<char>(service.size()));
   req += service;
-  grpc::Slice slice(req);
-  grpc::ByteBuffer request(&slice, 1), response;
-  grpc::ClientContext ctx;
-  set_deadline(ctx);
-  std::mutex mu;
-  std::condition_variable cv;
-  bool done = false;
-  grpc::Status status;
-  stub.UnaryCall(&ctx, "/grpc.health.v1.Health/Check", grpc::StubOptions(), &request, &response,
-                 [&](grpc::Status s) {
-                   std::lock_guard lock(mu);
-                   status = s;
-                   done = true;
-                   cv.notify_all();
-                 });
-  std::unique_lock lock(mu);
-  cv.wait(lock, [&] { return done; });
-  if (!status.ok()) return -static_cast<int>(status.error_code());
-  std::vector<grpc::Slice> slices;
-  (void)response.Dump(&slices);
-  std::string bytes;
-  for (auto& s : slices) bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
+  const testing::RawReply reply =
+      testing::raw_unary(r.channel, "/grpc.health.v1.Health/Check", req);
+  if (!reply.status.ok()) return -static_cast<int>(reply.status.error_code());
+  const std::string& bytes = reply.bytes;
   if (bytes.empty()) return 0;  // status UNKNOWN(0) is the default, not serialized
   EXPECT_EQ(bytes[0], 0x08);
   return bytes.size() >= 2 ? bytes[1] : -100;
@@ -270,21 +251,32 @@ TEST_F(ServerTest, QueuedPastItsDeadline) {
   auto config = test_config(dir);
   config.batch_workers = 1;
   config.max_batch_size = 1;
-  config.default_deadline_ms = 50;  // applies to requests without a shorter deadline
+  config.default_deadline_ms = 50;  // applies to requests that set no deadline
   ServerComponents comp;
   comp.policy = std::make_shared<SlowPolicy>(1, 120);
   Running r(config, comp);
-  std::atomic<int> deadline{0};
+  std::atomic<int> default_expired{0}, own_expired{0}, own_ok{0};
   std::vector<std::thread> agents;
   for (int i = 0; i < 8; ++i) {
     agents.emplace_back([&, i] {
       v1::ProposeSubgoalResponse resp;
-      const grpc::Status st = propose(r, propose_request("d" + std::to_string(i)), &resp, 5000);
-      if (st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED) ++deadline;
+      grpc::ClientContext ctx;
+      const bool own_deadline = i % 2 == 1;  // a long deadline of its own: honoured
+      if (own_deadline) set_deadline(ctx, 20000);
+      const grpc::Status st =
+          r.subgoal->ProposeSubgoal(&ctx, propose_request("d" + std::to_string(i)), &resp);
+      const bool expired = st.error_code() == grpc::StatusCode::DEADLINE_EXCEEDED;
+      if (own_deadline) {
+        (expired ? own_expired : own_ok)++;
+      } else if (expired) {
+        ++default_expired;
+      }
     });
   }
   for (auto& t : agents) t.join();
-  EXPECT_GE(deadline.load(), 1);
+  EXPECT_GE(default_expired.load(), 1);
+  EXPECT_EQ(own_expired.load(), 0);
+  EXPECT_EQ(own_ok.load(), 4);
 }
 
 TEST_F(ServerTest, HealthLivenessAndReadiness) {
@@ -591,36 +583,6 @@ TEST_F(ServerTest, MetricsEndpointServesCounters) {
   EXPECT_GT(r.server->metrics_port(), 0);
 }
 
-// A skill that walks forward, then turns; counts its own steps to show memory per stream.
-class CountingSkill final : public SkillSession {
- public:
-  SkillStep step(const std::string&, const Observation&) override {
-    SkillStep s;
-    s.action = n_++ < 2 ? 2 : 1;
-    s.action_probs.fill(1.0F / kNumActions);
-    s.value = static_cast<float>(n_);
-    return s;
-  }
-  void reset() override { n_ = 0; }
-
- private:
-  int n_ = 0;
-};
-
-class TestSkills final : public SkillRunner {
- public:
-  std::vector<SkillDescription> skills() const override {
-    return {{"GoTo", "GoToLocal", 0.97, ""}};
-  }
-  std::string skill_for(const std::string& text) const override {
-    return text.rfind("go to", 0) == 0 ? "GoTo" : "";
-  }
-  std::unique_ptr<SkillSession> open(const std::string& skill) const override {
-    if (skill != "GoTo") throw std::invalid_argument("unknown skill " + skill);
-    return std::make_unique<CountingSkill>();
-  }
-};
-
 TEST_F(ServerTest, RunSkillStreamsActionsWithMemoryPerStream) {
   {
     Running r(test_config(dir));
@@ -637,7 +599,7 @@ TEST_F(ServerTest, RunSkillStreamsActionsWithMemoryPerStream) {
   }
   std::filesystem::remove_all(dir / "test.db");
   ServerComponents comp;
-  comp.skills = std::make_shared<TestSkills>();
+  comp.skills = std::make_shared<testing::TestSkills>();
   Running r(test_config(dir), comp);
   grpc::ClientContext ctx;
   auto stream = r.subgoal->RunSkill(&ctx);

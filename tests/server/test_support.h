@@ -2,18 +2,22 @@
 // controllable training backend, and an in-process server on 127.0.0.1.
 #pragma once
 
+#include <grpcpp/generic/generic_stub.h>
 #include <grpcpp/grpcpp.h>
 
 #include <atomic>
 #include <chrono>
+#include <condition_variable>
 #include <filesystem>
 #include <memory>
+#include <mutex>
 #include <random>
 #include <string>
 #include <thread>
 
 #include "vlmhrl/server/config.h"
 #include "vlmhrl/server/server.h"
+#include "vlmhrl/server/skill_runner.h"
 #include "vlmhrl/server/training.h"
 #include "vlmhrl/server/uniform_random_policy.h"
 #include "vlmhrl/v1/subgoal.grpc.pb.h"
@@ -147,6 +151,66 @@ class TestBackend final : public server::TrainingBackend {
   }
   std::string describe() const override { return "test backend"; }
 };
+
+// A skill that walks forward, then turns; counts its own steps to show memory per stream.
+class CountingSkill final : public server::SkillSession {
+ public:
+  server::SkillStep step(const std::string&, const server::Observation&) override {
+    server::SkillStep s;
+    s.action = n_++ < 2 ? 2 : 1;
+    s.action_probs.fill(1.0F / server::kNumActions);
+    s.value = static_cast<float>(n_);
+    return s;
+  }
+  void reset() override { n_ = 0; }
+
+ private:
+  int n_ = 0;
+};
+
+class TestSkills final : public server::SkillRunner {
+ public:
+  std::vector<server::SkillDescription> skills() const override {
+    return {{"GoTo", "GoToLocal", 0.97, ""}};
+  }
+  std::string skill_for(const std::string& text) const override {
+    return text.rfind("go to", 0) == 0 ? "GoTo" : "";
+  }
+  std::unique_ptr<server::SkillSession> open(const std::string& skill) const override {
+    if (skill != "GoTo") throw std::invalid_argument("unknown skill " + skill);
+    return std::make_unique<CountingSkill>();
+  }
+};
+
+// The status and reply bytes of a unary call that sends `request` as raw bytes.
+struct RawReply {
+  grpc::Status status;
+  std::string bytes;
+};
+inline RawReply raw_unary(const std::shared_ptr<grpc::Channel>& channel, const std::string& method,
+                          const std::string& request) {
+  grpc::GenericStub stub(channel);
+  grpc::Slice slice(request);
+  grpc::ByteBuffer request_bytes(&slice, 1), response;
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(5));
+  std::mutex mu;
+  std::condition_variable cv;
+  bool done = false;
+  RawReply reply;
+  stub.UnaryCall(&ctx, method, grpc::StubOptions(), &request_bytes, &response, [&](grpc::Status s) {
+    std::lock_guard lock(mu);
+    reply.status = s;
+    done = true;
+    cv.notify_all();
+  });
+  std::unique_lock lock(mu);
+  cv.wait(lock, [&] { return done; });
+  std::vector<grpc::Slice> slices;
+  (void)response.Dump(&slices);
+  for (auto& s : slices) reply.bytes.append(reinterpret_cast<const char*>(s.begin()), s.size());
+  return reply;
+}
 
 inline std::filesystem::path temp_dir(const std::string& name) {
   std::random_device rd;

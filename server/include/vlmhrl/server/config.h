@@ -42,7 +42,10 @@ struct ServerConfig {
   // one query after another; measured: 2 ms delay = +2 ms p50 on every proposal).
   std::uint32_t max_batch_delay_us = 0;
   std::uint32_t batch_workers = 2;
+  // The deadline of a proposal whose client set none; a client's own deadline is honoured.
   std::uint32_t default_deadline_ms = 10000;
+  // The retry hint (grpc-retry-pushback-ms) of every RESOURCE_EXHAUSTED answer.
+  std::uint32_t retry_pushback_ms = 1000;
   std::uint32_t episode_idle_timeout_s = 600;
   HistoryMode default_history_mode = HistoryMode::kFull;
 
@@ -53,8 +56,10 @@ struct ServerConfig {
   std::uint64_t max_image_bytes = 8ULL << 20;
   std::uint32_t max_image_side = 4096;
 
-  // Training.
+  // Training: jobs run at once, and queued plus running jobs beyond which Train answers
+  // RESOURCE_EXHAUSTED.
   std::uint32_t job_workers = 1;
+  std::uint32_t max_train_jobs = 16;
 
   // Process.
   std::uint32_t shutdown_grace_ms = 5000;

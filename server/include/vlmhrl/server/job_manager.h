@@ -30,6 +30,7 @@ class JobManager {
  public:
   struct Options {
     std::uint32_t workers = 1;
+    std::uint32_t max_jobs = 16;  // queued plus running; beyond it submit() is RESOURCE_EXHAUSTED
     std::string checkpoint_dir = "checkpoints";
     HistoryMode default_history_mode = HistoryMode::kFull;
     ValidationLimits limits;  // for re-reading reported episodes
