@@ -1,6 +1,5 @@
 #include "sweep.h"
 
-#include <openssl/evp.h>
 #include <signal.h>
 #include <sys/file.h>
 #include <sys/resource.h>
@@ -21,6 +20,7 @@
 #include <thread>
 #include <vector>
 
+#include "vlmhrl/agent/digest.h"
 #include "vlmhrl/agent/matrix.h"
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/skills/trainer.h"
@@ -98,20 +98,6 @@ std::string cpu_model() {
   const bool avx512 = flags.find(" avx512f ") != std::string::npos;
   const bool avx2 = flags.find(" avx2 ") != std::string::npos;
   return model + (avx512 ? " (AVX-512)" : avx2 ? " (AVX2, no AVX-512)" : " (no AVX2)");
-}
-
-std::string sha256_file(const fs::path& p) {
-  const std::string data = read_file(p);
-  unsigned char md[EVP_MAX_MD_SIZE];
-  unsigned int n = 0;
-  EVP_Digest(data.data(), data.size(), md, &n, EVP_sha256(), nullptr);
-  std::string hex;
-  char b[3];
-  for (unsigned int i = 0; i < n; ++i) {
-    std::snprintf(b, sizeof(b), "%02x", md[i]);
-    hex += b;
-  }
-  return hex;
 }
 
 std::string flag(const std::vector<std::string>& args, const std::string& name,

@@ -7,7 +7,9 @@
 #include <prometheus/registry.h>
 #include <prometheus/text_serializer.h>
 
+#include <algorithm>
 #include <sstream>
+#include <stdexcept>
 
 namespace vlmhrl::server {
 
@@ -94,7 +96,12 @@ struct Metrics::Impl {
 
 Metrics::Metrics(const std::string& listen) : impl_(std::make_unique<Impl>()) {
   if (!listen.empty()) {
-    impl_->exposer = std::make_unique<prometheus::Exposer>(listen);
+    try {
+      impl_->exposer = std::make_unique<prometheus::Exposer>(listen);
+    } catch (const std::exception& e) {
+      throw std::runtime_error("metrics_listen " + listen +
+                               ": cannot listen (address in use or not of this host): " + e.what());
+    }
     impl_->exposer->RegisterCollectable(impl_->registry);
   }
 }
@@ -119,6 +126,7 @@ void Metrics::set_active_episodes(std::size_t n) {
 }
 void Metrics::add_reports_stored(std::uint64_t n) {
   impl_->reports_stored.Increment(static_cast<double>(n));
+  impl_->reports_in_db.Increment(static_cast<double>(n));  // reports are never deleted
 }
 void Metrics::set_reports_total(std::uint64_t n) {
   impl_->reports_in_db.Set(static_cast<double>(n));
@@ -131,8 +139,10 @@ void Metrics::set_batch_size(std::size_t n) {
 }
 void Metrics::set_job_progress(const std::string& job, std::uint64_t frames, std::uint64_t target) {
   impl_->job_frames.Add({{"job", job}}).Set(static_cast<double>(frames));
-  impl_->job_progress.Add({{"job", job}})
-      .Set(target == 0 ? 0.0 : static_cast<double>(frames) / static_cast<double>(target));
+  // The last iteration may run past the budget: the fraction spent stops at 1.
+  const double ratio =
+      target == 0 ? 0.0 : static_cast<double>(frames) / static_cast<double>(target);
+  impl_->job_progress.Add({{"job", job}}).Set(std::min(ratio, 1.0));
 }
 void Metrics::set_policy_cache(const std::string& task, const PolicyCacheStats& st) {
   const std::string t = task.empty() ? "default" : task;

@@ -18,6 +18,25 @@
 #endif
 
 namespace vlmhrl::server {
+namespace {
+
+// The version of the initial default policy. Versions are never reused, so a new policy gets
+// one above every version the database has seen; the same policy as at the last start (same
+// identity) keeps the version it had, so a restart alone never makes reports look stale.
+std::uint64_t initial_policy_version(Store& store, const ServerConfig& config,
+                                     const ServerComponents& components) {
+  const std::uint64_t fresh = store.get_counter("max_policy_version") + 1;
+  std::string identity = components.initial_policy_identity;
+  if (!components.policy && config.policy == "uniform-random") identity = "uniform-random";
+  if (components.policy || identity.empty()) return fresh;
+  const std::string key = "initial_policy_version:" + identity;
+  const std::uint64_t known = store.get_counter(key);
+  if (known != 0) return known;
+  store.set_counter(key, fresh);
+  return fresh;
+}
+
+}  // namespace
 
 struct Server::Impl {
   ServerConfig config;
@@ -80,15 +99,14 @@ Server::Server(ServerConfig config, ServerComponents components)
       impl_->server->GetHealthCheckService()->SetServingStatus(kReadinessService, true);
     }
   });
-  // Versions are never reused: a restarted server starts above every version it published.
-  const std::uint64_t floor = m.store.get_counter("max_policy_version");
+  const std::uint64_t version = initial_policy_version(m.store, m.config, m.components);
   PolicyPtr initial = m.components.policy;
   if (!initial && m.config.policy == "uniform-random") {
-    initial = std::make_shared<UniformRandomPolicy>(floor + 1);
+    initial = std::make_shared<UniformRandomPolicy>(version);
   }
   if (!initial && m.config.policy != "uniform-random" && m.config.policy != "none" &&
       m.components.make_policy) {
-    initial = m.components.make_policy(floor + 1);
+    initial = m.components.make_policy(version);
   }
   if (!initial && m.config.policy == "flamingo") {
     throw std::invalid_argument(
@@ -97,7 +115,8 @@ Server::Server(ServerConfig config, ServerComponents components)
   }
   if (initial) {
     m.policies.publish("", initial);
-    m.store.set_counter("max_policy_version", std::max(floor, initial->version()));
+    m.store.set_counter("max_policy_version",
+                        std::max(m.store.get_counter("max_policy_version"), initial->version()));
   }
   for (const auto& [target, backend] : m.components.backends) {
     m.jobs.register_backend(target, backend);
@@ -124,6 +143,8 @@ void Server::start() {
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
+  // No SO_REUSEPORT: a second server on the same port must fail, not share the traffic.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.AddListeningPort(m.config.listen, grpc::InsecureServerCredentials(), &m.port);
   builder.SetMaxReceiveMessageSize(static_cast<int>(m.config.max_receive_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(m.config.max_send_message_bytes));
@@ -132,7 +153,8 @@ void Server::start() {
   m.server = builder.BuildAndStart();
   if (!m.server || m.port == 0) {
     m.server.reset();
-    throw std::runtime_error("listen " + m.config.listen + ": cannot bind");
+    throw std::runtime_error("listen " + m.config.listen +
+                             ": cannot bind (address in use, or not an address of this host)");
   }
   grpc::HealthCheckServiceInterface* health = m.server->GetHealthCheckService();
   health->SetServingStatus("", true);

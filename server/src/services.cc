@@ -153,6 +153,12 @@ std::size_t EpisodeTracker::touch(const std::string& key) {
   return last_seen_.size();
 }
 
+std::size_t EpisodeTracker::end(const std::string& key) {
+  std::lock_guard lock(mu_);
+  last_seen_.erase(key);
+  return last_seen_.size();
+}
+
 std::size_t EpisodeTracker::size() const {
   std::lock_guard lock(mu_);
   return last_seen_.size();
@@ -214,7 +220,8 @@ grpc::ServerUnaryReactor* SubgoalServiceImpl::ProposeSubgoal(grpc::CallbackServe
             *response_bytes = to_bytes(response);
             s.metrics.observe_proposal(r.proposal.cache_hit);
             if (const PolicyPtr p = s.policies.get(task)) {
-              s.metrics.set_policy_cache(task, p->cache_stats());
+              const bool own = !task.empty() && p != s.policies.get("");
+              s.metrics.set_policy_cache(own ? task : "", p->cache_stats());
             }
             break;
           }
@@ -331,7 +338,9 @@ grpc::Status SubgoalServiceImpl::report(const v1::ReportSubgoalResultRequest& re
       throw_precondition("episode_id: the episode already ended after " +
                          std::to_string(out.stored_subgoals) + " subgoals");
   }
-  s_.metrics.set_active_episodes(s_.episodes.touch(req->run_id() + "/" + req->episode_id()));
+  const std::string episode_key = req->run_id() + "/" + req->episode_id();
+  s_.metrics.set_active_episodes(req->episode_done() ? s_.episodes.end(episode_key)
+                                                     : s_.episodes.touch(episode_key));
   resp->set_stored_subgoals(out.stored_subgoals);
   resp->set_policy_version(s_.policies.version(task_name));
   return grpc::Status::OK;

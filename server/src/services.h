@@ -25,12 +25,13 @@ namespace vlmhrl::server {
 
 const char* status_code_name(grpc::StatusCode code);
 
-// Episodes seen (proposal or report) within the idle timeout; the future per-episode
-// cache hangs off this.
+// Live episodes: seen (proposal or report) within the idle timeout and not yet ended by their
+// final report. touch() and end() return the count.
 class EpisodeTracker {
  public:
   explicit EpisodeTracker(std::chrono::seconds idle) : idle_(idle) {}
   std::size_t touch(const std::string& key);
+  std::size_t end(const std::string& key);
   std::size_t size() const;
 
  private:

@@ -18,6 +18,7 @@
 #include "vlmhrl/server/config.h"
 #include "vlmhrl/server/server.h"
 #ifdef VLMHRL_HAVE_SERVER_APP
+#include "vlmhrl/agent/digest.h"
 #include "vlmhrl/server_app/flamingo_policy.h"
 #include "vlmhrl/server_app/hrl_backend.h"
 #include "vlmhrl/server_app/skill_backend.h"
@@ -46,6 +47,11 @@ vlmhrl::server::ServerComponents make_components(const vlmhrl::server::ServerCon
   cache.max_episodes = c.policy_cache_episodes;
   cache.idle_timeout = std::chrono::seconds(c.episode_idle_timeout_s);
   if (c.policy == "flamingo") {
+    comp.initial_policy_identity =
+        c.model_checkpoint.empty()
+            ? "flamingo untrained preset=" + c.model_preset +
+                  " seed=" + std::to_string(c.model_seed)
+            : "flamingo checkpoint sha256=" + vlmhrl::agent::sha256_file(c.model_checkpoint);
     comp.make_policy = [c, tokenizer, cache](std::uint64_t version) -> vlmhrl::server::PolicyPtr {
       if (!c.model_checkpoint.empty()) {
         std::shared_ptr<const vlmhrl::model::FlamingoPolicy> m(

@@ -240,8 +240,8 @@ TEST_F(JobsTest, JobsSurviveARestartAndInterruptedOnesResume) {
   ASSERT_TRUE(train(r, high_level(), &next).ok());
   EXPECT_NE(next.id(), done_id);
   EXPECT_NE(next.id(), running_id);
-  // Published versions never go back: the restarted baseline starts above them.
-  EXPECT_GT(r.server->policies().version(""), 1U);
+  // The baseline's weights did not change, so neither did its version.
+  EXPECT_EQ(r.server->policies().version(""), 1U);
 }
 
 TEST_F(JobsTest, PublishedPoliciesAreReloadedAtStart) {
@@ -258,13 +258,13 @@ TEST_F(JobsTest, PublishedPoliciesAreReloadedAtStart) {
   }
   {
     Running r(config, components());  // the backend cannot load: the default serves
-    EXPECT_EQ(r.server->policies().version(testing::kTask), 3U);
+    EXPECT_EQ(r.server->policies().version(testing::kTask), 1U);
   }
   backend->loadable = true;
   Running r(config, components());
   EXPECT_EQ(backend->loaded_checkpoint, checkpoint);
   EXPECT_EQ(r.server->policies().version(testing::kTask), 2U) << "the trained policy is back";
-  EXPECT_EQ(r.server->policies().version(""), 4U) << "a fresh baseline version";
+  EXPECT_EQ(r.server->policies().version(""), 1U) << "the unchanged baseline keeps its version";
 }
 
 TEST_F(JobsTest, ShutdownEndsWatchStreams) {

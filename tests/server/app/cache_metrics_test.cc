@@ -41,7 +41,8 @@ TEST(CacheMetrics, EntriesAndEvictionsOfTheServingPolicyAreExported) {
     const auto at = text.find(series + " ");
     return at == std::string::npos ? -1.0 : std::stod(text.substr(at + series.size() + 1));
   };
-  const std::string task = std::string("task=\"") + testing::kTask + "\"";
+  // The default policy serves the task, so its cache is reported as the default's.
+  const std::string task = "task=\"default\"";
   auto event = [&](const char* name) {
     return value("vlmhrl_policy_cache_events{event=\"" + std::string(name) + "\"," + task + "}");
   };

@@ -22,13 +22,16 @@ class Metrics {
   void observe_rpc(const std::string& method, const std::string& code, double seconds);
   void set_queue_depth(std::size_t depth);
   void set_active_episodes(std::size_t episodes);
+  // Newly stored reports (counted in both the process's and the database's totals).
   void add_reports_stored(std::uint64_t n);
+  // The database's total at start.
   void set_reports_total(std::uint64_t n);
   void set_policy_version(const std::string& task, std::uint64_t version);
   void set_batch_size(std::size_t n);
   // One answered proposal; cache_hit: the policy's per-episode cache served part of it.
   void observe_proposal(bool cache_hit);
-  // The serving policy's cache for a task ("" = the default policy), sampled after proposals.
+  // The serving policy's cache, sampled after proposals: `task` names the task whose own policy
+  // it is, "" the default policy (which serves every task without one of its own).
   void set_policy_cache(const std::string& task, const PolicyCacheStats& stats);
   void set_job_progress(const std::string& job_id, std::uint64_t frames, std::uint64_t target);
   // A configured limit was hit ("queue_depth", "deadline", ...).

@@ -27,6 +27,10 @@ struct ServerComponents {
   // the initial default policy, which must carry `version` (above every version the
   // database has seen, so versions are never reused across restarts).
   std::function<PolicyPtr(std::uint64_t version)> make_policy;
+  // What make_policy builds, as a string that differs whenever the weights may (a checkpoint's
+  // digest, a fresh model's preset and seed). A restart with the same identity serves the
+  // same version as before; empty: a fresh version at every start.
+  std::string initial_policy_identity;
   std::map<TrainTarget, std::shared_ptr<TrainingBackend>> backends;
   // Why a target without a backend cannot be trained here; Train answers FAILED_PRECONDITION
   // with it (instead of the generic "no training backend is linked").
