@@ -357,8 +357,9 @@ int main(int argc, char** argv) {
       for (const auto& p : prefixes) hla.propose(p, agent::HistoryMode::kAbstract, false, 1);
     });
     agent::EpisodeCache cache(hla, agent::HistoryMode::kAbstract);
+    model::Arena scratch;
     const Timing incremental = time_it(min_time, [&] {
-      for (const auto& p : prefixes) cache.propose(p, false, 1);  // the first call rebuilds
+      for (const auto& p : prefixes) cache.propose(p, false, 1, scratch);  // the first rebuilds
     });
     const Timing last =
         time_it(min_time, [&] { hla.propose(v, agent::HistoryMode::kAbstract, false, 1); });

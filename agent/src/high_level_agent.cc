@@ -131,7 +131,17 @@ void EpisodeCache::reset(const EpisodeView& view) {
   last_logp_.clear();
 }
 
-ProposalResult EpisodeCache::propose(const EpisodeView& view, bool greedy, uint64_t seed) {
+size_t EpisodeCache::bytes() const {
+  size_t n = state_.bytes() + goal_.size() + initial_.size() + last_logp_.size() * sizeof(float);
+  for (const FinishedSubgoal& s : records_) n += s.text.size() + s.observations.size();
+  const TokenizedHistory& h = builder_.history();
+  n += h.ids.size() * sizeof(int32_t) + h.media_locations.size() +
+       h.media.size() * sizeof(h.media[0]);
+  return n;
+}
+
+ProposalResult EpisodeCache::propose(const EpisodeView& view, bool greedy, uint64_t seed,
+                                     model::Arena& scratch) {
   const model::FlamingoPolicy& policy = agent_.policy();
   const model::FlamingoConfig& mc = policy.config();
   validate(view, mc.image_bytes());
@@ -154,16 +164,16 @@ ProposalResult EpisodeCache::propose(const EpisodeView& view, bool greedy, uint6
     const size_t m = h.media.size() - media_done_;
     std::vector<int32_t> index(m);
     for (size_t k = 0; k < m; ++k) index[k] = static_cast<int32_t>(media_done_ + k);
-    arena_.reset();
+    scratch.reset();
     model::TensorView latents;
     if (m > 0) {
       model::FlamingoEncodePass enc;
-      latents = encode_images_shared(policy, enc, images, index, arena_);
+      latents = encode_images_shared(policy, enc, images, index, scratch);
     }
     const model::FlamingoOutputs out = policy.extend_latents(
         state_, latents, std::span<const int32_t>(h.ids).subspan(tokens_done_),
         std::span<const uint8_t>(h.media_locations).subspan(tokens_done_), agent_.actions().mask(),
-        arena_);
+        scratch);
     tokens_done_ = h.ids.size();
     media_done_ = h.media.size();
     const int64_t A = mc.heads.num_actions;

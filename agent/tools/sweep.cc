@@ -21,6 +21,7 @@
 #include <vector>
 
 #include "vlmhrl/agent/digest.h"
+#include "vlmhrl/agent/host.h"
 #include "vlmhrl/agent/matrix.h"
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/skills/trainer.h"
@@ -83,21 +84,6 @@ std::string source_revision() {
   const bool dirty =
       !command_output("git status --porcelain --untracked-files=no 2>/dev/null").empty();
   return dirty ? rev + "-dirty" : rev;
-}
-
-// The model name and the vector units that decide the engine's kernels (hosts vary: some
-// report only "AMD EPYC").
-std::string cpu_model() {
-  std::ifstream f("/proc/cpuinfo");
-  std::string line, model = "unknown", flags;
-  while (std::getline(f, line)) {
-    if (line.starts_with("model name") && model == "unknown")
-      model = line.substr(line.find(':') + 2);
-    if (line.starts_with("flags") && flags.empty()) flags = line + " ";
-  }
-  const bool avx512 = flags.find(" avx512f ") != std::string::npos;
-  const bool avx2 = flags.find(" avx2 ") != std::string::npos;
-  return model + (avx512 ? " (AVX-512)" : avx2 ? " (AVX2, no AVX-512)" : " (no AVX2)");
 }
 
 std::string flag(const std::vector<std::string>& args, const std::string& name,

@@ -1,5 +1,6 @@
 #include "vlmhrl/model/arena.h"
 
+#include <algorithm>
 #include <cstdlib>
 #include <cstring>
 #include <new>
@@ -43,6 +44,13 @@ FloatBuffer::FloatBuffer(size_t n) : size_(n) {
 
 void FloatBuffer::fill(float v) {
   for (size_t i = 0; i < size_; ++i) data_[i] = v;
+}
+
+void FloatBuffer::reserve(size_t needed, size_t keep) {
+  if (needed <= size_) return;
+  FloatBuffer grown(std::max(needed, size_ + size_ / 2));
+  if (keep > 0) std::memcpy(grown.data(), data(), std::min(keep, size_) * sizeof(float));
+  *this = std::move(grown);
 }
 
 Arena::Arena(size_t initial_floats) {

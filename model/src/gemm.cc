@@ -158,10 +158,13 @@ void pack_b(bool tb, const float* B, int64_t ldb, int64_t k0, int64_t kc, int64_
 }
 
 // C[R rows, 32 cols (mask)] (op)= alpha * Apanel * Bpanel, R <= kMR.
-// beta_mode: 0 overwrite, 1 accumulate, 2 C = beta C + alpha acc.
-template <int R>
-void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, float* c,
-                  int64_t ldc, __mmask16 m0, __mmask16 m1, float alpha, int beta_mode, float beta) {
+// beta_mode: 0 overwrite, 1 accumulate, 2 C = beta C + alpha acc. kDirect: b is B itself
+// (stored [K,N], k-th row at b + k * ldbk, 32 columns), not a packed panel; the arithmetic is
+// the same.
+template <int R, bool kDirect>
+void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict b, int64_t ldbk,
+                  float* c, int64_t ldc, __mmask16 m0, __mmask16 m1, float alpha, int beta_mode,
+                  float beta) {
   __m512 acc0[R], acc1[R];
 #pragma GCC unroll 12
   for (int r = 0; r < R; ++r) {  // the C tile is read or written after the k loop
@@ -172,8 +175,9 @@ void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict
   }
 #pragma GCC unroll 2
   for (int64_t k = 0; k < kc; ++k) {
-    const __m512 b0 = _mm512_load_ps(b + k * kNR);
-    const __m512 b1 = _mm512_load_ps(b + k * kNR + 16);
+    const __m512 b0 = kDirect ? _mm512_loadu_ps(b + k * ldbk) : _mm512_load_ps(b + k * kNR);
+    const __m512 b1 =
+        kDirect ? _mm512_loadu_ps(b + k * ldbk + 16) : _mm512_load_ps(b + k * kNR + 16);
     const float* ak = a + k * kMR;
 #pragma GCC unroll 12
     for (int r = 0; r < R; ++r) {
@@ -200,12 +204,42 @@ void micro_kernel(int64_t kc, const float* __restrict a, const float* __restrict
   }
 }
 
-using Kernel = void (*)(int64_t, const float*, const float*, float*, int64_t, __mmask16, __mmask16,
-                        float, int, float);
-constexpr Kernel kKernels[kMR + 1] = {
-    nullptr,          micro_kernel<1>,  micro_kernel<2>, micro_kernel<3>, micro_kernel<4>,
-    micro_kernel<5>,  micro_kernel<6>,  micro_kernel<7>, micro_kernel<8>, micro_kernel<9>,
-    micro_kernel<10>, micro_kernel<11>, micro_kernel<12>};
+using Kernel = void (*)(int64_t, const float*, const float*, int64_t, float*, int64_t, __mmask16,
+                        __mmask16, float, int, float);
+
+constexpr Kernel kKernels[kMR + 1] = {nullptr,
+                                      micro_kernel<1, false>,
+                                      micro_kernel<2, false>,
+                                      micro_kernel<3, false>,
+                                      micro_kernel<4, false>,
+                                      micro_kernel<5, false>,
+                                      micro_kernel<6, false>,
+                                      micro_kernel<7, false>,
+                                      micro_kernel<8, false>,
+                                      micro_kernel<9, false>,
+                                      micro_kernel<10, false>,
+                                      micro_kernel<11, false>,
+                                      micro_kernel<12, false>};
+constexpr Kernel kDirectKernels[kMR + 1] = {nullptr,
+                                            micro_kernel<1, true>,
+                                            micro_kernel<2, true>,
+                                            micro_kernel<3, true>,
+                                            micro_kernel<4, true>,
+                                            micro_kernel<5, true>,
+                                            micro_kernel<6, true>,
+                                            micro_kernel<7, true>,
+                                            micro_kernel<8, true>,
+                                            micro_kernel<9, true>,
+                                            micro_kernel<10, true>,
+                                            micro_kernel<11, true>,
+                                            micro_kernel<12, true>};
+
+// Products with few rows (a few new tokens through the LM on a cached proposal) read a B
+// [K,N] that lies in L2 in place, as on AVX2 below: each B panel serves at most two row
+// panels, so packing it costs more than the products (the packing was 13% of a served
+// proposal's CPU in a profile of vlmhrl-server under vlmhrl-bench-serve).
+constexpr int64_t kDirectBMaxM = 2 * kMR;
+constexpr int64_t kDirectBMaxFloats = int64_t{1} << 17;  // 512 KiB
 
 // One thread's share: C[0:m, 0:n] with A, B, C already offset to the share.
 void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, const float* A,
@@ -238,10 +272,14 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, 
         const int64_t cols = std::min(kNR, n - jr);
         __mmask16 m0, m1;
         masks(cols, m0, m1);
-        pack_b(tb, B, ldb, pc, kc, jr, cols, bp);
+        const bool direct = !tb && m <= kDirectBMaxM && K * ldb <= kDirectBMaxFloats && cols == kNR;
+        if (!direct) pack_b(tb, B, ldb, pc, kc, jr, cols, bp);
+        const float* b = direct ? B + pc * ldb + jr : bp;
+        const Kernel* kernels = direct ? kDirectKernels : kKernels;
         for (int64_t ir = 0; ir < m; ir += kMR) {
           const int64_t rows = std::min(kMR, m - ir);
-          kKernels[rows](kc, ap + ir * kc, bp, C + ir * ldc + jr, ldc, m0, m1, alpha, mode, beta);
+          kernels[rows](kc, ap + ir * kc, b, ldb, C + ir * ldc + jr, ldc, m0, m1, alpha, mode,
+                        beta);
         }
       }
     }
@@ -262,8 +300,8 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, 
           masks(cols, m0, m1);
           for (int64_t ir = 0; ir < mc; ir += kMR) {
             const int64_t rows = std::min(kMR, mc - ir);
-            kKernels[rows](kc, ap + ir * kc, bp + jr * kc, C + (ic + ir) * ldc + jc + jr, ldc, m0,
-                           m1, alpha, mode, beta);
+            kKernels[rows](kc, ap + ir * kc, bp + jr * kc, kNR, C + (ic + ir) * ldc + jc + jr, ldc,
+                           m0, m1, alpha, mode, beta);
           }
         }
       }

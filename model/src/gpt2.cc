@@ -325,8 +325,7 @@ Gpt2KvCache Gpt2::make_kv_cache(int64_t capacity) const {
                                 "]");
   Gpt2KvCache cache;
   cache.capacity = capacity;
-  for (int l = 0; l < config_.n_layer; ++l)
-    cache.kv.emplace_back(static_cast<size_t>(capacity) * 2 * config_.n_embd);
+  cache.kv.resize(static_cast<size_t>(config_.n_layer));  // rows are added as tokens arrive
   return cache;
 }
 
@@ -352,6 +351,7 @@ TensorView Gpt2::block_cached(int i, Gpt2KvCache& cache, TensorView x, Arena& ar
   linear_forward(qkv, ln1, value(p.attn_w), value(p.attn_b), kConv1D);
   // Queries to their own buffer; keys and values appended to the cache (k | v per row).
   TensorView q = arena.alloc({Tn, C});
+  cache.kv[i].reserve(static_cast<size_t>(Tk * 2 * C), static_cast<size_t>(past * 2 * C));
   float* kv = cache.kv[i].data();
   for (int64_t t = 0; t < Tn; ++t) {
     std::memcpy(q.data + t * C, qkv.data + t * 3 * C, C * sizeof(float));

@@ -75,6 +75,8 @@ void apply_config_json(const std::string& json_text, ServerConfig& c) {
       read_string(v, key, c.model_checkpoint);
     } else if (key == "assets_dir") {
       read_string(v, key, c.assets_dir);
+    } else if (key == "policy_cache_mib") {
+      read_uint(v, key, c.policy_cache_mib);
     } else if (key == "policy_cache_episodes") {
       read_uint(v, key, c.policy_cache_episodes);
     } else if (key == "max_queue_depth") {
@@ -85,6 +87,8 @@ void apply_config_json(const std::string& json_text, ServerConfig& c) {
       read_uint(v, key, c.max_batch_delay_us);
     } else if (key == "batch_workers") {
       read_uint(v, key, c.batch_workers);
+    } else if (key == "model_threads") {
+      read_uint(v, key, c.model_threads);
     } else if (key == "default_deadline_ms") {
       read_uint(v, key, c.default_deadline_ms);
     } else if (key == "retry_pushback_ms") {
@@ -172,11 +176,13 @@ std::string config_to_json(const ServerConfig& c) {
   j["model_seed"] = c.model_seed;
   j["model_checkpoint"] = c.model_checkpoint;
   j["assets_dir"] = c.assets_dir;
+  j["policy_cache_mib"] = c.policy_cache_mib;
   j["policy_cache_episodes"] = c.policy_cache_episodes;
   j["max_queue_depth"] = c.max_queue_depth;
   j["max_batch_size"] = c.max_batch_size;
   j["max_batch_delay_us"] = c.max_batch_delay_us;
   j["batch_workers"] = c.batch_workers;
+  j["model_threads"] = c.model_threads;
   j["default_deadline_ms"] = c.default_deadline_ms;
   j["retry_pushback_ms"] = c.retry_pushback_ms;
   j["episode_idle_timeout_s"] = c.episode_idle_timeout_s;
@@ -217,6 +223,7 @@ void validate_config(const ServerConfig& c) {
   require(c.max_batch_size >= 1, "max_batch_size: must be at least 1");
   require(c.batch_workers >= 1 && c.batch_workers <= 256, "batch_workers: must be in [1, 256]");
   require(c.job_workers >= 1 && c.job_workers <= 64, "job_workers: must be in [1, 64]");
+  require(c.model_threads >= 1 && c.model_threads <= 256, "model_threads: must be in [1, 256]");
   require(c.default_deadline_ms >= 1, "default_deadline_ms: must be at least 1");
   require(c.retry_pushback_ms >= 1, "retry_pushback_ms: must be at least 1");
   require(c.max_train_jobs >= c.job_workers,

@@ -157,9 +157,62 @@ std::optional<Store::EpisodeRow> Store::find_episode(const std::string& run_id,
   return row;
 }
 
+struct Store::PendingReport {
+  const ReportRow* row;
+  PutOutcome out;
+  std::exception_ptr error;
+  bool done = false;
+};
+
 Store::PutOutcome Store::put_report(const ReportRow& r) {
-  std::lock_guard lock(mu_);
-  Transaction tx(db_);
+  PendingReport mine{&r, {}, nullptr, false};
+  std::unique_lock lock(group_mu_);
+  pending_.push_back(&mine);
+  while (!mine.done) {
+    if (committing_) {
+      group_cv_.wait(lock);
+      continue;
+    }
+    committing_ = true;
+    std::vector<PendingReport*> batch;
+    batch.swap(pending_);
+    lock.unlock();
+    commit_reports(batch);
+    lock.lock();
+    committing_ = false;
+    group_cv_.notify_all();
+  }
+  if (mine.error) std::rethrow_exception(mine.error);
+  return mine.out;
+}
+
+void Store::commit_reports(const std::vector<PendingReport*>& batch) {
+  try {
+    std::lock_guard lock(mu_);
+    Transaction tx(db_);
+    for (PendingReport* p : batch) {
+      exec("SAVEPOINT report");
+      try {
+        p->out = apply_report(*p->row);
+        exec("RELEASE report");
+      } catch (...) {
+        p->error = std::current_exception();
+        exec("ROLLBACK TO report");
+        exec("RELEASE report");
+      }
+    }
+    tx.commit();
+  } catch (...) {
+    // Nothing of the batch is stored: every report in it fails.
+    for (PendingReport* p : batch) {
+      if (!p->error) p->error = std::current_exception();
+    }
+  }
+  std::lock_guard lock(group_mu_);
+  for (PendingReport* p : batch) p->done = true;
+}
+
+Store::PutOutcome Store::apply_report(const ReportRow& r) {
   PutOutcome out;
   bool exists = false;
   bool done = false;
@@ -225,7 +278,6 @@ Store::PutOutcome Store::put_report(const ReportRow& r) {
     s.i64(3, now).text(4, r.run_id).text(5, r.episode_id);
     s.step();
   }
-  tx.commit();
   out.result = PutResult::kStored;
   out.stored_subgoals += 1;
   return out;

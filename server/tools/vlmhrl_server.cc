@@ -19,6 +19,7 @@
 #include "vlmhrl/server/server.h"
 #ifdef VLMHRL_HAVE_SERVER_APP
 #include "vlmhrl/agent/digest.h"
+#include "vlmhrl/model/threads.h"
 #include "vlmhrl/server_app/flamingo_policy.h"
 #include "vlmhrl/server_app/hrl_backend.h"
 #include "vlmhrl/server_app/skill_backend.h"
@@ -44,6 +45,7 @@ vlmhrl::server::ServerComponents make_components(const vlmhrl::server::ServerCon
   namespace app = vlmhrl::server_app;
   auto tokenizer = app::load_tokenizer(c.assets_dir);
   app::EpisodeCacheOptions cache;
+  cache.max_bytes = std::size_t{c.policy_cache_mib} << 20;
   cache.max_episodes = c.policy_cache_episodes;
   cache.idle_timeout = std::chrono::seconds(c.episode_idle_timeout_s);
   if (c.policy == "flamingo") {
@@ -123,7 +125,7 @@ int main(int argc, char** argv) {
       admin_token_file, policy, log_level, history_mode;
   std::optional<std::uint64_t> max_receive, max_send;
   std::optional<std::uint32_t> queue_depth, batch_size, batch_delay, batch_workers, deadline, idle,
-      job_workers, grace, max_jobs, pushback;
+      job_workers, grace, max_jobs, pushback, model_threads;
   app.add_option("--config", config_file, "JSON config file (keys as printed at start)");
   add(app, "--listen", listen, "gRPC address, host:port (default 127.0.0.1:50051)");
   add(app, "--metrics-listen", metrics_listen, "Prometheus address host:port; \"\" disables");
@@ -135,14 +137,17 @@ int main(int argc, char** argv) {
       "initial policy: flamingo (the high-level model), uniform-random (baseline) or none");
   std::optional<std::string> model_preset, model_checkpoint, assets_dir;
   std::optional<std::uint64_t> model_seed;
-  std::optional<std::uint32_t> cache_episodes;
+  std::optional<std::uint32_t> cache_episodes, cache_mib;
   std::string skills = "oracle", skills_dir;
   add(app, "--model-preset", model_preset, "flamingo model size: small (default) or distilgpt2");
   add(app, "--model-seed", model_seed, "seed of the untrained flamingo model (default 1)");
   add(app, "--model-checkpoint", model_checkpoint, "serve this policy.safetensors instead");
   add(app, "--assets-dir", assets_dir, "GPT-2 tokenizer files (default: the build's)");
+  add(app, "--policy-cache-mib", cache_mib,
+      "MiB the per-episode cache may hold (0 = off; default 640, about 2.3 MiB per "
+      "16-subgoal abstract episode of small)");
   add(app, "--policy-cache-episodes", cache_episodes,
-      "episodes whose model state the cache keeps (0 = off; about 16 MiB each for small)");
+      "most episodes the cache keeps (default 0: bounded by --policy-cache-mib alone)");
   app.add_option("--skills", skills,
                  "skills of simulated training: oracle (privileged expert) or pretrained")
       ->capture_default_str();
@@ -155,6 +160,8 @@ int main(int argc, char** argv) {
   add(app, "--max-batch-delay-us", batch_delay,
       "longest wait to fill a batch, microseconds (default 0)");
   add(app, "--batch-workers", batch_workers, "threads answering proposal batches (default 2)");
+  add(app, "--model-threads", model_threads,
+      "engine threads inside one model call (default 1: the batch workers are the parallelism)");
   add(app, "--default-deadline-ms", deadline,
       "deadline of a proposal whose client set none (a client's own is honoured)");
   add(app, "--episode-idle-timeout-s", idle, "idle time after which an episode is dropped");
@@ -190,6 +197,7 @@ int main(int argc, char** argv) {
     if (model_checkpoint) c.model_checkpoint = *model_checkpoint;
     if (assets_dir) c.assets_dir = *assets_dir;
     if (cache_episodes) c.policy_cache_episodes = *cache_episodes;
+    if (cache_mib) c.policy_cache_mib = *cache_mib;
     if (history_mode) {
       vlmhrl::server::apply_config_json("{\"default_history_mode\":\"" + *history_mode + "\"}", c);
     }
@@ -199,6 +207,7 @@ int main(int argc, char** argv) {
     if (batch_size) c.max_batch_size = *batch_size;
     if (batch_delay) c.max_batch_delay_us = *batch_delay;
     if (batch_workers) c.batch_workers = *batch_workers;
+    if (model_threads) c.model_threads = *model_threads;
     if (deadline) c.default_deadline_ms = *deadline;
     if (idle) c.episode_idle_timeout_s = *idle;
     if (job_workers) c.job_workers = *job_workers;
@@ -228,6 +237,9 @@ int main(int argc, char** argv) {
   pthread_sigmask(SIG_BLOCK, &stop_signals, nullptr);
 
   try {
+#ifdef VLMHRL_HAVE_SERVER_APP
+    vlmhrl::model::set_num_threads(static_cast<int>(c.model_threads));
+#endif
     vlmhrl::server::Server server(c, make_components(c, skills, skills_dir));
     server.start();
     int sig = 0;

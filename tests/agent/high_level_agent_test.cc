@@ -59,11 +59,12 @@ TEST(HighLevelAgent, StatelessAndCachedAnswersAgree) {
   const EpisodeView full = play(*f.level, 9, {1, 2, 1, 0, 2, 1});
   for (HistoryMode mode : {HistoryMode::kAbstract, HistoryMode::kFull}) {
     EpisodeCache cache(f.agent, mode);
+    model::Arena scratch;
     for (size_t n = 0; n <= full.subgoals.size(); ++n) {
       EpisodeView v = full;
       v.subgoals.resize(n);
       const ProposalResult a = f.agent.propose(v, mode, false, 1000 + n);
-      const ProposalResult b = cache.propose(v, false, 1000 + n);
+      const ProposalResult b = cache.propose(v, false, 1000 + n, scratch);
       EXPECT_EQ(a.subgoal_id, b.subgoal_id) << "after " << n << " subgoals";
       ASSERT_EQ(a.probs.size(), 3u);
       for (size_t i = 0; i < a.probs.size(); ++i) EXPECT_NEAR(a.probs[i], b.probs[i], 1e-5);
@@ -81,10 +82,11 @@ TEST(HighLevelAgent, StatelessAndCachedAnswersAgree) {
 TEST(HighLevelAgent, CacheRebuildsWhenTheHistoryDoesNotExtendIt) {
   Fixture f;
   EpisodeCache cache(f.agent, HistoryMode::kAbstract);
+  model::Arena scratch;
   const EpisodeView a = play(*f.level, 9, {1, 2});
   const EpisodeView b = play(*f.level, 10, {0});
-  cache.propose(a, true, 1);
-  const ProposalResult rb = cache.propose(b, true, 1);
+  cache.propose(a, true, 1, scratch);
+  const ProposalResult rb = cache.propose(b, true, 1, scratch);
   EXPECT_FALSE(rb.cache_hit);
   const ProposalResult sb = f.agent.propose(b, HistoryMode::kAbstract, true, 1);
   EXPECT_EQ(rb.subgoal_id, sb.subgoal_id);
@@ -92,7 +94,7 @@ TEST(HighLevelAgent, CacheRebuildsWhenTheHistoryDoesNotExtendIt) {
   // A changed earlier record (another status) is not a continuation either.
   EpisodeView b2 = b;
   b2.subgoals[0].outcome = SubgoalOutcome::kFailure;
-  EXPECT_FALSE(cache.propose(b2, true, 1).cache_hit);
+  EXPECT_FALSE(cache.propose(b2, true, 1, scratch).cache_hit);
 }
 
 TEST(HighLevelAgent, DeterministicForASeedAndThreadSafe) {

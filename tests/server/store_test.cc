@@ -3,6 +3,10 @@
 
 #include <gtest/gtest.h>
 
+#include <atomic>
+#include <thread>
+#include <vector>
+
 #include "test_support.h"
 
 namespace vlmhrl::server {
@@ -127,6 +131,43 @@ TEST(StoreFinishedEpisodes, OnlyDoneTrainingEpisodesOfTheTaskInOrder) {
     EXPECT_EQ(s.finished_episodes("U", 0, 10).size(), 1U);
   }
   std::filesystem::remove_all(dir);
+}
+
+TEST_F(StoreTest, ConcurrentReportsCommitTogetherAndFailAlone) {
+  constexpr int kThreads = 16, kSubgoals = 20;
+  {
+    Store s(path);
+    std::atomic<int> stored{0}, refused{0};
+    std::vector<std::thread> threads;
+    for (int t = 0; t < kThreads; ++t) {
+      threads.emplace_back([&, t] {
+        const std::string episode = "e" + std::to_string(t);
+        for (std::uint32_t seq = 0; seq < kSubgoals; ++seq) {
+          if (seq == 5 && t % 4 == 0) {
+            // A report the store refuses with an exception (seq 0 without its start) between
+            // the others: it must fail alone, whatever batch it shares.
+            Store::ReportRow bad = row("bad" + std::to_string(t), 0, "x");
+            bad.start.reset();
+            try {
+              s.put_report(bad);
+            } catch (const std::invalid_argument&) {
+              ++refused;
+            }
+          }
+          const std::string blob = std::string(1, 'b') + std::to_string(seq);
+          const auto out = s.put_report(row(episode, seq, blob, seq + 1 == kSubgoals));
+          if (out.result == Store::PutResult::kStored && out.stored_subgoals == seq + 1) ++stored;
+        }
+      });
+    }
+    for (auto& th : threads) th.join();
+    EXPECT_EQ(stored.load(), kThreads * kSubgoals);
+    EXPECT_EQ(refused.load(), kThreads / 4);
+  }
+  Store s(path);  // all of it is on disk
+  EXPECT_EQ(s.count_reports(), static_cast<std::uint64_t>(kThreads * kSubgoals));
+  EXPECT_EQ(s.count_episodes(), static_cast<std::uint64_t>(kThreads));
+  EXPECT_EQ(s.episode_reports("run", "e3").size(), static_cast<std::size_t>(kSubgoals));
 }
 
 }  // namespace

@@ -239,10 +239,7 @@ FlamingoEpisodeState FlamingoPolicy::make_state(int64_t max_tokens, int64_t max_
   FlamingoEpisodeState s;
   s.lm = lm_->make_kv_cache(max_tokens);
   s.max_media = max_media;
-  const int64_t L = config_.resampler.num_latents;
-  for (const auto& x : xattn_)
-    s.media_kv.emplace_back(
-        static_cast<size_t>(std::max<int64_t>(max_media, 1) * L * 2 * x.attn().inner()));
+  s.media_kv.resize(xattn_.size());  // rows are added as images arrive
   return s;
 }
 
@@ -294,6 +291,8 @@ FlamingoOutputs FlamingoPolicy::extend_latents(FlamingoEpisodeState& state, Tens
   // Append the new media's keys/values to every gated block's cache.
   for (size_t g = 0; g < xattn_.size() && m > 0; ++g) {
     const int64_t I2 = 2 * xattn_[g].attn().inner();
+    state.media_kv[g].reserve(static_cast<size_t>((state.num_media + m) * L * I2),
+                              static_cast<size_t>(state.num_media * L * I2));
     TensorView dst(state.media_kv[g].data() + state.num_media * L * I2, {m * L, I2});
     xattn_[g].attn().media_kv(dst, new_latents.reshape({m * L, d}));
   }

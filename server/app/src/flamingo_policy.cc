@@ -15,6 +15,7 @@ struct FlamingoSubgoalPolicy::Entry {
   std::mutex mu;  // one thread at a time uses `cache`
   agent::EpisodeCache cache;
   std::chrono::steady_clock::time_point last_used = std::chrono::steady_clock::now();
+  std::size_t bytes = 0;  // as last accounted (under cache_mu_)
 };
 
 namespace {
@@ -146,38 +147,47 @@ const agent::HighLevelAgent& FlamingoSubgoalPolicy::agent_for(const server::Task
   return *agents_.emplace(key, std::move(agent)).first->second;
 }
 
+void FlamingoSubgoalPolicy::drop_tail(std::uint64_t& counter) const {
+  auto it = cache_.find(lru_.back());
+  stats_.bytes -= it->second.first->bytes;
+  cache_.erase(it);
+  lru_.pop_back();
+  ++counter;
+}
+
 std::shared_ptr<FlamingoSubgoalPolicy::Entry> FlamingoSubgoalPolicy::entry_for(
     const std::string& key, const agent::HighLevelAgent& agent, agent::HistoryMode mode) const {
-  if (cache_options_.max_episodes == 0) return nullptr;
+  if (cache_options_.max_bytes == 0) return nullptr;
   const auto now = std::chrono::steady_clock::now();
   // An entry dropped here can serve the new episode when nobody else holds it and it was
-  // built for the same subgoal set and mode: its model state (about 16 MiB for `small`, whose
-  // first touch costs tens of milliseconds) is then reused instead of allocated again. Its
-  // first answer rebuilds from the new history, since that does not extend the old one.
+  // built for the same subgoal set and mode: its buffers are then reused instead of allocated
+  // and touched again. Its first answer rebuilds from the new history, since that does not
+  // extend the old one.
   std::shared_ptr<Entry> recycled;
-  auto drop_tail = [&](std::uint64_t& counter) {
-    auto it = cache_.find(lru_.back());
-    std::shared_ptr<Entry> e = std::move(it->second.first);
-    cache_.erase(it);
-    lru_.pop_back();
-    ++counter;
+  auto take_tail = [&](std::uint64_t& counter) {
+    std::shared_ptr<Entry> e = cache_.at(lru_.back()).first;
+    drop_tail(counter);
     if (!recycled && e.use_count() == 1 && e->agent == &agent && e->mode == mode) {
       recycled = std::move(e);
     }
   };
   auto insert = [&](std::shared_ptr<Entry> entry) {
     entry->last_used = now;
+    stats_.bytes += entry->bytes;
     lru_.push_front(key);
     cache_.emplace(key, std::make_pair(entry, lru_.begin()));
     stats_.entries = cache_.size();
     return entry;
+  };
+  auto full = [&] {
+    return cache_options_.max_episodes != 0 && cache_.size() >= cache_options_.max_episodes;
   };
   {
     std::lock_guard lock(cache_mu_);
     // Expire idle entries from the least recently used end.
     while (!lru_.empty() &&
            now - cache_.at(lru_.back()).first->last_used >= cache_options_.idle_timeout) {
-      drop_tail(stats_.expired);
+      take_tail(stats_.expired);
     }
     auto it = cache_.find(key);
     if (it != cache_.end()) {
@@ -185,9 +195,7 @@ std::shared_ptr<FlamingoSubgoalPolicy::Entry> FlamingoSubgoalPolicy::entry_for(
       it->second.first->last_used = now;
       return it->second.first;
     }
-    while (cache_.size() >= cache_options_.max_episodes && !lru_.empty()) {
-      drop_tail(stats_.evicted);
-    }
+    while (full() && !lru_.empty()) take_tail(stats_.evicted);
     if (recycled) {
       ++stats_.recycled;
       return insert(std::move(recycled));
@@ -198,16 +206,29 @@ std::shared_ptr<FlamingoSubgoalPolicy::Entry> FlamingoSubgoalPolicy::entry_for(
   std::lock_guard lock(cache_mu_);
   auto it = cache_.find(key);
   if (it != cache_.end()) return it->second.first;  // another thread was quicker
-  while (cache_.size() >= cache_options_.max_episodes && !lru_.empty()) {
+  while (full() && !lru_.empty()) drop_tail(stats_.evicted);
+  return insert(std::move(fresh));
+}
+
+void FlamingoSubgoalPolicy::account(const std::string& key,
+                                    const std::shared_ptr<Entry>& entry) const {
+  const std::size_t now_bytes = entry->cache.bytes();  // caller holds entry->mu
+  std::lock_guard lock(cache_mu_);
+  auto it = cache_.find(key);
+  if (it == cache_.end() || it->second.first != entry) return;  // dropped meanwhile
+  stats_.bytes = stats_.bytes - entry->bytes + now_bytes;
+  entry->bytes = now_bytes;
+  while (stats_.bytes > cache_options_.max_bytes && !lru_.empty() && lru_.back() != key) {
     drop_tail(stats_.evicted);
   }
-  return insert(std::move(fresh));
+  stats_.entries = cache_.size();
 }
 
 void FlamingoSubgoalPolicy::drop_entry(const std::string& key) const {
   std::lock_guard lock(cache_mu_);
   auto it = cache_.find(key);
   if (it == cache_.end()) return;
+  stats_.bytes -= it->second.first->bytes;
   lru_.erase(it->second.second);
   cache_.erase(it);
   stats_.entries = cache_.size();
@@ -237,13 +258,16 @@ server::Proposal FlamingoSubgoalPolicy::propose_one(const server::ProposalQuery&
     std::unique_lock<std::mutex> lock;
     if (entry) lock = std::unique_lock<std::mutex>(entry->mu, std::try_to_lock);
     if (entry && lock.owns_lock()) {
+      // Temporaries belong to the serving thread: entries keep only their model state.
+      thread_local model::Arena scratch;
       try {
-        r = entry->cache.propose(view, q.greedy, q.seed);
+        r = entry->cache.propose(view, q.greedy, q.seed, scratch);
       } catch (...) {
         lock.unlock();
         drop_entry(key);  // its state may be half-extended
         throw;
       }
+      account(key, entry);
       std::lock_guard slock(cache_mu_);
       ++(r.cache_hit ? stats_.hits : stats_.misses);
     } else {

@@ -108,7 +108,7 @@ TEST(FlamingoPolicy, CachedAnswersEqualStatelessAnswers) {
   EpisodeCacheOptions on;
   on.max_episodes = 8;
   EpisodeCacheOptions off;
-  off.max_episodes = 0;
+  off.max_bytes = 0;
   FlamingoSubgoalPolicy cached(shared_model(), shared_tokenizer(), 5, "small", "test", on);
   FlamingoSubgoalPolicy plain(shared_model(), shared_tokenizer(), 5, "small", "test", off);
   int hits = 0, checked = 0;
@@ -143,7 +143,7 @@ TEST(FlamingoPolicy, CachedAnswersEqualStatelessAnswers) {
 TEST(FlamingoPolicy, HistoryThatDoesNotExtendTheCacheIsRebuilt) {
   FlamingoSubgoalPolicy cached(shared_model(), shared_tokenizer(), 1, "small", "test");
   FlamingoSubgoalPolicy plain(shared_model(), shared_tokenizer(), 1, "small", "test",
-                              EpisodeCacheOptions{0, std::chrono::seconds(1)});
+                              EpisodeCacheOptions{0, 0, std::chrono::seconds(1)});
   const std::string level = "DiscoverHiddenBallBlueBoxR2";
   EpisodeHistory h1;
   for (uint64_t seed = 3; seed < 60 && h1.subgoals.size() < 3; ++seed)
@@ -194,13 +194,59 @@ TEST(FlamingoPolicy, CacheIsBoundedAndExpires) {
   EXPECT_EQ(s.entries, 1U);
 }
 
+// An abstract history of `n` subgoals: the subgoals of a real episode, repeated.
+EpisodeHistory long_history(const std::string& level, size_t n) {
+  EpisodeHistory h = simulate(level, 31, 4);
+  const std::vector<server::SubgoalRecord> base = h.subgoals;
+  h.subgoals.clear();
+  for (size_t k = 0; k < n; ++k) {
+    h.subgoals.push_back(base[k % base.size()]);
+    h.subgoals.back().subgoal_seq = static_cast<uint32_t>(k);
+    h.subgoals.back().status = server::SubgoalStatus::kFailure;  // the episode goes on
+  }
+  return h;
+}
+
+TEST(FlamingoPolicy, CacheIsBudgetedInBytes) {
+  const std::string level = "DiscoverHiddenBallBlueBoxR2";
+  // What one episode of 16 subgoals holds, walked as an agent walks it.
+  FlamingoSubgoalPolicy one(shared_model(), shared_tokenizer(), 1, "small", "test");
+  const EpisodeHistory h16 = long_history(level, 16);
+  for (size_t n = 0; n <= h16.subgoals.size(); ++n) {
+    one.propose_batch({query(level, prefix(h16, n), "long", true, 1)});
+  }
+  const CacheStats alone = one.cache_stats();
+  ASSERT_EQ(alone.entries, 1U);
+  ASSERT_GT(alone.bytes, 0U);
+  EXPECT_LE(256 * alone.bytes, EpisodeCacheOptions{}.max_bytes)
+      << "the default budget holds 256 such episodes; one holds " << alone.bytes << " bytes";
+
+  // A budget of two and a half such episodes keeps at most two, evicting the oldest.
+  EpisodeCacheOptions tight;
+  tight.max_bytes = alone.bytes * 5 / 2;
+  FlamingoSubgoalPolicy p(shared_model(), shared_tokenizer(), 1, "small", "test", tight);
+  for (int e = 0; e < 5; ++e) {
+    for (size_t n = 0; n <= h16.subgoals.size(); ++n) {
+      p.propose_batch({query(level, prefix(h16, n), "ep" + std::to_string(e), true, 1)});
+    }
+  }
+  const CacheStats s = p.cache_stats();
+  EXPECT_LE(s.bytes, tight.max_bytes);
+  EXPECT_EQ(s.entries, 2U);
+  EXPECT_EQ(s.evicted, 3U);
+  // The most recent episode is still cached: its next proposal extends it.
+  const auto next = p.propose_batch({query(level, h16, "ep4", true, 1)})[0];
+  EXPECT_TRUE(next.cache_hit);
+}
+
 TEST(FlamingoPolicy, RecycledCacheEntriesGiveTheStatelessAnswers) {
   // One entry for two interleaved episodes: every switch evicts the other episode's entry and
   // reuses its model state.
-  FlamingoSubgoalPolicy cached(shared_model(), shared_tokenizer(), 1, "small", "test",
-                               EpisodeCacheOptions{1, std::chrono::hours(1)});
+  FlamingoSubgoalPolicy cached(
+      shared_model(), shared_tokenizer(), 1, "small", "test",
+      EpisodeCacheOptions{std::size_t{512} << 20, 1, std::chrono::hours(1)});
   FlamingoSubgoalPolicy plain(shared_model(), shared_tokenizer(), 1, "small", "test",
-                              EpisodeCacheOptions{0, std::chrono::seconds(1)});
+                              EpisodeCacheOptions{0, 0, std::chrono::seconds(1)});
   const std::string level = "MoveToNeighborClosedRoomR2";
   const EpisodeHistory a = simulate(level, 8, 3), b = simulate(level, 9, 3);
   for (size_t n = 0; n <= std::min(a.subgoals.size(), b.subgoals.size()); ++n) {
@@ -264,7 +310,7 @@ TEST(FlamingoPolicy, DefaultTasksMatchTheLevelsSubgoalSets) {
 TEST(FlamingoPolicy, ConcurrentCallsOnOneEpisodeGiveTheStatelessAnswers) {
   FlamingoSubgoalPolicy cached(shared_model(), shared_tokenizer(), 1, "small", "test");
   FlamingoSubgoalPolicy plain(shared_model(), shared_tokenizer(), 1, "small", "test",
-                              EpisodeCacheOptions{0, std::chrono::seconds(1)});
+                              EpisodeCacheOptions{0, 0, std::chrono::seconds(1)});
   const std::string level = "MoveToNeighborClosedRoomR2";
   const EpisodeHistory h = simulate(level, 8, 4);
   std::vector<server::Proposal> expected;

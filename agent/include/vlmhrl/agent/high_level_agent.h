@@ -85,8 +85,14 @@ class EpisodeCache {
  public:
   // The agent must outlive the cache.
   EpisodeCache(const HighLevelAgent& agent, HistoryMode mode);
-  ProposalResult propose(const EpisodeView& history, bool greedy, uint64_t seed);
+  // `scratch` holds the call's temporaries: it belongs to the calling thread, not to the
+  // episode, so a cache of many episodes keeps only their model state.
+  ProposalResult propose(const EpisodeView& history, bool greedy, uint64_t seed,
+                         model::Arena& scratch);
   int cached_subgoals() const { return static_cast<int>(records_.size()); }
+  // Bytes the cached state holds: the LM's and the images' keys/values and the history kept
+  // to check that the next request extends it.
+  size_t bytes() const;
 
  private:
   void reset(const EpisodeView& history);
@@ -95,7 +101,6 @@ class EpisodeCache {
   HistoryMode mode_;
   HistoryBuilder builder_;
   model::FlamingoEpisodeState state_;
-  model::Arena arena_;
   std::string goal_;
   std::vector<uint8_t> initial_;
   std::vector<FinishedSubgoal> records_;

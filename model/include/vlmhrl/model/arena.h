@@ -24,6 +24,10 @@ class FloatBuffer {
   const float* data() const { return data_.get(); }
   size_t size() const { return size_; }
   void fill(float v);
+  // Makes room for at least `needed` floats, keeping the first `keep` (the rest of a grown
+  // buffer is zero). Capacity grows by half again at least, so a buffer appended to step by
+  // step (an episode's key/value cache) is copied O(log n) times.
+  void reserve(size_t needed, size_t keep);
 
  private:
   struct Free {

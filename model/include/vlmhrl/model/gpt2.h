@@ -89,9 +89,9 @@ struct Gpt2Pass {
 // Key/value cache of one sequence for incremental processing: per block, rows
 // [0, length) hold k | v ([capacity, 2C] per block).
 struct Gpt2KvCache {
-  int64_t capacity = 0;
-  int64_t length = 0;  // tokens already processed
-  std::vector<FloatBuffer> kv;
+  int64_t capacity = 0;         // most tokens it may hold
+  int64_t length = 0;           // tokens already processed
+  std::vector<FloatBuffer> kv;  // per block: [rows >= length, 2C] (k | v), grown on demand
   // Scratch reused between calls (grow-only).
   std::vector<int32_t> key_begin, key_end;
   void reset() { length = 0; }

@@ -27,13 +27,15 @@ struct ServerConfig {
   std::string policy = "uniform-random";
   // For policy "flamingo": the size preset of a fresh (untrained) model, its seed, an optional
   // policy checkpoint to serve instead, the GPT-2 tokenizer assets ("" = the build's
-  // model/assets/gpt2) and how many episodes' model state the per-episode cache keeps (0 turns
-  // it off; each entry of the small model holds about 16 MiB).
+  // model/assets/gpt2) and the per-episode cache of model state: what its entries may hold
+  // together in MiB (0 turns it off; an abstract-history episode of 16 subgoals of the small
+  // model holds about 2.3 MiB) and optionally how many entries (0: no bound on the count).
   std::string model_preset = "small";
   std::uint64_t model_seed = 1;
   std::string model_checkpoint;
   std::string assets_dir;
-  std::uint32_t policy_cache_episodes = 32;
+  std::uint32_t policy_cache_mib = 640;
+  std::uint32_t policy_cache_episodes = 0;
   std::uint32_t max_queue_depth = 1024;
   std::uint32_t max_batch_size = 32;
   // 0: a proposal goes to the first free worker at once, and only proposals that queue while
@@ -42,6 +44,10 @@ struct ServerConfig {
   // one query after another; measured: 2 ms delay = +2 ms p50 on every proposal).
   std::uint32_t max_batch_delay_us = 0;
   std::uint32_t batch_workers = 2;
+  // Threads of the engine's pool inside one model call. 1: each batch worker computes its
+  // proposal alone, so the workers are the parallelism (a pool thread beside two workers on
+  // two cores only contends with them); training jobs in the server use the same pool.
+  std::uint32_t model_threads = 1;
   // The deadline of a proposal whose client set none; a client's own deadline is honoured.
   std::uint32_t default_deadline_ms = 10000;
   // The retry hint (grpc-retry-pushback-ms) of every RESOURCE_EXHAUSTED answer.

@@ -45,10 +45,11 @@ struct PolicyCacheStats {
   std::uint64_t hits = 0;      // answers that extended a cached state
   std::uint64_t misses = 0;    // answers that (re)built a cached state
   std::uint64_t bypassed = 0;  // answers computed without the cache (busy entry or no cache)
-  std::uint64_t evicted = 0;   // entries dropped for the size bound
+  std::uint64_t evicted = 0;   // entries dropped for the byte (or entry) bound
   std::uint64_t expired = 0;   // entries dropped after the idle timeout
   std::uint64_t recycled = 0;  // dropped entries whose model state a new episode reuses
   std::size_t entries = 0;
+  std::size_t bytes = 0;  // what the entries hold
 };
 
 // What GetServerInfo reports about the model behind a policy (zero/empty: not applicable).

@@ -1,10 +1,14 @@
 // Durable storage in one embedded SQLite database (WAL, synchronous=FULL): episodes and
 // their reported subgoals (idempotent on (run_id, episode_id, subgoal_seq)), training jobs,
 // and small counters. A call that returns has committed: an acknowledged report or job
-// record survives a crash or restart. Thread-safe (one connection behind a mutex).
+// record survives a crash or restart. Thread-safe (one connection behind a mutex). Reports
+// that arrive together are committed together (group commit: one transaction and one fsync
+// for all of them, each in its own savepoint), so many robots do not queue behind the disk.
 #pragma once
 
+#include <condition_variable>
 #include <cstdint>
+#include <exception>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -60,7 +64,8 @@ class Store {
     PutResult result = PutResult::kStored;
     std::uint32_t stored_subgoals = 0;  // after the call
   };
-  // Checks and stores atomically (one transaction).
+  // Checks and stores atomically: returns once the report's transaction has committed (one
+  // shared with the reports that arrived meanwhile; a failing report fails alone).
   PutOutcome put_report(const ReportRow& row);
 
   // The stored report blobs of an episode in subgoal_seq order.
@@ -92,9 +97,20 @@ class Store {
 
  private:
   void exec(const char* sql) const;
+  // The checks and writes of one report, inside the caller's transaction (caller holds mu_).
+  PutOutcome apply_report(const ReportRow& row);
+  struct PendingReport;
+  // Commits `batch` in one transaction and fills in each report's outcome or error.
+  void commit_reports(const std::vector<PendingReport*>& batch);
   sqlite3* db_ = nullptr;
   std::string path_;
   mutable std::mutex mu_;
+  // Group commit: reports wait here while another thread commits; the first to find no
+  // commit in progress commits everything queued.
+  std::mutex group_mu_;
+  std::condition_variable group_cv_;
+  std::vector<PendingReport*> pending_;
+  bool committing_ = false;
 };
 
 }  // namespace vlmhrl::server

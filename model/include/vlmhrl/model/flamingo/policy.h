@@ -105,11 +105,18 @@ inline TensorView latents_slice(TensorView latents, int64_t first, int64_t count
 // Per-episode state for incremental inference.
 struct FlamingoEpisodeState {
   Gpt2KvCache lm;
-  std::vector<FloatBuffer> media_kv;  // per gated block: [max_media*L, 2I]
+  std::vector<FloatBuffer> media_kv;  // per gated block: [rows >= num_media*L, 2I], grown on demand
   int64_t max_media = 0;
   int64_t num_media = 0;  // images added so far
   int64_t tau = 0;        // media locations among the tokens so far
   int64_t tokens() const { return lm.length; }
+  // Bytes its buffers hold (what an episode cache entry costs).
+  size_t bytes() const {
+    size_t n = 0;
+    for (const FloatBuffer& b : lm.kv) n += b.size() * sizeof(float);
+    for (const FloatBuffer& b : media_kv) n += b.size() * sizeof(float);
+    return n;
+  }
   void reset() {
     lm.reset();
     num_media = 0;

@@ -28,7 +28,11 @@
 namespace vlmhrl::server_app {
 
 struct EpisodeCacheOptions {
-  std::size_t max_episodes = 32;  // 0: no cache (every call recomputes the whole history)
+  // What the entries may hold together; the least recently used go first. 0: no cache (every
+  // call recomputes the whole history). An abstract-history episode of 16 subgoals of `small`
+  // holds about 2.3 MiB, so the default keeps more than 256 such episodes.
+  std::size_t max_bytes = std::size_t{640} << 20;
+  std::size_t max_episodes = 0;  // 0: no bound on the count
   std::chrono::milliseconds idle_timeout{std::chrono::seconds(600)};
 };
 
@@ -60,6 +64,10 @@ class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
   std::shared_ptr<Entry> entry_for(const std::string& key, const agent::HighLevelAgent& agent,
                                    agent::HistoryMode mode) const;
   void drop_entry(const std::string& key) const;
+  // Records what `entry` holds now and evicts from the least recently used end while the
+  // entries hold more than the budget (never `entry` itself).
+  void account(const std::string& key, const std::shared_ptr<Entry>& entry) const;
+  void drop_tail(std::uint64_t& counter) const;  // caller holds cache_mu_
 
   std::shared_ptr<const model::FlamingoPolicy> policy_;
   std::shared_ptr<const model::BpeTokenizer> tokenizer_;
@@ -74,7 +82,7 @@ class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
   mutable std::list<std::string> lru_;  // most recently used first
   mutable std::map<std::string, std::pair<std::shared_ptr<Entry>, std::list<std::string>::iterator>>
       cache_;
-  mutable CacheStats stats_;
+  mutable CacheStats stats_;  // stats_.bytes: what the entries in cache_ hold
 };
 
 // A fresh (untrained, seeded) model of a preset, as `vlmhrl-train hrl` starts it.
