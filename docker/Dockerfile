@@ -3,7 +3,11 @@
 # skills and model assets, and the shared libraries they link, and runs as a non-root user.
 #
 #   docker build -f docker/Dockerfile -t vlmhrl .
-#   docker run -p 50051:50051 -p 9464:9464 vlmhrl
+#   docker run -p 50051:50051 -p 9464:9464 -e VLMHRL_ADMIN_TOKEN=... vlmhrl
+#
+# The server listens on every interface of the container, so it refuses to start without an
+# admin token (VLMHRL_ADMIN_TOKEN, or VLMHRL_ADMIN_TOKEN_FILE naming a mounted secret) unless
+# run with --insecure-no-auth. TLS: mount a certificate and key and add --tls-cert/--tls-key.
 #
 # VLMHRL_MARCH picks the instruction set explicitly (the image runs on other machines than
 # the one that built it): x86-64-v3 (AVX2) by default, x86-64-v4 for AVX-512 hosts.

@@ -1,5 +1,8 @@
 # A subgoal server and three simulated robots running BabyAI episodes against it.
+#   head -c 24 /dev/urandom | base64 > docker/admin_token   # once: the admin token
 #   docker compose -f docker/compose.yaml up --build
+# The server listens on every interface inside its network, so it requires the admin token
+# (a compose secret, read through VLMHRL_ADMIN_TOKEN_FILE) for Train and CancelTrainJob.
 services:
   server:
     build:
@@ -11,6 +14,10 @@ services:
       - "9464:9464"
     volumes:
       - vlmhrl-data:/var/lib/vlmhrl
+    secrets:
+      - admin_token
+    environment:
+      VLMHRL_ADMIN_TOKEN_FILE: /run/secrets/admin_token
     stop_grace_period: 30s
 
   agent:
@@ -28,3 +35,7 @@ services:
 
 volumes:
   vlmhrl-data:
+
+secrets:
+  admin_token:
+    file: ./admin_token

@@ -199,6 +199,10 @@ int run_cli(const std::vector<std::string>& args, CliIo io) {
   bool json = false;
   app.add_option("--server", opts.target, "server address host:port (env VLMHRL_SERVER)");
   app.add_option("--token", opts.admin_token, "admin bearer token (env VLMHRL_TOKEN)");
+  app.add_flag("--tls", opts.tls, "connect with TLS");
+  app.add_option("--ca", opts.ca_file, "PEM roots that verify the server (default: the system's)");
+  app.add_option("--cert", opts.cert_file, "PEM client certificate, for a server that asks");
+  app.add_option("--key", opts.key_file, "PEM key of --cert");
   app.add_option("--timeout-ms", timeout_ms, "deadline of each call");
   app.add_flag("--json", json, "print protobuf JSON instead of text");
 

@@ -1,5 +1,9 @@
 #include "vlmhrl/client/client.h"
 
+#include <fstream>
+#include <sstream>
+#include <stdexcept>
+
 #include <thread>
 
 #include "grpc/health/v1/health.grpc.pb.h"
@@ -27,13 +31,40 @@ struct Client::Stubs {
 };
 
 namespace {
+std::string read_pem(const std::string& flag, const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::invalid_argument(flag + ": cannot read " + path);
+  std::ostringstream out;
+  out << in.rdbuf();
+  return out.str();
+}
+
 std::shared_ptr<grpc::Channel> make_channel(const ClientOptions& o) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(o.max_receive_message_bytes);
   args.SetMaxSendMessageSize(o.max_send_message_bytes);
-  return grpc::CreateCustomChannel(o.target, grpc::InsecureChannelCredentials(), args);
+  return grpc::CreateCustomChannel(o.target, channel_credentials(o), args);
 }
 }  // namespace
+
+std::shared_ptr<grpc::ChannelCredentials> channel_credentials(const ClientOptions& o) {
+  if (!o.tls) {
+    if (!o.ca_file.empty() || !o.cert_file.empty() || !o.key_file.empty()) {
+      throw std::invalid_argument("--ca, --cert and --key need --tls");
+    }
+    return grpc::InsecureChannelCredentials();
+  }
+  if (o.cert_file.empty() != o.key_file.empty()) {
+    throw std::invalid_argument("--cert and --key go together (a client certificate and its key)");
+  }
+  grpc::SslCredentialsOptions ssl;
+  if (!o.ca_file.empty()) ssl.pem_root_certs = read_pem("--ca", o.ca_file);
+  if (!o.cert_file.empty()) {
+    ssl.pem_cert_chain = read_pem("--cert", o.cert_file);
+    ssl.pem_private_key = read_pem("--key", o.key_file);
+  }
+  return grpc::SslCredentials(ssl);
+}
 
 Client::Client(ClientOptions options) : Client(options, make_channel(options)) {}
 

@@ -65,6 +65,8 @@ struct Options {
   std::string run_id;
   std::string ack_log;
   double retry_s = 60.0;
+  bool tls = false;
+  std::string ca_file, cert_file, key_file;
   int timeout_ms = 10000;
   bool quiet = false;
   int bench = 0;  // > 0: latency benchmark, this many rounds per thread
@@ -514,7 +516,11 @@ int run(const Options& o) {
   args.SetInt(GRPC_ARG_INITIAL_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MIN_RECONNECT_BACKOFF_MS, 100);
   args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, 1000);
-  auto channel = grpc::CreateCustomChannel(o.server, grpc::InsecureChannelCredentials(), args);
+  co.tls = o.tls;
+  co.ca_file = o.ca_file;
+  co.cert_file = o.cert_file;
+  co.key_file = o.key_file;
+  auto channel = grpc::CreateCustomChannel(o.server, client::channel_credentials(co), args);
   client::Client cl(co, channel);
   auto stub = v1::SubgoalService::NewStub(channel);
 
@@ -664,6 +670,10 @@ int main(int argc, char** argv) {
   app.add_option("--retry-s", o.retry_s, "how long to retry UNAVAILABLE and friends")
       ->capture_default_str();
   app.add_option("--timeout-ms", o.timeout_ms, "deadline of each call")->capture_default_str();
+  app.add_flag("--tls", o.tls, "connect with TLS");
+  app.add_option("--ca", o.ca_file, "PEM roots that verify the server (default: the system's)");
+  app.add_option("--cert", o.cert_file, "PEM client certificate, for a server that asks");
+  app.add_option("--key", o.key_file, "PEM key of --cert");
   app.add_flag("--quiet", o.quiet, "no per-episode lines");
   app.add_option("--bench", o.bench,
                  "latency benchmark instead of episodes: rounds per thread (each: one cold "

@@ -61,6 +61,15 @@ void apply_config_json(const std::string& json_text, ServerConfig& c) {
       read_uint(v, key, c.max_send_message_bytes);
     } else if (key == "admin_token") {
       read_string(v, key, c.admin_token);
+    } else if (key == "insecure_no_auth") {
+      if (!v.is_boolean()) throw std::invalid_argument("config.insecure_no_auth: expected a bool");
+      c.insecure_no_auth = v.get<bool>();
+    } else if (key == "tls_cert_file") {
+      read_string(v, key, c.tls_cert_file);
+    } else if (key == "tls_key_file") {
+      read_string(v, key, c.tls_key_file);
+    } else if (key == "tls_client_ca_file") {
+      read_string(v, key, c.tls_client_ca_file);
     } else if (key == "db_path") {
       read_string(v, key, c.db_path);
     } else if (key == "checkpoint_dir") {
@@ -169,6 +178,10 @@ std::string config_to_json(const ServerConfig& c) {
   j["max_receive_message_bytes"] = c.max_receive_message_bytes;
   j["max_send_message_bytes"] = c.max_send_message_bytes;
   j["admin_token"] = c.admin_token.empty() ? "" : "<redacted>";
+  j["insecure_no_auth"] = c.insecure_no_auth;
+  j["tls_cert_file"] = c.tls_cert_file;
+  j["tls_key_file"] = c.tls_key_file;
+  j["tls_client_ca_file"] = c.tls_client_ca_file;
   j["db_path"] = c.db_path;
   j["checkpoint_dir"] = c.checkpoint_dir;
   j["policy"] = c.policy;
@@ -206,11 +219,33 @@ std::string config_to_json(const ServerConfig& c) {
   return j.dump(2);
 }
 
+bool is_loopback_address(const std::string& listen) {
+  if (listen.rfind("unix:", 0) == 0) return true;
+  std::string host;
+  if (!listen.empty() && listen.front() == '[') {
+    host = listen.substr(1, listen.find(']') == std::string::npos ? 0 : listen.find(']') - 1);
+  } else {
+    const auto colon = listen.rfind(':');
+    host = colon == std::string::npos ? listen : listen.substr(0, colon);
+  }
+  return host == "localhost" || host == "::1" || host.rfind("127.", 0) == 0;
+}
+
 void validate_config(const ServerConfig& c) {
   auto require = [](bool ok, const std::string& msg) {
     if (!ok) throw std::invalid_argument("config." + msg);
   };
   require(!c.listen.empty(), "listen: must not be empty");
+  require(c.tls_cert_file.empty() == c.tls_key_file.empty(),
+          "tls_cert_file, tls_key_file: give both (the certificate and its key) or neither");
+  require(c.tls_client_ca_file.empty() || !c.tls_cert_file.empty(),
+          "tls_client_ca_file: client certificates need TLS (tls_cert_file and tls_key_file)");
+  require(is_loopback_address(c.listen) || !c.admin_token.empty() || c.insecure_no_auth,
+          "listen: " + c.listen +
+              " is reachable from other hosts but no admin token is set, so anyone could "
+              "start or cancel training jobs: set admin_token (--admin-token-file, or the "
+              "VLMHRL_ADMIN_TOKEN environment variable), or accept that with insecure_no_auth "
+              "(--insecure-no-auth)");
   require(c.policy == "uniform-random" || c.policy == "flamingo" || c.policy == "none",
           "policy: \"" + c.policy + "\" is not \"uniform-random\", \"flamingo\" or \"none\"");
   require(c.model_preset == "small" || c.model_preset == "distilgpt2",

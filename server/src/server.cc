@@ -5,6 +5,8 @@
 #include <grpcpp/health_check_service_interface.h>
 #include <spdlog/spdlog.h>
 
+#include <fstream>
+#include <sstream>
 #include <stdexcept>
 
 #include "services.h"
@@ -34,6 +36,36 @@ std::uint64_t initial_policy_version(Store& store, const ServerConfig& config,
   if (known != 0) return known;
   store.set_counter(key, fresh);
   return fresh;
+}
+
+std::string read_pem(const char* field, const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw std::invalid_argument(std::string("config.") + field + ": cannot read " + path);
+  std::ostringstream out;
+  out << in.rdbuf();
+  return out.str();
+}
+
+// TLS when configured (mutual TLS with a client CA), else plaintext.
+std::shared_ptr<grpc::ServerCredentials> server_credentials(const ServerConfig& c) {
+  if (c.tls_cert_file.empty()) {
+    if (!c.admin_token.empty() && !is_loopback_address(c.listen)) {
+      spdlog::warn(
+          "listen {}: the admin token travels in plaintext; serve TLS with "
+          "--tls-cert and --tls-key",
+          c.listen);
+    }
+    return grpc::InsecureServerCredentials();
+  }
+  grpc::SslServerCredentialsOptions ssl(
+      c.tls_client_ca_file.empty() ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+                                   : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+  ssl.pem_key_cert_pairs.push_back(
+      {read_pem("tls_key_file", c.tls_key_file), read_pem("tls_cert_file", c.tls_cert_file)});
+  if (!c.tls_client_ca_file.empty()) {
+    ssl.pem_root_certs = read_pem("tls_client_ca_file", c.tls_client_ca_file);
+  }
+  return grpc::SslServerCredentials(ssl);
 }
 
 }  // namespace
@@ -145,7 +177,7 @@ void Server::start() {
   grpc::ServerBuilder builder;
   // No SO_REUSEPORT: a second server on the same port must fail, not share the traffic.
   builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
-  builder.AddListeningPort(m.config.listen, grpc::InsecureServerCredentials(), &m.port);
+  builder.AddListeningPort(m.config.listen, server_credentials(m.config), &m.port);
   builder.SetMaxReceiveMessageSize(static_cast<int>(m.config.max_receive_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(m.config.max_send_message_bytes));
   builder.RegisterService(&m.subgoal_service);
@@ -162,7 +194,10 @@ void Server::start() {
   health->SetServingStatus("vlmhrl.v1.TrainingService", true);
   m.jobs.start();
   m.started = true;
-  spdlog::info("listening on {} (port {}); policy: {}; metrics: {}", m.config.listen, m.port,
+  spdlog::info("listening on {} (port {}, {}); policy: {}; metrics: {}", m.config.listen, m.port,
+               m.config.tls_cert_file.empty()        ? "plaintext"
+               : m.config.tls_client_ca_file.empty() ? "TLS"
+                                                     : "mutual TLS",
                m.policies.ready() ? m.policies.get("")->describe() : "none",
                m.config.metrics_listen.empty() ? "off" : m.config.metrics_listen);
 }

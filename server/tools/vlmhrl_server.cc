@@ -10,6 +10,7 @@
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -122,7 +123,7 @@ int main(int argc, char** argv) {
   std::string config_file;
   bool print_config = false;
   std::optional<std::string> listen, metrics_listen, db, checkpoint_dir, admin_token,
-      admin_token_file, policy, log_level, history_mode;
+      admin_token_file, policy, log_level, history_mode, tls_cert, tls_key, tls_client_ca;
   std::optional<std::uint64_t> max_receive, max_send;
   std::optional<std::uint32_t> queue_depth, batch_size, batch_delay, batch_workers, deadline, idle,
       job_workers, grace, max_jobs, pushback, model_threads;
@@ -132,7 +133,16 @@ int main(int argc, char** argv) {
   add(app, "--db", db, "SQLite database path (default vlmhrl.db)");
   add(app, "--checkpoint-dir", checkpoint_dir, "where training jobs write checkpoints");
   add(app, "--admin-token", admin_token, "bearer token required by Train and CancelTrainJob");
-  add(app, "--admin-token-file", admin_token_file, "read the admin token from this file");
+  add(app, "--admin-token-file", admin_token_file,
+      "read the admin token from this file (env VLMHRL_ADMIN_TOKEN_FILE; or the token itself "
+      "in VLMHRL_ADMIN_TOKEN)");
+  bool insecure_no_auth = false;
+  app.add_flag("--insecure-no-auth", insecure_no_auth,
+               "allow a non-loopback listen address without an admin token");
+  add(app, "--tls-cert", tls_cert, "PEM certificate chain: serve TLS (with --tls-key)");
+  add(app, "--tls-key", tls_key, "PEM private key of --tls-cert");
+  add(app, "--tls-client-ca", tls_client_ca,
+      "PEM CA: require client certificates it signed (mutual TLS)");
   add(app, "--policy", policy,
       "initial policy: flamingo (the high-level model), uniform-random (baseline) or none");
   std::optional<std::string> model_preset, model_checkpoint, assets_dir;
@@ -185,12 +195,26 @@ int main(int argc, char** argv) {
     if (metrics_listen) c.metrics_listen = *metrics_listen;
     if (db) c.db_path = *db;
     if (checkpoint_dir) c.checkpoint_dir = *checkpoint_dir;
-    if (admin_token) c.admin_token = *admin_token;
-    if (admin_token_file) {
+    // The token: a flag, else a file (flag or environment), else the environment.
+    const char* env_token = std::getenv("VLMHRL_ADMIN_TOKEN");
+    const char* env_token_file = std::getenv("VLMHRL_ADMIN_TOKEN_FILE");
+    if (!admin_token_file && env_token_file && *env_token_file) admin_token_file = env_token_file;
+    if (admin_token) {
+      c.admin_token = *admin_token;
+    } else if (admin_token_file) {
       std::ifstream in(*admin_token_file);
       if (!in) throw std::invalid_argument("--admin-token-file: cannot read " + *admin_token_file);
       std::getline(in, c.admin_token);
+      if (c.admin_token.empty()) {
+        throw std::invalid_argument("--admin-token-file: " + *admin_token_file + " is empty");
+      }
+    } else if (env_token && *env_token) {
+      c.admin_token = env_token;
     }
+    if (insecure_no_auth) c.insecure_no_auth = true;
+    if (tls_cert) c.tls_cert_file = *tls_cert;
+    if (tls_key) c.tls_key_file = *tls_key;
+    if (tls_client_ca) c.tls_client_ca_file = *tls_client_ca;
     if (policy) c.policy = *policy;
     if (model_preset) c.model_preset = *model_preset;
     if (model_seed) c.model_seed = *model_seed;

@@ -11,7 +11,14 @@ DOCKERFILE=$2
 json=$(sed -n '/^ENTRYPOINT/,/\]$/p' "$DOCKERFILE" | sed 's/\\$//' | tr -d '\n' | sed 's/^ENTRYPOINT *//')
 mapfile -t argv < <(python3 -c 'import json,sys; [print(a) for a in json.loads(sys.argv[1])]' "$json")
 [ "${argv[0]}" = "vlmhrl-server" ] || { echo "ENTRYPOINT does not run vlmhrl-server: ${argv[0]}"; exit 1; }
-out=$("$SERVER_BIN" "${argv[@]:1}" --print-config)
+# A non-loopback listen address needs the admin token: the container gets it from the
+# environment, and the printed configuration must not show it.
+if "$SERVER_BIN" "${argv[@]:1}" --print-config > /dev/null 2>&1; then
+  echo "ENTRYPOINT starts on a non-loopback address without an admin token"; exit 1
+fi
+out=$(VLMHRL_ADMIN_TOKEN=s3cret-token "$SERVER_BIN" "${argv[@]:1}" --print-config)
+if grep -qF 's3cret-token' <<< "$out"; then echo "the printed configuration shows the token"; exit 1; fi
+grep -qF '"admin_token": "<redacted>"' <<< "$out" || { echo "the token was not taken"; exit 1; }
 for want in '"listen": "0.0.0.0:50051"' '"metrics_listen": "0.0.0.0:9464"' \
             '"db_path": "/var/lib/vlmhrl/vlmhrl.db"' '"policy": "flamingo"' \
             '"assets_dir": "/usr/local/share/vlmhrl/model-assets/gpt2"'; do

@@ -21,7 +21,15 @@ struct ClientOptions {
   std::chrono::milliseconds timeout{10'000};  // deadline of each unary call
   int max_receive_message_bytes = 64 << 20;
   int max_send_message_bytes = 64 << 20;
+  // TLS: verify the server against `ca_file` (PEM; empty: the system's roots) and, for a server
+  // that requires client certificates, present `cert_file` and `key_file`.
+  bool tls = false;
+  std::string ca_file, cert_file, key_file;
 };
+
+// The channel credentials of `options` (insecure unless options.tls); throws
+// std::invalid_argument naming a file that cannot be read.
+std::shared_ptr<grpc::ChannelCredentials> channel_credentials(const ClientOptions& options);
 
 // grpc.health.v1 serving states.
 enum class Health { kUnknown = 0, kServing = 1, kNotServing = 2, kServiceUnknown = 3 };

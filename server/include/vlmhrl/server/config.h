@@ -16,6 +16,14 @@ struct ServerConfig {
   std::uint64_t max_receive_message_bytes = 64ULL << 20;
   std::uint64_t max_send_message_bytes = 16ULL << 20;
   std::string admin_token;  // empty: Train and CancelTrainJob need no token
+  // Listening on an address other than loopback without an admin token is refused unless
+  // this is set (someone on the network could start or cancel jobs).
+  bool insecure_no_auth = false;
+  // TLS: the server's certificate chain and key (PEM files; both or neither) and, for mutual
+  // TLS, the CA whose client certificates are required and verified.
+  std::string tls_cert_file;
+  std::string tls_key_file;
+  std::string tls_client_ca_file;
 
   // Storage.
   std::string db_path = "vlmhrl.db";
@@ -89,5 +97,8 @@ std::string config_to_json(const ServerConfig& config);
 
 // Throws std::invalid_argument naming the field when a value is out of range.
 void validate_config(const ServerConfig& config);
+
+// Whether a "host:port" listen address is a loopback (or unix socket) address.
+bool is_loopback_address(const std::string& listen);
 
 }  // namespace vlmhrl::server
