@@ -226,27 +226,6 @@ struct Samples {
   }
 };
 
-const char* code_name(grpc::StatusCode c) {
-  switch (c) {
-    case grpc::StatusCode::DEADLINE_EXCEEDED:
-      return "DEADLINE_EXCEEDED";
-    case grpc::StatusCode::RESOURCE_EXHAUSTED:
-      return "RESOURCE_EXHAUSTED";
-    case grpc::StatusCode::UNAVAILABLE:
-      return "UNAVAILABLE";
-    case grpc::StatusCode::INVALID_ARGUMENT:
-      return "INVALID_ARGUMENT";
-    case grpc::StatusCode::INTERNAL:
-      return "INTERNAL";
-    case grpc::StatusCode::FAILED_PRECONDITION:
-      return "FAILED_PRECONDITION";
-    case grpc::StatusCode::OUT_OF_RANGE:
-      return "OUT_OF_RANGE";
-    default:
-      return "OTHER";
-  }
-}
-
 // Plays recorded episodes under fresh ids until `stop`; records only while `measuring`.
 void run_agent(int index, const std::vector<Episode>& pool, const v1::Task& task,
                v1::HistoryMode mode, client::Client& client, const std::atomic<bool>& measuring,
@@ -273,7 +252,8 @@ void run_agent(int index, const std::vector<Episode>& pool, const v1::Task& task
       grpc::Status st = client.propose(req, &resp);
       double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
       if (!st.ok()) {
-        if (record) ++out.errors[std::string("ProposeSubgoal ") + code_name(st.error_code())];
+        if (record)
+          ++out.errors[std::string("ProposeSubgoal ") + client::status_code_name(st.error_code())];
         break;  // the episode ends, as an agent's would
       }
       if (record) {
@@ -306,7 +286,9 @@ void run_agent(int index, const std::vector<Episode>& pool, const v1::Task& task
       st = client.report(rep, &ack);
       ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
       if (!st.ok()) {
-        if (record) ++out.errors[std::string("ReportSubgoalResult ") + code_name(st.error_code())];
+        if (record)
+          ++out.errors[std::string("ReportSubgoalResult ") +
+                       client::status_code_name(st.error_code())];
         break;
       }
       if (record) out.report_ms.push_back(ms);

@@ -290,7 +290,8 @@ EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
     }
     if (!st.ok()) {
       res.error = true;
-      res.error_message = "ProposeSubgoal: " + st.error_message();
+      res.error_message =
+          "ProposeSubgoal " + client::status_code_name(st.error_code()) + ": " + st.error_message();
       return res;
     }
     ++s.proposals;
@@ -342,7 +343,8 @@ EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
     st = with_retries(o, s.retries, [&] { return s.client.report(rep, &ack); });
     if (!st.ok()) {
       res.error = true;
-      res.error_message = "ReportSubgoalResult: " + st.error_message();
+      res.error_message = "ReportSubgoalResult " + client::status_code_name(st.error_code()) +
+                          ": " + st.error_message();
       return res;
     }
     ++s.reports;

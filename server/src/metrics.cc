@@ -59,12 +59,17 @@ struct Metrics::Impl {
           .Name("vlmhrl_policy_cache_entries")
           .Help("Episodes held in the serving policy's per-episode cache")
           .Register(*registry);
+  prometheus::Family<prometheus::Gauge>& cache_bytes =
+      prometheus::BuildGauge()
+          .Name("vlmhrl_policy_cache_bytes")
+          .Help("Bytes the serving policy's per-episode cache holds")
+          .Register(*registry);
   prometheus::Family<prometheus::Gauge>& cache_events =
       prometheus::BuildGauge()
           .Name("vlmhrl_policy_cache_events")
           .Help(
               "Per-episode cache events since the serving policy was published "
-              "(hit, miss, bypassed answers; evicted, expired, recycled entries)")
+              "(hit, miss, bypassed answers; evicted, expired, recycled, ended entries)")
           .Register(*registry);
   prometheus::Family<prometheus::Gauge>& policy_version =
       prometheus::BuildGauge()
@@ -147,9 +152,11 @@ void Metrics::set_job_progress(const std::string& job, std::uint64_t frames, std
 void Metrics::set_policy_cache(const std::string& task, const PolicyCacheStats& st) {
   const std::string t = task.empty() ? "default" : task;
   impl_->cache_entries.Add({{"task", t}}).Set(static_cast<double>(st.entries));
+  impl_->cache_bytes.Add({{"task", t}}).Set(static_cast<double>(st.bytes));
   const std::pair<const char*, std::uint64_t> events[] = {
       {"hit", st.hits},        {"miss", st.misses},     {"bypassed", st.bypassed},
-      {"evicted", st.evicted}, {"expired", st.expired}, {"recycled", st.recycled}};
+      {"evicted", st.evicted}, {"expired", st.expired}, {"recycled", st.recycled},
+      {"ended", st.ended}};
   for (const auto& [name, n] : events)
     impl_->cache_events.Add({{"task", t}, {"event", name}}).Set(static_cast<double>(n));
 }

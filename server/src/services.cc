@@ -339,8 +339,12 @@ grpc::Status SubgoalServiceImpl::report(const v1::ReportSubgoalResultRequest& re
                          std::to_string(out.stored_subgoals) + " subgoals");
   }
   const std::string episode_key = req->run_id() + "/" + req->episode_id();
-  s_.metrics.set_active_episodes(req->episode_done() ? s_.episodes.end(episode_key)
-                                                     : s_.episodes.touch(episode_key));
+  if (req->episode_done()) {
+    s_.metrics.set_active_episodes(s_.episodes.end(episode_key));
+    if (const PolicyPtr p = s_.policies.get(task_name)) p->end_episode(episode_key);
+  } else {
+    s_.metrics.set_active_episodes(s_.episodes.touch(episode_key));
+  }
   resp->set_stored_subgoals(out.stored_subgoals);
   resp->set_policy_version(s_.policies.version(task_name));
   return grpc::Status::OK;

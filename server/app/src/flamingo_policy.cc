@@ -234,6 +234,20 @@ void FlamingoSubgoalPolicy::drop_entry(const std::string& key) const {
   stats_.entries = cache_.size();
 }
 
+void FlamingoSubgoalPolicy::end_episode(const std::string& episode_key) const {
+  // An episode's entries (one per history mode and subgoal set) share the key's prefix.
+  const std::string prefix = episode_key + '\0';
+  std::lock_guard lock(cache_mu_);
+  for (auto it = cache_.lower_bound(prefix);
+       it != cache_.end() && it->first.compare(0, prefix.size(), prefix) == 0;) {
+    stats_.bytes -= it->second.first->bytes;
+    lru_.erase(it->second.second);
+    it = cache_.erase(it);
+    ++stats_.ended;
+  }
+  stats_.entries = cache_.size();
+}
+
 CacheStats FlamingoSubgoalPolicy::cache_stats() const {
   std::lock_guard lock(cache_mu_);
   CacheStats s = stats_;

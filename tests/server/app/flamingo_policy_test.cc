@@ -239,6 +239,25 @@ TEST(FlamingoPolicy, CacheIsBudgetedInBytes) {
   EXPECT_TRUE(next.cache_hit);
 }
 
+TEST(FlamingoPolicy, AnEndedEpisodeLeavesTheCache) {
+  const std::string level = "DiscoverHiddenBallBlueBoxR2";
+  FlamingoSubgoalPolicy p(shared_model(), shared_tokenizer(), 1, "small", "test");
+  const EpisodeHistory h = long_history(level, 3);
+  for (const auto mode : {server::HistoryMode::kAbstract, server::HistoryMode::kFull}) {
+    p.propose_batch({query(level, h, "run/ep", true, 1, mode)});
+  }
+  p.propose_batch({query(level, h, "run/ep2", true, 1)});
+  ASSERT_EQ(p.cache_stats().entries, 3U);
+  const std::size_t before = p.cache_stats().bytes;
+  p.end_episode("run/ep");  // both of its entries go; "run/ep2" stays
+  const CacheStats s = p.cache_stats();
+  EXPECT_EQ(s.entries, 1U);
+  EXPECT_EQ(s.ended, 2U);
+  EXPECT_LT(s.bytes, before);
+  EXPECT_FALSE(p.propose_batch({query(level, h, "run/ep", true, 1)})[0].cache_hit);
+  EXPECT_TRUE(p.propose_batch({query(level, h, "run/ep2", true, 1)})[0].cache_hit);
+}
+
 TEST(FlamingoPolicy, RecycledCacheEntriesGiveTheStatelessAnswers) {
   // One entry for two interleaved episodes: every switch evicts the other episode's entry and
   // reuses its model state.

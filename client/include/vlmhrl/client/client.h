@@ -35,6 +35,9 @@ std::shared_ptr<grpc::ChannelCredentials> channel_credentials(const ClientOption
 enum class Health { kUnknown = 0, kServing = 1, kNotServing = 2, kServiceUnknown = 3 };
 const char* health_name(Health h);
 
+// "OK", "UNAVAILABLE", "DEADLINE_EXCEEDED", ... as gRPC spells the codes.
+std::string status_code_name(grpc::StatusCode code);
+
 class Client {
  public:
   explicit Client(ClientOptions options);

@@ -47,6 +47,7 @@ struct PolicyCacheStats {
   std::uint64_t bypassed = 0;  // answers computed without the cache (busy entry or no cache)
   std::uint64_t evicted = 0;   // entries dropped for the byte (or entry) bound
   std::uint64_t expired = 0;   // entries dropped after the idle timeout
+  std::uint64_t ended = 0;     // entries dropped when their episode's final report arrived
   std::uint64_t recycled = 0;  // dropped entries whose model state a new episode reuses
   std::size_t entries = 0;
   std::size_t bytes = 0;  // what the entries hold
@@ -86,6 +87,9 @@ class SubgoalPolicy {
 
   // Its per-episode cache (metrics); the default has none.
   virtual PolicyCacheStats cache_stats() const { return {}; }
+  // The episode (ProposalQuery::episode_key) has ended with its final report: whatever the
+  // policy keeps for it can go. A later query under the same key is answered as a new one.
+  virtual void end_episode(const std::string& /*episode_key*/) const {}
 
   // Writes the weights a training job can start from to `path` (atomically), so a job that
   // learns from this policy's own experience (source REPORTED) starts from exactly the policy

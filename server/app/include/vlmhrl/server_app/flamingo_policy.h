@@ -52,6 +52,7 @@ class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
   server::ModelSummary model() const override;
 
   CacheStats cache_stats() const override;
+  void end_episode(const std::string& episode_key) const override;
   bool save_weights(const std::string& path) const override;
   const model::FlamingoPolicy& flamingo() const { return *policy_; }
 
