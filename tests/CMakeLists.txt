@@ -4,6 +4,7 @@ foreach(module proto env model skills agent server client)
     add_subdirectory(${module})
   endif()
 endforeach()
+add_subdirectory(fuzz)
 
 # Fails when any of our sources is not clang-formatted (scripts/format.sh fixes them).
 add_test(NAME format.clang_format

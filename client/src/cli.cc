@@ -72,26 +72,7 @@ bool terminal(v1::JobState s) {
 }
 
 int fail(CliIo& io, const grpc::Status& st) {
-  static const char* kNames[] = {"OK",
-                                 "CANCELLED",
-                                 "UNKNOWN",
-                                 "INVALID_ARGUMENT",
-                                 "DEADLINE_EXCEEDED",
-                                 "NOT_FOUND",
-                                 "ALREADY_EXISTS",
-                                 "PERMISSION_DENIED",
-                                 "RESOURCE_EXHAUSTED",
-                                 "FAILED_PRECONDITION",
-                                 "ABORTED",
-                                 "OUT_OF_RANGE",
-                                 "UNIMPLEMENTED",
-                                 "INTERNAL",
-                                 "UNAVAILABLE",
-                                 "DATA_LOSS",
-                                 "UNAUTHENTICATED"};
-  const int c = static_cast<int>(st.error_code());
-  io.err << "error: " << (c >= 0 && c <= 16 ? kNames[c] : "UNKNOWN") << ": " << st.error_message()
-         << "\n";
+  io.err << "error: " << status_code_name(st.error_code()) << ": " << st.error_message() << "\n";
   return 1;
 }
 
