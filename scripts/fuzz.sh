@@ -19,7 +19,7 @@ CC=clang CXX=clang++ cmake -S . -B "$BUILD" -G Ninja -DCMAKE_BUILD_TYPE=RelWithD
   -DCMAKE_CXX_FLAGS="-fsanitize=address,undefined -fno-sanitize-recover=undefined -fsanitize=fuzzer-no-link" \
   -DCMAKE_C_FLAGS="-fsanitize=address,undefined" > /dev/null
 targets=()
-for n in "${NAMES[@]}"; do targets+=("vlmhrl-fuzz-$n"); done
+for n in "${NAMES[@]}"; do targets+=("vlmhrl-fuzz-$n" "fuzz_replay_$n"); done
 cmake --build "$BUILD" -j "${JOBS:-2}" --target "${targets[@]}"
 
 status=0
@@ -37,6 +37,10 @@ for n in "${NAMES[@]}"; do
     "$corpus" > "$log" 2>&1
   rc=$?
   set -e
+  # Keep the corpus minimal: only the inputs that add coverage are committed.
+  mkdir -p "$corpus.min"
+  "$BUILD/tests/fuzz/vlmhrl-fuzz-$n" -merge=1 "$corpus.min" "$corpus" > "$artifacts/merge.log" 2>&1 &&
+    rm -rf "$corpus" && mv "$corpus.min" "$corpus"
   cov=$(grep -o 'cov: [0-9]*' "$log" | tail -1)
   ft=$(grep -o 'ft: [0-9]*' "$log" | tail -1)
   execs=$(grep -o 'stat::number_of_executed_units: [0-9]*' "$log" | grep -o '[0-9]*$')
