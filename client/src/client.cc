@@ -108,18 +108,36 @@ void Client::prepare(grpc::ClientContext& ctx, bool admin) const {
   }
 }
 
+namespace {
+// The server's grpc-retry-pushback-ms, or -1.
+int retry_pushback(const grpc::ClientContext& ctx) {
+  const auto& trailers = ctx.GetServerTrailingMetadata();
+  const auto it = trailers.find("grpc-retry-pushback-ms");
+  if (it == trailers.end()) return -1;
+  try {
+    return std::stoi(std::string(it->second.data(), it->second.size()));
+  } catch (const std::exception&) {
+    return -1;
+  }
+}
+}  // namespace
+
 grpc::Status Client::propose(const v1::ProposeSubgoalRequest& request,
-                             v1::ProposeSubgoalResponse* response) {
+                             v1::ProposeSubgoalResponse* response, int* retry_after_ms) {
   grpc::ClientContext ctx;
   prepare(ctx, false);
-  return stubs_->subgoal->ProposeSubgoal(&ctx, request, response);
+  const grpc::Status st = stubs_->subgoal->ProposeSubgoal(&ctx, request, response);
+  if (retry_after_ms) *retry_after_ms = retry_pushback(ctx);
+  return st;
 }
 
 grpc::Status Client::report(const v1::ReportSubgoalResultRequest& request,
-                            v1::ReportSubgoalResultResponse* response) {
+                            v1::ReportSubgoalResultResponse* response, int* retry_after_ms) {
   grpc::ClientContext ctx;
   prepare(ctx, false);
-  return stubs_->subgoal->ReportSubgoalResult(&ctx, request, response);
+  const grpc::Status st = stubs_->subgoal->ReportSubgoalResult(&ctx, request, response);
+  if (retry_after_ms) *retry_after_ms = retry_pushback(ctx);
+  return st;
 }
 
 grpc::Status Client::info(v1::ServerInfo* info) {

@@ -79,17 +79,20 @@ bool retryable(const grpc::Status& s) {
          s.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED;
 }
 
-// Calls `call` until it succeeds, fails for good, or retry_s have passed.
+// Calls `call(&retry_after_ms)` until it succeeds, fails for good, or retry_s have passed.
+// Between tries it waits the server's retry hint when it sent one (RESOURCE_EXHAUSTED), else
+// a backoff from 50 ms doubling to 1 s.
 template <typename F>
 grpc::Status with_retries(const Options& o, std::atomic<std::uint64_t>& retries, F call) {
   const auto t0 = Clock::now();
   int delay_ms = 50;
   for (;;) {
-    grpc::Status s = call();
+    int hint_ms = -1;
+    grpc::Status s = call(&hint_ms);
     if (s.ok() || !retryable(s)) return s;
     if (std::chrono::duration<double>(Clock::now() - t0).count() > o.retry_s) return s;
     ++retries;
-    std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+    std::this_thread::sleep_for(std::chrono::milliseconds(hint_ms > 0 ? hint_ms : delay_ms));
     delay_ms = std::min(delay_ms * 2, 1000);
   }
 }
@@ -269,9 +272,9 @@ EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
     req.set_greedy(o.greedy);
     req.set_training_enabled(!o.eval);
     v1::ProposeSubgoalResponse resp;
-    grpc::Status st = with_retries(o, s.retries, [&] {
+    grpc::Status st = with_retries(o, s.retries, [&](int* hint_ms) {
       const auto t0 = Clock::now();
-      grpc::Status r = s.client.propose(req, &resp);
+      grpc::Status r = s.client.propose(req, &resp, hint_ms);
       if (r.ok()) {
         const double ms = std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
         std::lock_guard lock(s.mu);
@@ -340,7 +343,8 @@ EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
     rep.set_episode_return(res.ret);
     rep.set_training_enabled(!o.eval);
     v1::ReportSubgoalResultResponse ack;
-    st = with_retries(o, s.retries, [&] { return s.client.report(rep, &ack); });
+    st = with_retries(o, s.retries,
+                      [&](int* hint_ms) { return s.client.report(rep, &ack, hint_ms); });
     if (!st.ok()) {
       res.error = true;
       res.error_message = "ReportSubgoalResult " + client::status_code_name(st.error_code()) +
@@ -542,7 +546,7 @@ int run(const Options& o) {
 
   // The task's subgoal set must be the level's, in order (ids index both).
   v1::ServerInfo info;
-  grpc::Status st = with_retries(o, s.retries, [&] { return cl.info(&info); });
+  grpc::Status st = with_retries(o, s.retries, [&](int*) { return cl.info(&info); });
   if (!st.ok()) throw std::runtime_error("GetServerInfo: " + st.error_message());
   const v1::TaskInfo* ti = nullptr;
   for (const auto& t : info.tasks()) {

@@ -224,16 +224,25 @@ TEST_F(ServerTest, OverloadAnswersResourceExhausted) {
   ServerComponents comp;
   comp.policy = std::make_shared<SlowPolicy>(1, 300);
   Running r(config, comp);
-  std::atomic<int> ok{0}, exhausted{0}, other{0};
+  std::atomic<int> ok{0}, exhausted{0}, other{0}, hinted{0};
   std::vector<std::thread> agents;
   for (int i = 0; i < 16; ++i) {
     agents.emplace_back([&, i] {
       v1::ProposeSubgoalResponse resp;
-      const grpc::Status st = propose(r, propose_request("ep-" + std::to_string(i)), &resp, 10000);
+      grpc::ClientContext ctx;
+      set_deadline(ctx, 10000);
+      const grpc::Status st =
+          r.subgoal->ProposeSubgoal(&ctx, propose_request("ep-" + std::to_string(i)), &resp);
       if (st.ok()) {
         ++ok;
       } else if (st.error_code() == grpc::StatusCode::RESOURCE_EXHAUSTED) {
         ++exhausted;
+        const auto& trailers = ctx.GetServerTrailingMetadata();
+        const auto hint = trailers.find("grpc-retry-pushback-ms");
+        if (hint != trailers.end() && std::string(hint->second.data(), hint->second.size()) ==
+                                          std::to_string(config.retry_pushback_ms)) {
+          ++hinted;
+        }
       } else {
         ++other;
       }
@@ -242,6 +251,7 @@ TEST_F(ServerTest, OverloadAnswersResourceExhausted) {
   for (auto& t : agents) t.join();
   EXPECT_GE(ok.load(), 1);
   EXPECT_GE(exhausted.load(), 1) << "16 concurrent requests, one worker, a queue of 1";
+  EXPECT_EQ(hinted.load(), exhausted.load()) << "every refusal carries the retry hint";
   EXPECT_EQ(other.load(), 0);
   EXPECT_NE(r.server->metrics().scrape().find("vlmhrl_limit_hits_total{limit=\"queue_depth\"}"),
             std::string::npos);

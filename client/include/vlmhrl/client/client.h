@@ -44,10 +44,12 @@ class Client {
   Client(ClientOptions options, std::shared_ptr<grpc::Channel> channel);
   ~Client();
 
+  // `retry_after_ms`, when given, receives the server's retry hint of a RESOURCE_EXHAUSTED
+  // answer (trailing metadata grpc-retry-pushback-ms), or -1 when it sent none.
   grpc::Status propose(const v1::ProposeSubgoalRequest& request,
-                       v1::ProposeSubgoalResponse* response);
+                       v1::ProposeSubgoalResponse* response, int* retry_after_ms = nullptr);
   grpc::Status report(const v1::ReportSubgoalResultRequest& request,
-                      v1::ReportSubgoalResultResponse* response);
+                      v1::ReportSubgoalResultResponse* response, int* retry_after_ms = nullptr);
   grpc::Status info(v1::ServerInfo* info);
   grpc::Status train(const v1::TrainRequest& request, v1::TrainJob* job);
   grpc::Status get_job(const std::string& id, v1::TrainJob* job);
