@@ -3,6 +3,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "vlmhrl/agent/capacity.h"
 #include "vlmhrl/agent/rng.h"
 #include "vlmhrl/agent/rollout.h"
 #include "vlmhrl/agent/skill_executor.h"
@@ -41,17 +42,6 @@ void validate(const EpisodeView& h, int64_t image_bytes) {
 
 int steps_of(const FinishedSubgoal& s) {
   return static_cast<int>(s.observations.size() / kObservationBytes);
-}
-
-void check_capacity(const model::FlamingoConfig& mc, const TokenizedHistory& h) {
-  if (static_cast<int64_t>(h.ids.size()) > mc.lm.n_positions)
-    throw std::invalid_argument("high-level agent: the history has " +
-                                std::to_string(h.ids.size()) + " tokens, the model reads " +
-                                std::to_string(mc.lm.n_positions));
-  if (static_cast<int64_t>(h.media.size()) > mc.resampler.num_media_embeds)
-    throw std::invalid_argument("high-level agent: the history has " +
-                                std::to_string(h.media.size()) + " images, the model reads " +
-                                std::to_string(mc.resampler.num_media_embeds));
 }
 
 }  // namespace

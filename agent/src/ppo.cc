@@ -292,7 +292,7 @@ MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
     // Causality: the outputs at D[0..K-1] do not depend on the tokens after D[K-1] (the last
     // subgoal's text, images and status), nor on those images. With per-image BatchNorm
     // (running statistics) dropping them is exact; with batch statistics every image of the
-    // final history stays in the batch (models.md 6.4).
+    // final history stays in the batch (docs/design/high-level-policy.md §6.4).
     int64_t T_used = static_cast<int64_t>(ep->history.ids.size()), M_used = M;
     if (trim) {
       T_used = ep->history.decision_positions[static_cast<size_t>(K - 1)] + 1;

@@ -15,8 +15,8 @@ PretrainedSkillExecutor::PretrainedSkillExecutor(
 
 void PretrainedSkillExecutor::begin_subgoal(const env::Subgoal& subgoal, const std::string& mission,
                                             bool reset_memory) {
-  // run_subgoal() decides the reset (models.md 6.2); a new episode in the slot forces it
-  // even when the previous episode ended on a subgoal with the same id.
+  // run_subgoal() decides the reset (docs/design/high-level-policy.md §6.2); a new episode in the
+  // slot forces it even when the previous episode ended on a subgoal with the same id.
   if (reset_memory) runner_.begin_episode(0);
   runner_.begin_subgoal(0, subgoal, mission);
 }

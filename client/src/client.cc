@@ -46,6 +46,17 @@ std::string status_code_name(grpc::StatusCode code) {
   return c < std::size(names) ? names[c] : "CODE_" + std::to_string(c);
 }
 
+std::optional<v1::CapacityExceeded> capacity_exceeded(const grpc::Status& status) {
+  if (status.error_code() != grpc::StatusCode::OUT_OF_RANGE) return std::nullopt;
+  v1::ErrorStatus details;
+  if (!details.ParseFromString(status.error_details())) return std::nullopt;
+  for (const google::protobuf::Any& any : details.details()) {
+    v1::CapacityExceeded c;
+    if (any.UnpackTo(&c)) return c;
+  }
+  return std::nullopt;
+}
+
 struct Client::Stubs {
   std::unique_ptr<v1::SubgoalService::Stub> subgoal;
   std::unique_ptr<v1::TrainingService::Stub> training;

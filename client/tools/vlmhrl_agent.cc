@@ -282,8 +282,7 @@ EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
       }
       return r;
     });
-    if (st.error_code() == grpc::StatusCode::INVALID_ARGUMENT && seq > 0 &&
-        st.error_message().find("the model reads") != std::string::npos) {
+    if (st.error_code() == grpc::StatusCode::OUT_OF_RANGE && seq > 0) {
       // The history outgrew the model's token or image capacity: the episode is cut off
       // there (return 0), as the trainer does.
       res.truncated = true;

@@ -1,4 +1,5 @@
-// GPT-2 forward and backward on the engine's ops (models.md 4.2, 5).
+// GPT-2 forward and backward on the engine's ops (docs/design/gpt2.md §4.2,
+// docs/design/backward.md).
 //
 // One block, x [T,C] -> out [T,C] (Conv1D weights [in,out]):
 //   ln1 = LN_1(x);  qkv = ln1 W_attn + b_attn [T,3C];  atty = causal_attention(qkv) [T,C]

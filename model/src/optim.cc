@@ -1,4 +1,5 @@
-// Adam/AdamW (PyTorch form) and global gradient-norm clipping over a ParamStore (models.md 2.7).
+// Adam/AdamW (PyTorch form) and global gradient-norm clipping over a ParamStore
+// (docs/design/skill-ppo.md §2.7).
 #include "vlmhrl/model/optim.h"
 
 #include <cmath>

@@ -233,8 +233,17 @@ grpc::ServerUnaryReactor* SubgoalServiceImpl::ProposeSubgoal(grpc::CallbackServe
             status = grpc::Status(grpc::StatusCode::DEADLINE_EXCEEDED, r.error);
             break;
           case ProposalBatcher::Outcome::kRejected:
-            status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
-                                  "history: the policy cannot serve it: " + r.error);
+            if (const CapacityShortfall& c = r.proposal.capacity; !c.resource.empty()) {
+              v1::CapacityExceeded detail;
+              detail.set_resource(c.resource);
+              detail.set_needed(static_cast<std::uint32_t>(c.needed));
+              detail.set_limit(static_cast<std::uint32_t>(c.limit));
+              status =
+                  status_with_detail(grpc::StatusCode::OUT_OF_RANGE, "history: " + r.error, detail);
+            } else {
+              status = grpc::Status(grpc::StatusCode::INVALID_ARGUMENT,
+                                    "history: the policy cannot serve it: " + r.error);
+            }
             break;
           case ProposalBatcher::Outcome::kPolicyError:
             status = grpc::Status(grpc::StatusCode::INTERNAL, r.error);

@@ -6,6 +6,7 @@
 
 #include <google/protobuf/message.h>
 #include <grpcpp/support/byte_buffer.h>
+#include <grpcpp/support/status.h>
 
 #include <string>
 
@@ -20,5 +21,10 @@ grpc::ByteBuffer to_bytes(const google::protobuf::Message& m);
 // The INVALID_ARGUMENT message for request bytes (or a missing request) that do not decode as
 // `m`'s type; `where` prefixes it ("request", "message 3").
 std::string undecodable(const std::string& where, const google::protobuf::Message& m);
+
+// An error status carrying `detail` in its status details (a vlmhrl.v1.ErrorStatus, laid out
+// as google.rpc.Status, with `detail` packed as its one Any).
+grpc::Status status_with_detail(grpc::StatusCode code, const std::string& message,
+                                const google::protobuf::Message& detail);
 
 }  // namespace vlmhrl::server

@@ -236,5 +236,23 @@ TEST(ClientLibrary, UnreachableServerIsUnavailable) {
   EXPECT_EQ(h, Health::kUnknown);
 }
 
+TEST(ClientLibrary, CapacityDetailIsReadFromOutOfRangeOnly) {
+  v1::CapacityExceeded c;
+  c.set_resource("tokens");
+  c.set_needed(1100);
+  c.set_limit(1024);
+  v1::ErrorStatus details;
+  details.set_code(static_cast<int>(grpc::StatusCode::OUT_OF_RANGE));
+  details.add_details()->PackFrom(c);
+  const std::string bytes = details.SerializeAsString();
+  const auto got = capacity_exceeded(grpc::Status(grpc::StatusCode::OUT_OF_RANGE, "m", bytes));
+  ASSERT_TRUE(got.has_value());
+  EXPECT_EQ(got->resource(), "tokens");
+  EXPECT_EQ(got->needed(), 1100U);
+  EXPECT_EQ(got->limit(), 1024U);
+  EXPECT_FALSE(capacity_exceeded(grpc::Status(grpc::StatusCode::INVALID_ARGUMENT, "m", bytes)));
+  EXPECT_FALSE(capacity_exceeded(grpc::Status(grpc::StatusCode::OUT_OF_RANGE, "m")));
+}
+
 }  // namespace
 }  // namespace vlmhrl::client

@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Writes bpe_reference_vectors.json: random texts and their GPT-2 token ids.
 
-The ids come from a plain Python implementation of models.md 4.6 (the `regex` module for the
-pre-tokeniser pattern, then rank-ordered merges), reading model/assets/gpt2. Seeded, so the
+The ids come from a plain Python implementation of docs/design/gpt2.md §4.6 (the `regex` module
+for the pre-tokeniser pattern, then rank-ordered merges), reading model/assets/gpt2. Seeded, so the
 file is reproducible: python3 tests/model/bpe_reference_vectors_gen.py > tests/model/bpe_reference_vectors.json
 """
 import json

@@ -39,7 +39,7 @@ TEST(BpeTokenizer, ByteAlphabet) {
   EXPECT_EQ(gpt2_byte_to_code_point(0x00), 256u);
 }
 
-// Every test vector of models.md 4.6.
+// Every test vector of docs/design/gpt2.md §4.6.
 TEST(BpeTokenizer, SpecVectors) {
   const BpeTokenizer& t = tokenizer();
   EXPECT_EQ(t.encode("Hello world"), ids({15496, 995}));
@@ -68,7 +68,7 @@ TEST(BpeTokenizer, SpecVectors) {
   EXPECT_EQ(t.encode("|image|").size(), 3u);
 }
 
-// The worked example of models.md 6.3: the author-style prefix.
+// The worked example of docs/design/high-level-policy.md §6.3: the author-style prefix.
 TEST(BpeTokenizer, HistoryPrefixExample) {
   EXPECT_EQ(tokenizer().encode("[prior knowledge: ]Mission: pick up the red ball|image|[start]"),
             ids({58, 3448, 273, 3725, 25, 2361, 37057, 25, 2298, 510, 262, 2266, 2613, 91, 9060, 91,
@@ -160,8 +160,8 @@ TEST(Utf8Sanitize, MaximalSubparts) {
 }
 
 // 400 random texts (letters, numbers, white space of several kinds, emoji, scripts with
-// combining marks) encoded by an independent Python implementation of 4.6 on the `regex`
-// module; see bpe_reference_vectors_gen.py.
+// combining marks) encoded by an independent Python implementation of docs/design/gpt2.md §4.6 on
+// the `regex` module; see bpe_reference_vectors_gen.py.
 TEST(BpeTokenizer, MatchesReferenceImplementation) {
   std::ifstream in("tests/model/bpe_reference_vectors.json");
   ASSERT_TRUE(in) << "run from the repository root";

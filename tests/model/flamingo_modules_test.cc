@@ -1,5 +1,6 @@
 // Flamingo modules: finite-difference gradient checks at tiny sizes, the media mask (the
-// worked example of models.md 3.3), the tau = 0 rule, and the distilgpt2 parameter counts.
+// worked example of docs/design/flamingo.md §3.3), the tau = 0 rule, and the distilgpt2 parameter
+// counts.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -163,7 +164,8 @@ TEST(FlamingoResampler, ImagesAreIndependentAndTooManyImagesThrow) {
 }
 
 TEST(FlamingoMediaMask, WorkedExampleAndTauZeroRule) {
-  // models.md 3.3/6.3: media at tokens 13, 25, 27, 28, 39 of 45.
+  // docs/design/flamingo.md §3.3, docs/design/high-level-policy.md §6.3: media at tokens 13, 25,
+  // 27, 28, 39 of 45.
   std::vector<uint8_t> ml(45, 0);
   for (int t : {13, 25, 27, 28, 39}) ml[t] = 1;
   const int64_t L = 4;

@@ -1,5 +1,5 @@
-// A plain double-precision GPT-2 forward written directly from models.md 4.2, independent of
-// the engine: the reference the GPT-2 tests compare against.
+// A plain double-precision GPT-2 forward written directly from docs/design/gpt2.md §4.2,
+// independent of the engine: the reference the GPT-2 tests compare against.
 #pragma once
 
 #include <cmath>

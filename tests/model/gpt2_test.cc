@@ -69,7 +69,7 @@ TEST(Gpt2Config, PresetsAndParameterCounts) {
   EXPECT_EQ(d.vocab_size, 50257);
   EXPECT_EQ(d.n_positions, 1024);
   EXPECT_EQ(d.inner(), 3072);
-  EXPECT_EQ(d.num_parameters(), 81'912'576);  // models.md 4.3
+  EXPECT_EQ(d.num_parameters(), 81'912'576);  // docs/design/gpt2.md §4.3
   Gpt2Config one = d;
   one.n_layer = 1;
   Gpt2Config zero = d;

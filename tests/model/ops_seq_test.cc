@@ -37,7 +37,7 @@ TEST(Gru, MatchesOneStepEquationsAndFiniteDifferences) {
     return weighted_sum(last, dlast);
   };
   forward();
-  // First step of row 0 by the equations of models.md 1.4.
+  // First step of row 0 by the equations of docs/design/skill-network.md §1.4.
   for (int64_t j = 0; j < H; ++j) {
     auto dot = [&](const std::vector<float>& w, int64_t row, const float* v, int64_t n) {
       double s = 0;
@@ -128,7 +128,7 @@ TEST(LstmCell, MatchesEquationsAndFiniteDifferences) {
 }
 
 TEST(MediaKeyRanges, WorkedExampleOfTheSpec) {
-  // models.md 3.3: media at tokens 13, 25, 27, 28, 39 of a 45-token history.
+  // docs/design/flamingo.md §3.3: media at tokens 13, 25, 27, 28, 39 of a 45-token history.
   const int64_t T = 45, per = 64;
   std::vector<uint8_t> ml(T, 0);
   for (int t : {13, 25, 27, 28, 39}) ml[t] = 1;

@@ -195,7 +195,7 @@ TEST(Elementwise, MultiplyAndGatedResidual) {
   EXPECT_GRADCHECK(gradcheck("gated residual dx", fgate, a, dx));
   EXPECT_GRADCHECK(gradcheck("gated residual df", fgate, b, df));
   EXPECT_GRADCHECK(gradcheck("gated residual dalpha", fgate, alpha, dal));
-  // At alpha = 0 the block is the identity and f gets no gradient (models.md 3.4).
+  // At alpha = 0 the block is the identity and f gets no gradient (docs/design/flamingo.md §3.4).
   alpha[0] = 0.0f;
   std::fill(df.begin(), df.end(), 0.0f);
   gated_residual_backward(TensorView(), view(df, {3, 4}), TensorView(), view(dy, {3, 4}),

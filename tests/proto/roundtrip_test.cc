@@ -1,5 +1,6 @@
 // Every message type of the wire contract survives binary and JSON round trips with every
 // field set, including each member of every oneof.
+#include <google/protobuf/any.pb.h>
 #include <google/protobuf/descriptor.h>
 #include <google/protobuf/message.h>
 #include <google/protobuf/util/json_util.h>
@@ -72,7 +73,14 @@ void Fill(Message* m, int variant, int depth) {
         case FieldDescriptor::CPPTYPE_MESSAGE:
           if (depth < 4) {
             Message* child = f->is_repeated() ? r->AddMessage(m, f) : r->MutableMessage(m, f);
-            Fill(child, variant + k, depth + 1);
+            if (auto* any = dynamic_cast<google::protobuf::Any*>(child)) {
+              // An Any holds a real message of the contract (JSON needs its type).
+              vlmhrl::v1::CapacityExceeded detail;
+              Fill(&detail, variant + k, depth + 1);
+              any->PackFrom(detail);
+            } else {
+              Fill(child, variant + k, depth + 1);
+            }
           }
           break;
       }

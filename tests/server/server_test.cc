@@ -463,6 +463,10 @@ class ThrowingPolicy final : public SubgoalPolicy {
     auto out = UniformRandomPolicy(1).propose_batch(qs);
     for (std::size_t i = 0; i < qs.size(); ++i) {
       if (qs[i].history.goal == "too long for me") out[i].rejected = "exceeds 512 tokens";
+      if (qs[i].history.goal == "too many images") {
+        out[i].rejected = "the history has 300 images, the model reads 129";
+        out[i].capacity = {"images", 300, 129};
+      }
     }
     return out;
   }
@@ -489,6 +493,20 @@ TEST_F(ServerTest, APolicyExceptionIsInternalAndTheServerLivesOn) {
   const grpc::Status rejected = propose(r, req, &resp);
   EXPECT_EQ(rejected.error_code(), grpc::StatusCode::INVALID_ARGUMENT);
   EXPECT_NE(rejected.error_message().find("exceeds 512 tokens"), std::string::npos);
+  // A capacity refusal is OUT_OF_RANGE with a CapacityExceeded in the status details.
+  req.mutable_history()->set_goal("too many images");
+  const grpc::Status full = propose(r, req, &resp);
+  EXPECT_EQ(full.error_code(), grpc::StatusCode::OUT_OF_RANGE);
+  EXPECT_NE(full.error_message().find("the model reads 129"), std::string::npos);
+  v1::ErrorStatus details;
+  ASSERT_TRUE(details.ParseFromString(full.error_details()));
+  EXPECT_EQ(details.code(), static_cast<int>(grpc::StatusCode::OUT_OF_RANGE));
+  ASSERT_EQ(details.details_size(), 1);
+  v1::CapacityExceeded capacity;
+  ASSERT_TRUE(details.details(0).UnpackTo(&capacity));
+  EXPECT_EQ(capacity.resource(), "images");
+  EXPECT_EQ(capacity.needed(), 300U);
+  EXPECT_EQ(capacity.limit(), 129U);
 }
 
 TEST_F(ServerTest, AdminCallsRequireTheBearerToken) {

@@ -1,4 +1,5 @@
-// Masked cross-attention text -> media (models.md 3.3, 5.6) and the gated block (3.4, 5.11).
+// Masked cross-attention text -> media (docs/design/flamingo.md §3.3, docs/design/backward.md §5.6)
+// and the gated block (docs/design/flamingo.md §3.4, docs/design/backward.md §5.11).
 #include <cmath>
 #include <stdexcept>
 

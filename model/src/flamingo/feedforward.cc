@@ -1,4 +1,4 @@
-// FeedForward (models.md 3.1): FF(x) = W2 GELU_erf(W1 LN(x)), bias-free Linears.
+// FeedForward (docs/design/flamingo.md §3.1): FF(x) = W2 GELU_erf(W1 LN(x)), bias-free Linears.
 #include "common.h"
 
 namespace vlmhrl::model::flamingo {

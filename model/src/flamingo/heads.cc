@@ -1,4 +1,5 @@
-// Actor and critic heads (models.md 3.7) and the masked categorical over subgoals (5.16).
+// Actor and critic heads (docs/design/flamingo.md §3.7) and the masked categorical over subgoals
+// (docs/design/backward.md §5.16).
 #include <cmath>
 #include <stdexcept>
 

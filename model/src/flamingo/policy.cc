@@ -1,5 +1,5 @@
 // FlamingoPolicy: construction, LM modes, encode, the episode forward/backward and the
-// incremental path (models.md 3.5, 3.7, 6.4).
+// incremental path (docs/design/flamingo.md §3.5, §3.7, docs/design/high-level-policy.md §6.4).
 #include "vlmhrl/model/flamingo/policy.h"
 
 #include <algorithm>

@@ -1,5 +1,6 @@
-// Perceiver Resampler (models.md 3.2) and its backward (5.7). Images are a batch axis: the
-// attention of image i's latents reads only image i's 49 tokens and its own latents.
+// Perceiver Resampler (docs/design/flamingo.md §3.2) and its backward (docs/design/backward.md
+// §5.7). Images are a batch axis: the attention of image i's latents reads only image i's 49 tokens
+// and its own latents.
 #include <stdexcept>
 
 #include "common.h"

@@ -1,4 +1,4 @@
-// Vision encoder (models.md 3.6): BOW (symbolic) or patch (RGB) stem, then two
+// Vision encoder (docs/design/flamingo.md §3.6): BOW (symbolic) or patch (RGB) stem, then two
 // Conv3x3 + BatchNorm2d + ReLU layers, then 49 tokens (and a Linear W -> d when W != d).
 #include <stdexcept>
 

@@ -1,8 +1,11 @@
-// Elementwise activations: gelu (erf and tanh forms), relu, tanh, sigmoid (models.md 5.3, 5.14).
+// Elementwise activations: gelu (erf and tanh forms), relu, tanh, sigmoid (docs/design/backward.md
+// §5.3, §5.14).
 #include "vlmhrl/model/ops/activation.h"
 
 #include <cmath>
+#include <type_traits>
 
+#include "vlmhrl/model/ops/transcendental.h"
 #include "vlmhrl/model/threads.h"
 
 namespace vlmhrl::model {
@@ -26,10 +29,11 @@ void map_parallel(int64_t n, F f) {
   });
 }
 
-// The term under the GELU's 0.5 (1 + .): tanh(k (x + c x^3)) or erf(x / sqrt 2).
+// The term under the GELU's 0.5 (1 + .): tanh(k (x + c x^3)) or erf(x / sqrt 2), by the
+// vectorizable functions (libm's calls were most of a forward's GELU time).
 inline float gelu_term(float v, GeluKind kind) {
-  return kind == GeluKind::kTanh ? std::tanh(kSqrt2OverPi * (v + kGeluC * v * v * v))
-                                 : std::erf(v * kInvSqrt2);
+  return kind == GeluKind::kTanh ? fastmath::tanh(kSqrt2OverPi * (v + kGeluC * v * v * v))
+                                 : fastmath::erf(v * kInvSqrt2);
 }
 
 }  // namespace
@@ -40,18 +44,21 @@ void gelu_forward(TensorView out, TensorView inp, GeluKind kind, TensorView t) {
   const float* x = inp.data;
   float* y = out.data;
   float* tt = t.data;
-  auto run = [&](auto k) {
+  // The kind and whether t is kept are compile-time, so each loop is branch-free and vectorizes.
+  auto run = [&](auto k, auto keep_t) {
     map_parallel(inp.numel(), [&](int64_t i) {
       const float v = x[i];
-      const float e = gelu_term(v, k());
-      if (tt) tt[i] = e;
+      const float e = gelu_term(v, decltype(k)::value);
+      if constexpr (decltype(keep_t)::value) tt[i] = e;
       y[i] = 0.5f * v * (1.0f + e);
     });
   };
+  using Tanh = std::integral_constant<GeluKind, GeluKind::kTanh>;
+  using Erf = std::integral_constant<GeluKind, GeluKind::kErf>;
   if (kind == GeluKind::kTanh) {
-    run([] { return GeluKind::kTanh; });
+    tt ? run(Tanh{}, std::true_type{}) : run(Tanh{}, std::false_type{});
   } else {
-    run([] { return GeluKind::kErf; });
+    tt ? run(Erf{}, std::true_type{}) : run(Erf{}, std::false_type{});
   }
 }
 
@@ -76,20 +83,33 @@ void gelu_backward_impl(const char* op, TensorView dinp, TensorView dout, Tensor
       dx[i] += g[i] * d;
     }
   };
-  if (kind == GeluKind::kTanh) {
-    map_parallel(inp.numel(), [&](int64_t i) {
-      const float v = x[i];
-      const float e = tt ? tt[i] : gelu_term(v, GeluKind::kTanh);
-      put(i, 0.5f * (1.0f + e) +
-                 0.5f * v * (1.0f - e * e) * kSqrt2OverPi * (1.0f + 3.0f * kGeluC * v * v));
-    });
-  } else {
-    map_parallel(inp.numel(), [&](int64_t i) {
-      const float v = x[i];
-      const float e = tt ? tt[i] : gelu_term(v, GeluKind::kErf);
-      put(i, 0.5f * (1.0f + e) + v * kInvSqrt2Pi * std::exp(-0.5f * v * v));
-    });
-  }
+  auto run = [&](auto has_t) {
+    if (kind == GeluKind::kTanh) {
+      map_parallel(inp.numel(), [&](int64_t i) {
+        const float v = x[i];
+        float e;
+        if constexpr (decltype(has_t)::value) {
+          e = tt[i];
+        } else {
+          e = gelu_term(v, GeluKind::kTanh);
+        }
+        put(i, 0.5f * (1.0f + e) +
+                   0.5f * v * (1.0f - e * e) * kSqrt2OverPi * (1.0f + 3.0f * kGeluC * v * v));
+      });
+    } else {
+      map_parallel(inp.numel(), [&](int64_t i) {
+        const float v = x[i];
+        float e;
+        if constexpr (decltype(has_t)::value) {
+          e = tt[i];
+        } else {
+          e = gelu_term(v, GeluKind::kErf);
+        }
+        put(i, 0.5f * (1.0f + e) + v * kInvSqrt2Pi * fastmath::exp(-0.5f * v * v));
+      });
+    }
+  };
+  tt ? run(std::true_type{}) : run(std::false_type{});
 }
 
 void gelu_backward(TensorView dinp, TensorView dout, TensorView inp, GeluKind kind, TensorView t) {

@@ -1,6 +1,6 @@
 // Multi-head scaled dot-product attention: causal self-attention on GPT-2's fused qkv, and
 // attention to a separate key/value set with per-row key ranges (Perceiver, Flamingo masked
-// cross-attention). Forward and backward side by side (models.md 5.5, 5.6).
+// cross-attention). Forward and backward side by side (docs/design/backward.md §5.5, §5.6).
 //
 // Per (batch b, head h), with s = 1/sqrt(hd) and each query row t allowed keys [lo_t, hi_t):
 //   S = s Q K^T [Tq,Tk];  P = softmax over [lo_t, hi_t) of each row, 0 elsewhere;  O = P V.

@@ -1,4 +1,4 @@
-// BatchNorm2d over [N,C,S] (S = H*W), train and eval (models.md 5.10).
+// BatchNorm2d over [N,C,S] (S = H*W), train and eval (docs/design/backward.md §5.10).
 #include "vlmhrl/model/ops/batchnorm.h"
 
 #include <cmath>

@@ -1,5 +1,5 @@
-// Categorical head: log-softmax, log pi(a), entropy, their gradients (models.md 5.16), and
-// sampling.
+// Categorical head: log-softmax, log pi(a), entropy, their gradients (docs/design/backward.md
+// §5.16), and sampling.
 #include "vlmhrl/model/ops/categorical.h"
 
 #include <cmath>

@@ -1,4 +1,5 @@
-// Conv2d 3x3, stride 1, padding 1, as im2col + one GEMM over the whole batch (models.md 5.12).
+// Conv2d 3x3, stride 1, padding 1, as im2col + one GEMM over the whole batch
+// (docs/design/backward.md §5.12).
 //   cols [N*H*W, C*9];  Y_nhwc [N*H*W, O] = cols W^T (+ b);  out = Y_nhwc transposed to NCHW.
 //   Backward: dY_nhwc = dout transposed; dW += dY^T cols; dcols = dY W; dinp += col2im(dcols).
 #include "vlmhrl/model/ops/conv.h"

@@ -1,4 +1,5 @@
-// Residual add, elementwise multiply, FiLM and the gated residual (models.md 5.11, 5.13).
+// Residual add, elementwise multiply, FiLM and the gated residual (docs/design/backward.md §5.11,
+// §5.13).
 #include "vlmhrl/model/ops/elementwise.h"
 
 #include <cmath>

@@ -1,4 +1,4 @@
-// Embedding lookup and its scatter-add backward (models.md 5.15).
+// Embedding lookup and its scatter-add backward (docs/design/backward.md §5.15).
 #include "vlmhrl/model/ops/embedding.h"
 
 #include <string>

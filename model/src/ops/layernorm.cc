@@ -1,4 +1,4 @@
-// LayerNorm over the last dimension (models.md 5.2).
+// LayerNorm over the last dimension (docs/design/backward.md §5.2).
 #include "vlmhrl/model/ops/layernorm.h"
 
 #include <algorithm>

@@ -1,4 +1,4 @@
-// Linear layers: forward and backward side by side (models.md 5.1).
+// Linear layers: forward and backward side by side (docs/design/backward.md §5.1).
 #include "vlmhrl/model/ops/linear.h"
 
 #include <string>

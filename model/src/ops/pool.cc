@@ -1,4 +1,4 @@
-// Global max-pool over H*W with PyTorch's first-index tie-break (models.md 5.14).
+// Global max-pool over H*W with PyTorch's first-index tie-break (docs/design/backward.md §5.14).
 #include "vlmhrl/model/ops/pool.h"
 
 #include <string>

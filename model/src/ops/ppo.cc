@@ -1,4 +1,5 @@
-// Per-sample PPO clipped policy and value losses and their derivatives (models.md 2.6, 5.17).
+// Per-sample PPO clipped policy and value losses and their derivatives (docs/design/skill-ppo.md
+// §2.6, docs/design/backward.md §5.17).
 #include "vlmhrl/model/ops/ppo.h"
 
 #include <algorithm>

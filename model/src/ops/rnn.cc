@@ -1,5 +1,6 @@
-// GRU over a sequence and the LSTM cell (models.md 1.4, 5.8, 5.9). The input projections of
-// all steps are one GEMM; only the hidden-side products run step by step.
+// GRU over a sequence and the LSTM cell (docs/design/skill-network.md §1.4, docs/design/backward.md
+// §5.8, §5.9). The input projections of all steps are one GEMM; only the hidden-side products run
+// step by step.
 #include "vlmhrl/model/ops/rnn.h"
 
 #include <cmath>

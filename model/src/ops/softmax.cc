@@ -1,4 +1,4 @@
-// Softmax and log-softmax over the last dimension (models.md 5.4, 5.16).
+// Softmax and log-softmax over the last dimension (docs/design/backward.md §5.4, §5.16).
 #include "vlmhrl/model/ops/softmax.h"
 
 #include <cmath>

@@ -3,6 +3,7 @@
 #include <filesystem>
 #include <stdexcept>
 
+#include "vlmhrl/agent/capacity.h"
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/model/bpe_tokenizer.h"
 
@@ -292,6 +293,10 @@ server::Proposal FlamingoSubgoalPolicy::propose_one(const server::ProposalQuery&
       std::lock_guard slock(cache_mu_);
       ++stats_.bypassed;
     }
+  } catch (const agent::CapacityExceeded& e) {
+    p.rejected = e.what();
+    p.capacity = {e.resource(), e.needed(), e.limit()};
+    return p;
   } catch (const std::invalid_argument& e) {
     p.rejected = e.what();
     return p;

@@ -6,6 +6,7 @@
 #include <stdexcept>
 #include <thread>
 
+#include "vlmhrl/agent/capacity.h"
 #include "vlmhrl/agent/ppo.h"
 #include "vlmhrl/agent/rollout.h"
 #include "vlmhrl/agent/trainer.h"
@@ -113,7 +114,8 @@ std::int64_t now_ms() {
 // tokenises proposals, its images, and per subgoal the choice, the behaviour policy's
 // log-probability and value (as reported), the scaled reward and the outcome. Throws
 // std::invalid_argument when the episode cannot be trained on (images instead of symbolic
-// views, a subgoal without observations, a history beyond the model's capacity).
+// views, a subgoal without observations) and agent::CapacityExceeded for a history beyond
+// the model's capacity.
 agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
                                  const model::FlamingoPolicy& policy,
                                  const model::BpeTokenizer& tokenizer,
@@ -165,10 +167,7 @@ agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
   for (const auto& o : obs) ptrs.push_back(o.data());
   ep.history = builder.history();
   const model::FlamingoConfig& mc = policy.config();
-  if (static_cast<std::int64_t>(ep.history.ids.size()) > mc.lm.n_positions ||
-      static_cast<std::int64_t>(ep.history.media.size()) > mc.resampler.num_media_embeds) {
-    throw std::invalid_argument("the history exceeds the model's capacity");
-  }
+  agent::check_capacity(mc, ep.history);
   agent::gather_images(ep.history.media, 0, ep.history.media.size(),
                        symbolic(r.history.initial_observation), ptrs, ep.images);
   ep.success = ep.raw_return > 0.0;
@@ -241,6 +240,8 @@ server::TrainResult HrlTrainingBackend::run_reported(const server::TrainConfig& 
         batch.push_back(to_hrl_episode(r, *policy, *tokenizer_, actions, reward_scale));
       } catch (const std::invalid_argument&) {
         ++skipped;
+      } catch (const agent::CapacityExceeded&) {
+        ++skipped;  // longer than the model reads: the update cannot use it either
       }
     }
     if (batch.size() < config.episodes_per_iteration) {

@@ -302,6 +302,29 @@ TEST(FlamingoPolicy, UnreadableQueriesAreRejectedOneByOne) {
   EXPECT_NE(out[2].rejected.find("fly to the moon"), std::string::npos) << out[2].rejected;
 }
 
+// A history beyond the model's image capacity is a typed refusal: what ran out and by how
+// much, so that the server answers OUT_OF_RANGE instead of INVALID_ARGUMENT.
+TEST(FlamingoPolicy, AHistoryBeyondTheCapacitySaysWhatRanOut) {
+  FlamingoSubgoalPolicy p(shared_model(), shared_tokenizer(), 3, "small", "test");
+  const std::string level = "DiscoverHiddenBallBlueBoxR2";
+  EpisodeHistory long_one = simulate(level, 5, 1);
+  auto& seen = long_one.subgoals[0].observations;
+  while (seen.size() < 200) seen.push_back(seen.front());
+  const auto limit = static_cast<uint64_t>(shared_model()->config().resampler.num_media_embeds);
+  for (const char* episode : {"", "cached"}) {  // the stateless and the cached path
+    const auto out = p.propose_batch(
+        {query(level, long_one, episode, true, 1, server::HistoryMode::kFull),
+         query(level, simulate(level, 5, 2), "short", true, 1, server::HistoryMode::kFull)});
+    ASSERT_EQ(out.size(), 2U);
+    EXPECT_EQ(out[0].capacity.resource, "images") << out[0].rejected;
+    EXPECT_EQ(out[0].capacity.needed, 201U);  // the first observation and 200 after it
+    EXPECT_EQ(out[0].capacity.limit, limit);
+    EXPECT_NE(out[0].rejected.find("the model reads"), std::string::npos) << out[0].rejected;
+    EXPECT_TRUE(out[1].rejected.empty()) << out[1].rejected;
+    EXPECT_TRUE(out[1].capacity.resource.empty());
+  }
+}
+
 TEST(FlamingoPolicy, PassesTheServersProbeOnEveryDefaultTask) {
   FlamingoSubgoalPolicy p(shared_model(), shared_tokenizer(), 2, "small", "test");
   for (const server::TaskSpec& t : server::default_tasks()) {

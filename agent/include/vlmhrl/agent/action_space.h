@@ -1,9 +1,9 @@
 // How a task's subgoal set maps onto the policy's actor outputs.
 //
 // The actor covers heads.num_actions subgoals. With 84 outputs (the full six-skill
-// vocabulary, models.md 6.1) a task's subgoals are found in that vocabulary by text and every
-// other output is masked (probability exactly 0). With exactly as many outputs as the task has
-// subgoals, subgoal i is output i and nothing is masked.
+// vocabulary, docs/design/high-level-policy.md §6.1) a task's subgoals are found in that vocabulary
+// by text and every other output is masked (probability exactly 0). With exactly as many outputs as
+// the task has subgoals, subgoal i is output i and nothing is masked.
 #pragma once
 
 #include <cstdint>

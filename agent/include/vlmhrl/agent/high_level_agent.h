@@ -60,7 +60,8 @@ class HighLevelAgent {
                  HistoryStyle style = HistoryStyle::kAuthor);
 
   // Throws std::invalid_argument for a malformed history (wrong observation sizes, a subgoal
-  // without observations) or one that exceeds the model's token or image capacity.
+  // without observations) and CapacityExceeded (capacity.h) for one that exceeds the model's
+  // token or image capacity.
   ProposalResult propose(const EpisodeView& history, HistoryMode mode, bool greedy,
                          uint64_t seed) const;
 

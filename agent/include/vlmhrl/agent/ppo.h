@@ -1,7 +1,7 @@
-// The high-level PPO of Algorithm 1 (models.md 6.5-6.7): per-subgoal GAE, the per-subgoal loss
-// terms of Equation 1 with the mask normalisation, and the minibatch update (encode every
-// image of the minibatch once, forward per episode on its final history, backward per episode,
-// one encode_backward, global grad-norm clip, Adam step; the clip and the step skip the
+// The high-level PPO of Algorithm 1 (docs/design/high-level-policy.md §6.5-§6.7): per-subgoal GAE,
+// the per-subgoal loss terms of Equation 1 with the mask normalisation, and the minibatch update
+// (encode every image of the minibatch once, forward per episode on its final history, backward per
+// episode, one encode_backward, global grad-norm clip, Adam step; the clip and the step skip the
 // token-embedding rows that are exactly zero, see SparseRowAdam).
 #pragma once
 
@@ -17,7 +17,8 @@
 
 namespace vlmhrl::agent {
 
-// models.md 6.5, backwards over the subgoals k = K-1..0 (the discount is per subgoal):
+// docs/design/high-level-policy.md §6.5, backwards over the subgoals k = K-1..0 (the discount is
+// per subgoal):
 //   nm = 0 for the last subgoal, else 1
 //   delta_k = r_k + gamma V_{k+1} nm - V_k;  A_k = delta_k + gamma lambda A_{k+1} nm
 //   Ret_k = V_k + A_k.  No bootstrap: episodes run to termination.

@@ -1,8 +1,8 @@
-// Collecting one HRL episode with the Flamingo policy (models.md 6.2-6.5, Algorithm 1): reset
-// the level, build the prefix with the goal and o_0, then at every subgoal boundary extend the
-// model's per-episode state with only the new tokens and images (each image is encoded once,
-// the LM keys/values are kept), choose a subgoal (sample, or argmax when greedy), execute it
-// with the SkillExecutor and append its record to the history.
+// Collecting one HRL episode with the Flamingo policy (docs/design/high-level-policy.md §6.2-§6.5,
+// Algorithm 1): reset the level, build the prefix with the goal and o_0, then at every subgoal
+// boundary extend the model's per-episode state with only the new tokens and images (each image is
+// encoded once, the LM keys/values are kept), choose a subgoal (sample, or argmax when greedy),
+// execute it with the SkillExecutor and append its record to the history.
 //
 // The episode ends when the env is done. It is also cut off (return 0, no success) when the
 // next subgoal would overflow the model's token or image capacity; `truncated` says so.

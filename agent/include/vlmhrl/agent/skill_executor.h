@@ -1,7 +1,7 @@
-// Low-level execution of a subgoal (models.md 6.2): a SkillExecutor turns the current state
-// into primitive actions for the selected subgoal; run_subgoal() applies the rules every
-// executor obeys: the oracle Psi decides Success after each step, the step budget (16 by
-// default) decides Failure, and the episode's end stops the subgoal (status may then stay
+// Low-level execution of a subgoal (docs/design/high-level-policy.md §6.2): a SkillExecutor turns
+// the current state into primitive actions for the selected subgoal; run_subgoal() applies the
+// rules every executor obeys: the oracle Psi decides Success after each step, the step budget (16
+// by default) decides Failure, and the episode's end stops the subgoal (status may then stay
 // InProgress). Skill memory is reset only when the new subgoal's id differs from the
 // previous subgoal's.
 //
@@ -75,8 +75,9 @@ struct SubgoalRun {
   std::vector<uint8_t> observations;  // steps * 147 bytes: each post-action observation
 };
 
-// Runs `subgoal` from the env's current state (models.md 6.2) with `budget` primitive steps at
-// most. previous_subgoal_id: the id of the previous subgoal of this episode, -1 at its start.
+// Runs `subgoal` from the env's current state (docs/design/high-level-policy.md §6.2) with `budget`
+// primitive steps at most. previous_subgoal_id: the id of the previous subgoal of this episode, -1
+// at its start.
 SubgoalRun run_subgoal(env::Env& env, const env::Subgoal& subgoal, int previous_subgoal_id,
                        SkillExecutor& executor, int budget);
 

@@ -9,6 +9,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "vlmhrl/v1/subgoal.grpc.pb.h"
@@ -37,6 +38,10 @@ const char* health_name(Health h);
 
 // "OK", "UNAVAILABLE", "DEADLINE_EXCEEDED", ... as gRPC spells the codes.
 std::string status_code_name(grpc::StatusCode code);
+
+// The CapacityExceeded detail of an OUT_OF_RANGE ProposeSubgoal answer (what ran out, what the
+// history holds, what the model reads); nullopt for any other status.
+std::optional<v1::CapacityExceeded> capacity_exceeded(const grpc::Status& status);
 
 class Client {
  public:

@@ -1,4 +1,5 @@
-// GPT-2 byte-level BPE tokenizer (models.md 4.6): encoder.json + vocab.bpe, encode and decode.
+// GPT-2 byte-level BPE tokenizer (docs/design/gpt2.md §4.6): encoder.json + vocab.bpe, encode and
+// decode.
 #pragma once
 
 #include <cstdint>
@@ -57,7 +58,7 @@ class BpeTokenizer {
   std::unique_ptr<Impl> impl_;
 };
 
-// Byte -> code point map of the byte-level BPE (bytes_to_unicode in 4.6).
+// Byte -> code point map of the byte-level BPE (bytes_to_unicode, docs/design/gpt2.md §4.6).
 uint32_t gpt2_byte_to_code_point(uint8_t byte);
 
 // Replaces invalid UTF-8 sequences by U+FFFD (one per maximal invalid subpart).

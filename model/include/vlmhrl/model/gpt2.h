@@ -1,7 +1,6 @@
-// GPT-2 / DistilGPT2 (models.md 4): config, parameters under Hugging Face names, forward and
-// backward over one sequence, per-block entry points (so Flamingo can run gated
-// cross-attention between blocks), tied-embedding logits, and a key/value cache for
-// incremental processing.
+// GPT-2 / DistilGPT2 (docs/design/gpt2.md): config, parameters under Hugging Face names, forward
+// and backward over one sequence, per-block entry points (so Flamingo can run gated cross-attention
+// between blocks), tied-embedding logits, and a key/value cache for incremental processing.
 //
 // Shapes: T tokens, C = n_embd, NH heads, V = vocab_size. Linear weights keep the Hugging Face
 // Conv1D layout [in, out] (y = x W + b), so checkpoints load without transposes.
@@ -40,7 +39,8 @@ struct Gpt2Config {
   float attn_pdrop = 0.0f;
   float initializer_range = 0.02f;
 
-  // DistilGPT2 (6 blocks, 768 wide, 12 heads), dropout off (models.md 3.7, [PROPOSED]).
+  // DistilGPT2 (6 blocks, 768 wide, 12 heads), dropout off (docs/design/flamingo.md §3.7; our
+  // choice).
   static Gpt2Config distilgpt2();
   // The CPU default: 4 blocks, 256 wide, 4 heads of 64, GPT-2 vocabulary and positions.
   static Gpt2Config small();
@@ -117,7 +117,7 @@ class Gpt2 {
   // without the prefix, in registration order.
   std::vector<std::string> param_names() const;
 
-  // Hugging Face random initialisation (models.md 4.5).
+  // Hugging Face random initialisation (docs/design/gpt2.md §4.5).
   void init_random(Rng& rng);
 
   // ---- full-sequence forward and backward ------------------------------------------------

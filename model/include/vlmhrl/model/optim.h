@@ -1,5 +1,5 @@
-// Optimisation over a ParamStore: Adam/AdamW (PyTorch form, models.md 2.7) and global
-// gradient-norm clipping. Frozen parameters are skipped by both.
+// Optimisation over a ParamStore: Adam/AdamW (PyTorch form, docs/design/skill-ppo.md §2.7) and
+// global gradient-norm clipping. Frozen parameters are skipped by both.
 #pragma once
 
 #include <cstdint>
@@ -43,8 +43,8 @@ class Adam {
 
 // sqrt of the sum of squared gradients of all trainable parameters (accumulated in double).
 double grad_norm(ParamStore& store);
-// Global clipping (models.md 2.7): if max_norm/(norm+1e-6) < 1, every trainable gradient is
-// scaled by that factor. Returns the pre-clip norm.
+// Global clipping (docs/design/skill-ppo.md §2.7): if max_norm/(norm+1e-6) < 1, every trainable
+// gradient is scaled by that factor. Returns the pre-clip norm.
 double clip_grad_norm(ParamStore& store, double max_norm);
 
 }  // namespace vlmhrl::model

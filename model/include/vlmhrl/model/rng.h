@@ -46,8 +46,8 @@ void init_uniform(TensorView t, Rng& rng, float lo, float hi);
 void init_normal(TensorView t, Rng& rng, float mean, float std);
 // PyTorch's default for Linear, Conv2d, GRU and LSTM: U(-1/sqrt(fan_in), +1/sqrt(fan_in)).
 void init_fan_in_uniform(TensorView t, Rng& rng, int64_t fan_in);
-// BabyAI (models.md 1.5): N(0,1) then each row (output unit) divided by its L2 norm.
-// t is a weight of shape [out, in] (nn.Linear layout).
+// BabyAI (docs/design/skill-network.md §1.5): N(0,1) then each row (output unit) divided by its L2
+// norm. t is a weight of shape [out, in] (nn.Linear layout).
 void init_row_normalized(TensorView t, Rng& rng);
 
 }  // namespace vlmhrl::model

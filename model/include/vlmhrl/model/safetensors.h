@@ -1,4 +1,4 @@
-// safetensors checkpoints (models.md 4.4): reading (F32, F16, BF16 and F64 converted to
+// safetensors checkpoints (docs/design/gpt2.md §4.4): reading (F32, F16, BF16 and F64 converted to
 // float32; integer dtypes widened to int64), validation, and atomic writing. Every checkpoint
 // of the project uses this format, with the model's config as JSON in `__metadata__`.
 #pragma once

@@ -24,6 +24,14 @@ struct ProposalQuery {
   std::string episode_key;
 };
 
+// A history longer than the model reads: what ran out ("tokens" or "images"; empty: not a
+// capacity refusal), what the history holds and what the model reads.
+struct CapacityShortfall {
+  std::string resource;
+  std::uint64_t needed = 0;
+  std::uint64_t limit = 0;
+};
+
 // The policy's answer to one query.
 struct Proposal {
   std::uint32_t subgoal_id = 0;  // index into query.task->subgoals
@@ -34,10 +42,12 @@ struct Proposal {
   std::vector<float> probs;  // one per subgoal of the task, summing to 1
   std::uint64_t policy_version = 0;
   bool cache_hit = false;
-  // Non-empty: this one query cannot be served (e.g. its history exceeds the model's token
-  // or image capacity, or holds images a symbolic model cannot read). The server answers it
-  // INVALID_ARGUMENT with this message; the batch's other answers stand.
+  // Non-empty: this one query cannot be served (e.g. its history holds images a symbolic
+  // model cannot read, or exceeds the model's token or image capacity). The server answers
+  // it INVALID_ARGUMENT with this message, or OUT_OF_RANGE when `capacity` says what ran
+  // out; the batch's other answers stand.
   std::string rejected;
+  CapacityShortfall capacity;
 };
 
 // A policy's per-episode cache since this policy instance was published (zero: no cache).

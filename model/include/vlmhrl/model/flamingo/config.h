@@ -1,6 +1,6 @@
-// Configuration of the Flamingo actor-critic (models.md 3): every size of the vision encoder,
-// the Perceiver Resampler, the gated cross-attention blocks, the heads and the GPT-2 LM, plus
-// the LM training mode and the media/BatchNorm modes. Serialised to JSON for checkpoint
+// Configuration of the Flamingo actor-critic (docs/design/flamingo.md): every size of the vision
+// encoder, the Perceiver Resampler, the gated cross-attention blocks, the heads and the GPT-2 LM,
+// plus the LM training mode and the media/BatchNorm modes. Serialised to JSON for checkpoint
 // metadata.
 //
 // Presets:
@@ -26,16 +26,17 @@
 
 namespace vlmhrl::model {
 
-// models.md 3.7. kRandomInit: HF random init (4.5), everything trains. kTuneAll: imported
-// GPT-2 weights, everything trains. kFrozenAll: imported GPT-2 weights, every LM parameter is
-// frozen (only vision, resampler, cross-attention and heads train).
+// docs/design/flamingo.md §3.7. kRandomInit: HF random init (docs/design/gpt2.md §4.5), everything
+// trains. kTuneAll: imported GPT-2 weights, everything trains. kFrozenAll: imported GPT-2 weights,
+// every LM parameter is frozen (only vision, resampler, cross-attention and heads train).
 enum class LmMode { kRandomInit, kTuneAll, kFrozenAll };
-// models.md 3.3: attend to all media so far (the paper) or only to the most recent one.
+// docs/design/flamingo.md §3.3: attend to all media so far (the paper) or only to the most recent
+// one.
 enum class MediaMode { kAllPrevious, kOnlyImmediate };
-// models.md 6.4. kBatchStats: BatchNorm normalises with the statistics of the images of the
-// forward call (the authors' train mode). kRunningStats: BatchNorm normalises with its running
-// statistics, so every image is encoded independently of its batch and rollout outputs equal
-// update outputs exactly (with dropout 0).
+// docs/design/high-level-policy.md §6.4. kBatchStats: BatchNorm normalises with the statistics of
+// the images of the forward call (the authors' train mode). kRunningStats: BatchNorm normalises
+// with its running statistics, so every image is encoded independently of its batch and rollout
+// outputs equal update outputs exactly (with dropout 0).
 enum class BnMode { kBatchStats, kRunningStats };
 // kSymbolic: BabyAI 7x7x3 encoding (uint8 object/colour/state). kRgb: an RGB agent-view image
 // of rgb_size x rgb_size x 3 uint8 (rgb_size a multiple of 7, e.g. 56 or 147).
@@ -83,7 +84,7 @@ struct FlamingoCrossAttnConfig {
 };
 
 struct FlamingoHeadsConfig {
-  int num_actions = 84;  // the full subgoal set (models.md 6.1)
+  int num_actions = 84;  // the full subgoal set (docs/design/high-level-policy.md §6.1)
   int hidden = 64;
   bool operator==(const FlamingoHeadsConfig&) const = default;
 };

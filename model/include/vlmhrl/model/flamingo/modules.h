@@ -1,6 +1,7 @@
-// The Flamingo building blocks (models.md 3.1-3.7, backward 5.6, 5.7, 5.11): FeedForward,
-// PerceiverResampler, MaskedCrossAttention, GatedCrossAttentionBlock, the vision encoder
-// (symbolic BOW trunk or RGB patch stem) and the actor/critic heads.
+// The Flamingo building blocks (docs/design/flamingo.md §3.1-§3.7, backward in
+// docs/design/backward.md §5.6, §5.7, §5.11): FeedForward, PerceiverResampler,
+// MaskedCrossAttention, GatedCrossAttentionBlock, the vision encoder (symbolic BOW trunk or RGB
+// patch stem) and the actor/critic heads.
 //
 // Every module registers its parameters in a shared ParamStore under a name prefix, then, once
 // the store is finalized, runs forward passes that keep their caches in a Pass struct (views
@@ -27,7 +28,7 @@ struct LayerNormIds {
   ParamStore::Id w = -1, b = -1;
 };
 
-// FF(x) = W2 GELU_erf(W1 LN(x)) (models.md 3.1). x [R,d] -> [R,d].
+// FF(x) = W2 GELU_erf(W1 LN(x)) (docs/design/flamingo.md §3.1). x [R,d] -> [R,d].
 class FeedForward {
  public:
   void register_params(ParamStore& store, const std::string& prefix, int64_t d, int mult);
@@ -46,9 +47,9 @@ class FeedForward {
   ParamStore::Id w1_ = -1, w2_ = -1;
 };
 
-// Perceiver Resampler (models.md 3.2, 5.7). Each image is resampled on its own: tokens
-// [N,n,d] of N images, each with its index m in its episode (media_pos_emb[m]), give latents
-// [N,L,d]; image i's latents depend only on its tokens and its m.
+// Perceiver Resampler (docs/design/flamingo.md §3.2, docs/design/backward.md §5.7). Each image is
+// resampled on its own: tokens [N,n,d] of N images, each with its index m in its episode
+// (media_pos_emb[m]), give latents [N,L,d]; image i's latents depend only on its tokens and its m.
 class PerceiverResampler {
  public:
   void register_params(ParamStore& store, const std::string& prefix, int64_t d,
@@ -96,17 +97,17 @@ class PerceiverResampler {
   LayerNormIds norm_;
 };
 
-// Allowed key ranges of the media mask (models.md 3.3) for T tokens whose running media count
-// starts at tau0 (the media seen before the first of these tokens): tau_t = tau0 + inclusive
-// count of flags up to t. All-previous mode: keys [0, tau_t L); only-immediate: keys
+// Allowed key ranges of the media mask (docs/design/flamingo.md §3.3) for T tokens whose running
+// media count starts at tau0 (the media seen before the first of these tokens): tau_t = tau0 +
+// inclusive count of flags up to t. All-previous mode: keys [0, tau_t L); only-immediate: keys
 // [(tau_t-1) L, tau_t L); tau_t = 0: the empty range (the row is zeroed after the softmax, in
 // both modes). Throws if some tau_t exceeds num_media.
 void media_key_ranges_from(std::span<const uint8_t> media_locations, int64_t tau0,
                            int64_t num_media, int64_t latents_per_media, MediaMode mode,
                            std::vector<int32_t>& key_begin, std::vector<int32_t>& key_end);
 
-// Masked cross-attention text -> media latents (models.md 3.3, 5.6). Text x [T,d] is
-// LayerNormed, media [M*L,d] are not.
+// Masked cross-attention text -> media latents (docs/design/flamingo.md §3.3,
+// docs/design/backward.md §5.6). Text x [T,d] is LayerNormed, media [M*L,d] are not.
 class MaskedCrossAttention {
  public:
   void register_params(ParamStore& store, const std::string& prefix, int64_t d, int heads,
@@ -138,8 +139,8 @@ class MaskedCrossAttention {
   ParamStore::Id to_q_ = -1, to_kv_ = -1, to_out_ = -1;
 };
 
-// y = x + tanh(a_attn) XAttn(x, media); z = y + tanh(a_ff) FF(y)  (models.md 3.4, 5.11).
-// Both gates start at 0, so the block starts as the identity.
+// y = x + tanh(a_attn) XAttn(x, media); z = y + tanh(a_ff) FF(y)  (docs/design/flamingo.md §3.4,
+// docs/design/backward.md §5.11). Both gates start at 0, so the block starts as the identity.
 class GatedCrossAttentionBlock {
  public:
   void register_params(ParamStore& store, const std::string& prefix, int64_t d,
@@ -168,7 +169,7 @@ class GatedCrossAttentionBlock {
   ParamStore::Id attn_gate_ = -1, ff_gate_ = -1;
 };
 
-// Vision encoder (models.md 3.6): N images -> tokens [N,49,d], token index i*7+j.
+// Vision encoder (docs/design/flamingo.md §3.6): N images -> tokens [N,49,d], token index i*7+j.
 // Symbolic: images [N,7,7,3] uint8 (axis 0 = view x i, axis 1 = view y j, channels object,
 // colour, state); BOW embedding [3*max_value, W] summed over the channels.
 // RGB: images [N,S,S,3] uint8 (row-major: row, column, RGB), S = 7P; each of the 7x7 patches
@@ -219,7 +220,8 @@ class VisionEncoder {
 };
 
 // Actor Linear(d,h)-tanh-Linear(h,A) and critic Linear(d,h)-tanh-Linear(h,1), with biases,
-// BabyAI init (unit-norm rows, zero bias; models.md 1.5, 3.7). x [K,d].
+// BabyAI init (unit-norm rows, zero bias; docs/design/skill-network.md §1.5,
+// docs/design/flamingo.md §3.7). x [K,d].
 class ActorCriticHeads {
  public:
   void register_params(ParamStore& store, const std::string& prefix, int64_t d,
@@ -248,8 +250,8 @@ inline constexpr float kMaskedLogit = -1e9f;
 void apply_action_mask(TensorView logits, std::span<const uint8_t> mask);
 // logp [K,A] = log_softmax(logits); entropy [K] = -sum p logp (both written).
 void categorical_logp_entropy(TensorView logp, TensorView entropy, TensorView logits);
-// dlogits [K,A] += dlogp_action[k] (e_{a_k} - p) - dentropy[k] p (logp + H) (models.md 5.16);
-// either upstream gradient may be empty.
+// dlogits [K,A] += dlogp_action[k] (e_{a_k} - p) - dentropy[k] p (logp + H)
+// (docs/design/backward.md §5.16); either upstream gradient may be empty.
 void categorical_logits_grad(TensorView dlogits, std::span<const float> dlogp_action,
                              std::span<const float> dentropy, TensorView logp, TensorView entropy,
                              std::span<const int32_t> actions);

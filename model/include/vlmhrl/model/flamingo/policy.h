@@ -1,8 +1,8 @@
-// The Flamingo actor-critic high-level policy (models.md 3.5, 3.7, 6.3, 6.4): the vision
-// encoder and the Perceiver Resampler turn each image into latents; GPT-2 reads the history
-// tokens with a gated cross-attention block after every `xattn.every`-th LM block (after
-// blocks 0 and 3 for distilgpt2); the actor and critic read ln_f's output at the decision
-// positions.
+// The Flamingo actor-critic high-level policy (docs/design/flamingo.md §3.5, §3.7,
+// docs/design/high-level-policy.md §6.3, §6.4): the vision encoder and the Perceiver Resampler turn
+// each image into latents; GPT-2 reads the history tokens with a gated cross-attention block after
+// every `xattn.every`-th LM block (after blocks 0 and 3 for distilgpt2); the actor and critic read
+// ln_f's output at the decision positions.
 //
 // Three ways to run it:
 // 1. Training (update): encode_images() over all images of one or several episodes (the
@@ -29,15 +29,15 @@
 //   policy.encode_backward(enc, dlat, arena);
 //   clip_grad_norm(policy.params(), 0.5); adam.step(); policy.zero_grad();
 //
-// Action space: the actor covers heads.num_actions subgoals (84 = the full set, models.md 6.1).
-// A task with a smaller subgoal set passes an action mask (one byte per action, nonzero =
-// allowed): masked actions get probability exactly 0 and no gradient. An empty mask allows
-// every action.
+// Action space: the actor covers heads.num_actions subgoals (84 = the full set,
+// docs/design/high-level-policy.md §6.1). A task with a smaller subgoal set passes an action mask
+// (one byte per action, nonzero = allowed): masked actions get probability exactly 0 and no
+// gradient. An empty mask allows every action.
 //
-// BatchNorm (models.md 6.4): with vision.bn_mode = kBatchStats, images are normalised with the
-// statistics of the encode_images() batch, so per-image latents depend on the batch (and the
-// incremental path, which encodes only new images, differs from an update forward). With
-// kRunningStats every image is encoded independently of its batch; then (with dropout 0)
+// BatchNorm (docs/design/high-level-policy.md §6.4): with vision.bn_mode = kBatchStats, images are
+// normalised with the statistics of the encode_images() batch, so per-image latents depend on the
+// batch (and the incremental path, which encodes only new images, differs from an update forward).
+// With kRunningStats every image is encoded independently of its batch; then (with dropout 0)
 // rollout log-probs equal update log-probs exactly.
 #pragma once
 
@@ -127,8 +127,8 @@ struct FlamingoEpisodeState {
 class FlamingoPolicy {
  public:
   // Registers every parameter and initialises them from `seed`: the LM with Hugging Face
-  // random init (models.md 4.5), the Flamingo modules with PyTorch defaults, the heads with
-  // BabyAI init, the gates at 0. For kTuneAll / kFrozenAll call import_lm() next.
+  // random init (docs/design/gpt2.md §4.5), the Flamingo modules with PyTorch defaults, the heads
+  // with BabyAI init, the gates at 0. For kTuneAll / kFrozenAll call import_lm() next.
   explicit FlamingoPolicy(const FlamingoConfig& config, uint64_t seed = 1);
   FlamingoPolicy(const FlamingoPolicy&) = delete;
   FlamingoPolicy& operator=(const FlamingoPolicy&) = delete;

@@ -1,5 +1,5 @@
-// Elementwise activations (models.md 5.3, 5.14). Any shape; out may alias inp in forward.
-// See ops.h for the conventions.
+// Elementwise activations (docs/design/backward.md §5.3, §5.14). Any shape; out may alias inp in
+// forward. See ops.h for the conventions.
 #pragma once
 
 #include "vlmhrl/model/tensor.h"

@@ -1,5 +1,6 @@
-// Multi-head scaled dot-product attention (models.md 3.2, 3.3, 4.2, 5.5, 5.6). Scale is
-// 1/sqrt(head_dim). See ops.h for the conventions.
+// Multi-head scaled dot-product attention (docs/design/flamingo.md §3.2, §3.3, docs/design/gpt2.md
+// §4.2, docs/design/backward.md §5.5, §5.6). Scale is 1/sqrt(head_dim). See ops.h for the
+// conventions.
 #pragma once
 
 #include <cstdint>
@@ -25,7 +26,7 @@ void causal_attention_backward(TensorView dqkv, TensorView dout, TensorView qkv,
 // att [B,NH,Tq,Tk]: cache of P, zero outside each row's range.
 // key_begin/key_end: B*Tq entries (row b*Tq+t) giving the allowed keys [begin, end) of each
 // query row, or both empty for "all keys". A row with an empty range gets P = 0, so its
-// output is exactly 0 and it passes no gradient (models.md 3.3 step 7).
+// output is exactly 0 and it passes no gradient (docs/design/flamingo.md §3.3 step 7).
 void cross_attention_forward(TensorView out, TensorView att, TensorView q, TensorView kv,
                              int num_heads, std::span<const int32_t> key_begin = {},
                              std::span<const int32_t> key_end = {});
@@ -34,9 +35,9 @@ void cross_attention_backward(TensorView dq, TensorView dkv, TensorView dout, Te
                               std::span<const int32_t> key_begin = {},
                               std::span<const int32_t> key_end = {});
 
-// Key ranges of Flamingo's media mask (models.md 3.3). media_locations: B*T flags (row-major
-// [B,T], nonzero = a media starts at this token). tau_t = inclusive count of flags up to t
-// within its row; media m (1-based) owns keys [(m-1)*tokens_per_media, m*tokens_per_media).
+// Key ranges of Flamingo's media mask (docs/design/flamingo.md §3.3). media_locations: B*T flags
+// (row-major [B,T], nonzero = a media starts at this token). tau_t = inclusive count of flags up to
+// t within its row; media m (1-based) owns keys [(m-1)*tokens_per_media, m*tokens_per_media).
 // only_immediate: keys of media tau_t only; otherwise media 1..tau_t. tau_t = 0 gives an
 // empty range. Throws if some tau_t exceeds num_media.
 void media_key_ranges(std::span<const uint8_t> media_locations, int64_t batch, int64_t tokens,

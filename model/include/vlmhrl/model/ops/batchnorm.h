@@ -1,5 +1,5 @@
-// BatchNorm2d, train and eval (models.md 1.6, 5.10). x is [N,C,H,W] (or [N,C,S]).
-// See ops.h for the conventions.
+// BatchNorm2d, train and eval (docs/design/skill-network.md §1.6, docs/design/backward.md §5.10). x
+// is [N,C,H,W] (or [N,C,S]). See ops.h for the conventions.
 #pragma once
 
 #include "vlmhrl/model/tensor.h"

@@ -1,5 +1,5 @@
 // Categorical policy head: log-probabilities, log pi(a), entropy and their gradients
-// (models.md 5.16), plus sampling. See ops.h for the conventions.
+// (docs/design/backward.md §5.16), plus sampling. See ops.h for the conventions.
 #pragma once
 
 #include <cstdint>

@@ -1,4 +1,4 @@
-// Conv2d 3x3, stride 1, padding 1, with bias, as im2col + GEMM (models.md 5.12).
+// Conv2d 3x3, stride 1, padding 1, with bias, as im2col + GEMM (docs/design/backward.md §5.12).
 // See ops.h for the conventions.
 #pragma once
 

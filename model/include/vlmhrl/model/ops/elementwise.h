@@ -1,5 +1,6 @@
 // Residual add, elementwise multiply, FiLM modulation and the gated residual
-// (models.md 1.3, 3.4, 5.11, 5.13). See ops.h for the conventions.
+// (docs/design/skill-network.md §1.3, docs/design/flamingo.md §3.4, docs/design/backward.md §5.11,
+// §5.13). See ops.h for the conventions.
 #pragma once
 
 #include "vlmhrl/model/tensor.h"

@@ -1,4 +1,4 @@
-// Embedding lookup (models.md 5.15). See ops.h for the conventions.
+// Embedding lookup (docs/design/backward.md §5.15). See ops.h for the conventions.
 #pragma once
 
 #include <cstdint>
@@ -15,10 +15,10 @@ void embedding_forward(TensorView out, std::span<const int32_t> ids, TensorView 
 // dtable[ids[n]] += dout[n] (scatter-add; repeated ids accumulate).
 void embedding_backward(TensorView dtable, TensorView dout, std::span<const int32_t> ids);
 
-// BabyAI's bag-of-words image embedding (models.md 1.2 step 1, 3.6 step 2).
-// image: N*H*W*K bytes, row-major [N,H,W,K] (the 7x7x3 symbolic view, K = 3 channels).
-// out [N,C,H,W]: out[n,:,i,j] = sum_k table[image[n,i,j,k] + k*max_value, :], table [V,C]
-// with every index below V.
+// BabyAI's bag-of-words image embedding (docs/design/skill-network.md §1.2 step 1,
+// docs/design/flamingo.md §3.6 step 2). image: N*H*W*K bytes, row-major [N,H,W,K] (the 7x7x3
+// symbolic view, K = 3 channels). out [N,C,H,W]: out[n,:,i,j] = sum_k table[image[n,i,j,k] +
+// k*max_value, :], table [V,C] with every index below V.
 void bow_embedding_forward(TensorView out, std::span<const uint8_t> image, TensorView table,
                            int64_t max_value = 147);
 // dtable[image[n,i,j,k] + k*max_value, :] += dout[n,:,i,j] for every k.

@@ -1,4 +1,4 @@
-// LayerNorm over the last dimension (models.md 5.2). See ops.h for the conventions.
+// LayerNorm over the last dimension (docs/design/backward.md §5.2). See ops.h for the conventions.
 #pragma once
 
 #include "vlmhrl/model/tensor.h"

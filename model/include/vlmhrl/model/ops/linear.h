@@ -1,4 +1,4 @@
-// Linear layers (models.md 5.1). See ops.h for the conventions.
+// Linear layers (docs/design/backward.md §5.1). See ops.h for the conventions.
 #pragma once
 
 #include "vlmhrl/model/tensor.h"

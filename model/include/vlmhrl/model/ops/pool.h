@@ -1,5 +1,5 @@
-// Global spatial max-pool (BabyAI's MaxPool2d(7, stride 2) on 7x7 maps, models.md 5.14).
-// See ops.h for the conventions.
+// Global spatial max-pool (BabyAI's MaxPool2d(7, stride 2) on 7x7 maps, docs/design/backward.md
+// §5.14). See ops.h for the conventions.
 #pragma once
 
 #include <cstdint>

@@ -1,5 +1,6 @@
-// Per-sample PPO loss terms (models.md 2.6, 5.17). Vectors of N samples; the caller does
-// the averaging by passing dloss = weight per sample. See ops.h for the conventions.
+// Per-sample PPO loss terms (docs/design/skill-ppo.md §2.6, docs/design/backward.md §5.17). Vectors
+// of N samples; the caller does the averaging by passing dloss = weight per sample. See ops.h for
+// the conventions.
 #pragma once
 
 #include "vlmhrl/model/tensor.h"

@@ -1,5 +1,5 @@
-// GRU over a sequence and the LSTM cell, PyTorch conventions (models.md 1.4, 5.8, 5.9).
-// See ops.h for the conventions.
+// GRU over a sequence and the LSTM cell, PyTorch conventions (docs/design/skill-network.md §1.4,
+// docs/design/backward.md §5.8, §5.9). See ops.h for the conventions.
 #pragma once
 
 #include <cstdint>

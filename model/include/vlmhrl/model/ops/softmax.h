@@ -1,5 +1,5 @@
-// Softmax and log-softmax over the last dimension (models.md 5.4, 5.16). The row max is
-// subtracted first. See ops.h for the conventions.
+// Softmax and log-softmax over the last dimension (docs/design/backward.md §5.4, §5.16). The row
+// max is subtracted first. See ops.h for the conventions.
 #pragma once
 
 #include "vlmhrl/model/tensor.h"
