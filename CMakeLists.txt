@@ -35,7 +35,7 @@ include(GoogleTest)
 
 # Modules in dependency order. Each defines one library `vlmhrl_<module>` with its public
 # headers under <module>/include/vlmhrl/<module>/ and its tools; tests live in tests/<module>/.
-foreach(module proto env model skills agent server client bench)
+foreach(module base proto env model skills agent server client bench)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

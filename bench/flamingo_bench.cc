@@ -1,8 +1,8 @@
 // vlmhrl-bench-flamingo: the Flamingo high-level policy on this machine (random init).
 // History: the abstract history of an episode with 8 finished subgoals, laid out as
-// agent::HistoryBuilder does (models.md 6.3): a 19-token prefix with o_0, then per subgoal 13
-// tokens (6 of subgoal text, "|image image|" with 2 images, 3 of status), so T = 123 tokens,
-// M = 17 images, 9 decision positions.
+// agent::HistoryBuilder does (docs/design/high-level-policy.md §6.3): a 19-token prefix with o_0,
+// then per subgoal 13 tokens (6 of subgoal text, "|image image|" with 2 images, 3 of status),
+// so T = 123 tokens, M = 17 images, 9 decision positions.
 // Workloads, for the `small` and `distilgpt2` presets:
 //   - propose (incremental): the 8th subgoal's segment (13 tokens, 2 new images) appended to a
 //     per-episode state that already holds the rest, heads at its last token;

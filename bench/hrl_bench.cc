@@ -94,10 +94,10 @@ agent::EpisodeView play(const env::Level& level, uint64_t seed, int subgoals) {
   return v;
 }
 
-// ---- the PyTorch yardstick's workloads (shared/bench/pytorch-yardstick/torch_ref.py) ----------
-// make_history(n_img): 9 groups of image tokens (n_img spread as evenly as torch_ref does), the
-// first 8 each followed by 6 random text tokens; every image token is a media location; the
-// heads read the last token. abstract: 17 images, 65 tokens; full: 70 images, 118 tokens.
+// ---- the PyTorch yardstick's workloads (the PyTorch comparison; scripts/setup-yardstick.sh)
+// ---------- make_history(n_img): 9 groups of image tokens (n_img spread as evenly as torch_ref
+// does), the first 8 each followed by 6 random text tokens; every image token is a media location;
+// the heads read the last token. abstract: 17 images, 65 tokens; full: 70 images, 118 tokens.
 struct YHistory {
   std::vector<int32_t> ids;
   std::vector<uint8_t> ml;

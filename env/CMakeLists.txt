@@ -4,7 +4,7 @@ if(NOT env_sources)
   return()  # nothing built yet
 endif()
 vlmhrl_library(NAME vlmhrl_env SOURCES ${env_sources}
-               DEPS nlohmann_json::nlohmann_json
+               DEPS vlmhrl_base nlohmann_json::nlohmann_json
                PRIVATE_DEPS OpenCV::core OpenCV::imgproc OpenCV::imgcodecs OpenCV::videoio GIF::GIF)
 
 # vlmhrl-env: one binary, one file per subcommand under tools/.

@@ -5,7 +5,7 @@ if(NOT model_sources)
   return()  # nothing built yet
 endif()
 vlmhrl_library(NAME vlmhrl_model SOURCES ${model_sources}
-               DEPS Eigen3::Eigen Threads::Threads nlohmann_json::nlohmann_json)
+               DEPS vlmhrl_base Eigen3::Eigen Threads::Threads nlohmann_json::nlohmann_json)
 target_compile_definitions(vlmhrl_model PUBLIC
   VLMHRL_GPT2_ASSETS="${CMAKE_CURRENT_SOURCE_DIR}/assets/gpt2")
 

@@ -3,9 +3,13 @@ set(VLMHRL_PROTO_FILES ${CMAKE_CURRENT_SOURCE_DIR}/vlmhrl/v1/subgoal.proto)
 set(VLMHRL_PROTO_OUT ${CMAKE_CURRENT_BINARY_DIR}/gen)
 file(MAKE_DIRECTORY ${VLMHRL_PROTO_OUT})
 
-add_library(vlmhrl_proto STATIC ${VLMHRL_PROTO_FILES})
+# With the generated code, the contract's code and state names (include/vlmhrl/wire/).
+add_library(vlmhrl_proto STATIC ${VLMHRL_PROTO_FILES} ${CMAKE_CURRENT_SOURCE_DIR}/src/names.cc)
 target_link_libraries(vlmhrl_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
-target_include_directories(vlmhrl_proto PUBLIC ${VLMHRL_PROTO_OUT})
+target_include_directories(vlmhrl_proto PUBLIC ${VLMHRL_PROTO_OUT}
+                           ${CMAKE_CURRENT_SOURCE_DIR}/include)
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/names.cc PROPERTIES
+                            COMPILE_OPTIONS "${VLMHRL_WARNINGS}")
 protobuf_generate(TARGET vlmhrl_proto LANGUAGE cpp
                   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR}
                   PROTOC_OUT_DIR ${VLMHRL_PROTO_OUT})

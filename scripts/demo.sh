@@ -42,7 +42,7 @@ AGENT_BIN=$BUILD/client/vlmhrl-agent
 for b in "$SERVER_BIN" "$CLI_BIN" "$AGENT_BIN"; do
   [ -x "$b" ] || { echo "demo: $b is missing; run 'make build' first" >&2; exit 1; }
 done
-# The skills each testing level's subgoals need (env/ levels, babyai-env.md 8).
+# The skills each testing level's subgoals need (env/ levels, docs/design/environment.md §8).
 case "$LEVEL" in
   DiscoverHiddenBallBlueBoxR2) NEEDED="OpenBox Pickup" ;;
   GoToBallNeighborOpenRoomR2) NEEDED="PassDoor GoTo" ;;

@@ -10,7 +10,7 @@ if git rev-parse --is-inside-work-tree >/dev/null 2>&1; then
   mapfile -t files < <(git ls-files --cached --others --exclude-standard \
     '*.h' '*.cc' '*.cpp' '*.hpp' '*.proto' | while read -r f; do [ -f "$f" ] && echo "$f"; done)
 else
-  mapfile -t files < <(find proto env model skills agent server client tests bench \
+  mapfile -t files < <(find base proto env model skills agent server client tests bench \
     -type f \( -name '*.h' -o -name '*.cc' -o -name '*.cpp' -o -name '*.hpp' -o -name '*.proto' \) 2>/dev/null)
 fi
 [ ${#files[@]} -gt 0 ] || { echo "format: no sources"; exit 0; }

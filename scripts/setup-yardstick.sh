@@ -1,6 +1,11 @@
 #!/usr/bin/env bash
-# Optional: the PyTorch CPU yardstick our speed targets are measured against
-# (../shared/bench/pytorch-yardstick). Benchmarks only; the build and tests never need it.
+# Optional: installs the packages (PyTorch, NumPy, OpenBLAS, jemalloc) of the PyTorch CPU
+# yardstick: the same workloads as ours (the skill ACModel, the Flamingo high-level policy)
+# written in PyTorch, whose timings our speed figures are compared against. The yardstick
+# script itself is kept outside this repository, in ../shared/bench/pytorch-yardstick next to
+# the checkout, and is run by hand, e.g.
+#   python3 ../shared/bench/pytorch-yardstick/torch_ref.py --only Skill --threads 1
+# Benchmarks only; the build and tests never need it.
 set -euo pipefail
 PACKAGES=(python3-torch python3-numpy libopenblas0-openmp libjemalloc2)
 missing=()

@@ -1,5 +1,5 @@
 # One folder of tests per module, mirroring the source tree.
-foreach(module proto env model skills agent server client)
+foreach(module base proto env model skills agent server client)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${module}/CMakeLists.txt)
     add_subdirectory(${module})
   endif()

@@ -8,6 +8,8 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "vlmhrl/base/atomic_file.h"
+
 namespace vlmhrl::agent {
 
 namespace fs = std::filesystem;
@@ -515,13 +517,7 @@ std::vector<fs::path> write_matrix_report(const ReportOptions& o) {
 
   const std::string text = md.str();
   fs::create_directories(o.out_md.parent_path());
-  const fs::path tmp = o.out_md.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    f << text;
-    if (!f.flush()) throw std::runtime_error("report: cannot write " + tmp.string());
-  }
-  fs::rename(tmp, o.out_md);
+  base::write_file_atomically(o.out_md, text);
   return figures;
 }
 

@@ -8,6 +8,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/model/safetensors.h"
 
 namespace vlmhrl::agent {
@@ -37,17 +38,6 @@ std::vector<std::string> subgoal_texts(const env::Level& level) {
   std::vector<std::string> texts;
   for (const env::Subgoal& sg : level.subgoals()) texts.push_back(sg.text);
   return texts;
-}
-
-void write_text_atomically(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw std::runtime_error("cannot write " + tmp.string());
-    f << text;
-    if (!f.flush()) throw std::runtime_error("cannot write " + tmp.string());
-  }
-  fs::rename(tmp, path);
 }
 
 std::string read_text(const fs::path& path) {
@@ -282,7 +272,7 @@ EvalStats HrlTrainer::run(const std::atomic<bool>* cancel, HrlProgressListener* 
         if (iterations_ > 0 && f <= frames_) kept += line + "\n";
       }
     }
-    write_text_atomically(csv_path, kept);
+    base::write_file_atomically(csv_path, kept);
   }
   auto checkpoint = [&]() {
     if (!files) return;
@@ -292,10 +282,8 @@ EvalStats HrlTrainer::run(const std::atomic<bool>* cancel, HrlProgressListener* 
     save_checkpoint(tmp);
     fs::remove_all(dst);
     fs::rename(tmp, dst);
-    write_text_atomically(ckdir / "latest", name + "\n");
-    const fs::path pol_tmp = config_.out_dir / "policy.safetensors.tmp";
-    fs::copy_file(dst / "policy.safetensors", pol_tmp, fs::copy_options::overwrite_existing);
-    fs::rename(pol_tmp, config_.out_dir / "policy.safetensors");
+    base::write_file_atomically(ckdir / "latest", name + "\n");
+    base::copy_file_atomically(dst / "policy.safetensors", config_.out_dir / "policy.safetensors");
     // Keep the two newest iteration directories.
     std::vector<std::pair<int64_t, fs::path>> dirs;
     for (const auto& e : fs::directory_iterator(ckdir)) {

@@ -24,6 +24,7 @@
 #include "vlmhrl/agent/host.h"
 #include "vlmhrl/agent/matrix.h"
 #include "vlmhrl/agent/trainer.h"
+#include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/skills/trainer.h"
 
 namespace vlmhrl::agent {
@@ -47,13 +48,7 @@ std::string read_file(const fs::path& p) {
 
 void write_atomically(const fs::path& p, const std::string& text) {
   fs::create_directories(p.parent_path());
-  const fs::path tmp = p.string() + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    f << text;
-    if (!f.flush()) throw std::runtime_error("cannot write " + tmp.string());
-  }
-  fs::rename(tmp, p);
+  base::write_file_atomically(p, text);
 }
 
 std::string now_utc() {

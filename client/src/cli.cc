@@ -62,15 +62,6 @@ std::string hex_decode(const std::string& hex) {
   return out;
 }
 
-const char* state_name(v1::JobState s) {
-  const std::string& n = v1::JobState_Name(s);
-  return n.size() > 10 ? n.c_str() + 10 : n.c_str();  // strip "JOB_STATE_"
-}
-
-bool terminal(v1::JobState s) {
-  return s == v1::JOB_STATE_SUCCEEDED || s == v1::JOB_STATE_FAILED || s == v1::JOB_STATE_CANCELLED;
-}
-
 int fail(CliIo& io, const grpc::Status& st) {
   io.err << "error: " << status_code_name(st.error_code()) << ": " << st.error_message() << "\n";
   return 1;
@@ -78,7 +69,7 @@ int fail(CliIo& io, const grpc::Status& st) {
 
 void print_job(std::ostream& out, const v1::TrainJob& j) {
   const auto& r = j.request();
-  out << j.id() << "  " << state_name(j.state()) << "  "
+  out << j.id() << "  " << wire::job_state_name(j.state()) << "  "
       << v1::TrainTarget_Name(r.target()).substr(13) << " "
       << (r.skill().empty() ? r.level() : r.skill());
   if (!r.label().empty()) out << "  \"" << r.label() << "\"";
@@ -122,11 +113,11 @@ int follow(Client& client, const std::string& id, bool json, CliIo& io) {
     return 0;
   }
   if (!st.ok()) return fail(io, st);
-  if (!any || !terminal(last.state())) {
+  if (!any || !wire::is_terminal(last.state())) {
     io.err << "error: the progress stream of " << id << " ended before the job did\n";
     return 1;
   }
-  if (!json) io.out << id << " " << state_name(last.state()) << "\n";
+  if (!json) io.out << id << " " << wire::job_state_name(last.state()) << "\n";
   if (last.state() != v1::JOB_STATE_SUCCEEDED) {
     v1::TrainJob job;
     if (client.get_job(id, &job).ok() && !job.error().empty()) {
@@ -165,7 +156,7 @@ std::string progress_line(const v1::TrainProgress& p, int width) {
     s << "  " << std::setprecision(0) << p.frames_per_second() << " fps";
   s << std::setprecision(3) << "  eval " << p.eval_return_mean();
   if (p.policy_version() > 0) s << "  published v" << p.policy_version();
-  s << "  " << state_name(p.state());
+  s << "  " << wire::job_state_name(p.state());
   if (!p.message().empty()) s << "  " << p.message();
   return s.str();
 }

@@ -24,28 +24,6 @@ const char* health_name(Health h) {
   return "UNKNOWN";
 }
 
-std::string status_code_name(grpc::StatusCode code) {
-  static const char* const names[] = {"OK",
-                                      "CANCELLED",
-                                      "UNKNOWN",
-                                      "INVALID_ARGUMENT",
-                                      "DEADLINE_EXCEEDED",
-                                      "NOT_FOUND",
-                                      "ALREADY_EXISTS",
-                                      "PERMISSION_DENIED",
-                                      "RESOURCE_EXHAUSTED",
-                                      "FAILED_PRECONDITION",
-                                      "ABORTED",
-                                      "OUT_OF_RANGE",
-                                      "UNIMPLEMENTED",
-                                      "INTERNAL",
-                                      "UNAVAILABLE",
-                                      "DATA_LOSS",
-                                      "UNAUTHENTICATED"};
-  const auto c = static_cast<std::size_t>(code);
-  return c < std::size(names) ? names[c] : "CODE_" + std::to_string(c);
-}
-
 std::optional<v1::CapacityExceeded> capacity_exceeded(const grpc::Status& status) {
   if (status.error_code() != grpc::StatusCode::OUT_OF_RANGE) return std::nullopt;
   v1::ErrorStatus details;

@@ -11,6 +11,7 @@
 #include <stdexcept>
 #include <unordered_map>
 
+#include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/env/render.h"
 
 namespace vlmhrl::env {
@@ -134,7 +135,8 @@ PalettedFrame quantize(const Image& frame, int max_colors) {
 }
 
 struct GifWriter::Impl {
-  std::string path, temp_path;
+  std::string path;
+  std::unique_ptr<base::PendingFile> file;  // the frames go to its temporary file
   int width = 0, height = 0;
   GifFileType* gif = nullptr;
   Image prev;  // the last frame written: later frames store only the changed rectangle
@@ -150,12 +152,13 @@ GifWriter::GifWriter(const std::string& path, int width, int height) : impl_(new
     throw std::invalid_argument("gif: bad frame size " + std::to_string(width) + "x" +
                                 std::to_string(height) + " for '" + path + "'");
   impl_->path = path;
-  impl_->temp_path = path + ".tmp";
+  impl_->file = std::make_unique<base::PendingFile>(path);
+  const std::string temp_path = impl_->file->temp_path().string();
   impl_->width = width;
   impl_->height = height;
   // Our own descriptor, so the file gets the usual 0666 & ~umask (giflib would use 0600).
-  const int fd = ::open(impl_->temp_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0666);
-  if (fd < 0) throw std::runtime_error("gif: cannot create '" + impl_->temp_path + "'");
+  const int fd = ::open(temp_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0666);
+  if (fd < 0) throw std::runtime_error("gif: cannot create '" + temp_path + "'");
   int error = 0;
   impl_->gif = EGifOpenFileHandle(fd, &error);
   if (!impl_->gif) {
@@ -178,8 +181,7 @@ GifWriter::GifWriter(const std::string& path, int width, int height) : impl_(new
 GifWriter::~GifWriter() {
   if (impl_ && impl_->gif) {
     int error = 0;
-    EGifCloseFile(impl_->gif, &error);
-    std::remove(impl_->temp_path.c_str());
+    EGifCloseFile(impl_->gif, &error);  // the pending file then removes what was written
   }
 }
 
@@ -243,13 +245,8 @@ void GifWriter::close() {
   int error = 0;
   const int rc = EGifCloseFile(impl_->gif, &error);
   impl_->gif = nullptr;
-  if (rc == GIF_ERROR) {
-    std::remove(impl_->temp_path.c_str());
-    impl_->fail("close", error);
-  }
-  std::error_code ec;
-  std::filesystem::rename(impl_->temp_path, impl_->path, ec);
-  if (ec) throw std::runtime_error("gif: rename to '" + impl_->path + "' failed: " + ec.message());
+  if (rc == GIF_ERROR) impl_->fail("close", error);
+  impl_->file->commit();
 }
 
 namespace {

@@ -15,7 +15,7 @@ void Level::reset(Env& env, uint64_t seed) const {
     try {
       rg.build();
       instr = gen_mission(rg);
-      // Validation resolves the objects first (6.10).
+      // Validation resolves the objects first (docs/design/environment.md §6.10).
       instr.reset(env);
       if (!instr.valid_for_generation(env)) continue;
     } catch (const GenReject&) {

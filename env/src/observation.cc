@@ -9,7 +9,7 @@ namespace vlmhrl::env {
 namespace {
 constexpr int N = kViewSize;
 
-// Propagation of spec 4.3, in place on m (index vx * 7 + vy).
+// Propagation of docs/design/environment.md §4.3, in place on m (index vx * 7 + vy).
 inline void propagate(const bool* opaque, bool* m) {
   m[kAgentViewX * N + kAgentViewY] = true;
   for (int vy = N - 1; vy >= 0; --vy) {

@@ -1,5 +1,5 @@
-// Tile drawing (spec Appendix A), grid and observation frames, captions, PNG and video
-// output. Nothing here depends on the Env type; render_env.cc adapts Env states.
+// Tile drawing (docs/design/environment.md Appendix A), grid and observation frames, captions, PNG
+// and video output. Nothing here depends on the Env type; render_env.cc adapts Env states.
 #include "vlmhrl/env/render.h"
 
 #include <algorithm>
@@ -13,6 +13,7 @@
 #include <stdexcept>
 #include <unordered_map>
 
+#include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/env/gif_writer.h"
 
 namespace vlmhrl::env {
@@ -31,7 +32,7 @@ constexpr Rgb kBlack{0, 0, 0};
 constexpr Rgb kGridLine{100, 100, 100};
 constexpr Rgb kAgent{255, 0, 0};
 
-// Object type indices (spec 1.1).
+// Object type indices (docs/design/environment.md §1.1).
 enum : int {
   kUnseen = 0,
   kEmpty = 1,
@@ -212,25 +213,6 @@ Image from_mat_rgb(const cv::Mat& rgb) {
   return img;
 }
 
-std::string temp_path_for(const std::string& path) {
-  // Keeps the extension last so that writers choosing a format by extension still work.
-  const std::filesystem::path p(path);
-  std::string name = ".";
-  name += p.stem().string();
-  name += ".tmp";
-  name += p.extension().string();
-  return (p.parent_path() / name).string();
-}
-
-void rename_into_place(const std::string& from, const std::string& to) {
-  std::error_code ec;
-  std::filesystem::rename(from, to, ec);
-  if (ec) {
-    std::filesystem::remove(from, ec);
-    throw std::runtime_error("cannot rename '" + from + "' to '" + to + "'");
-  }
-}
-
 }  // namespace
 
 struct TileRenderer::Cache {
@@ -365,14 +347,8 @@ void write_png(const std::string& path, const Image& image) {
   if (image.width <= 0 || image.height <= 0)
     throw std::invalid_argument("write_png: empty image for '" + path + "'");
   const std::vector<std::uint8_t> bytes = encode_png(image);
-  const std::string temp = temp_path_for(path);
-  {
-    std::ofstream f(temp, std::ios::binary);
-    f.write(reinterpret_cast<const char*>(bytes.data()),
-            static_cast<std::streamsize>(bytes.size()));
-    if (!f) throw std::runtime_error("write_png: cannot write '" + temp + "'");
-  }
-  rename_into_place(temp, path);
+  base::write_file_atomically(
+      path, std::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
 }
 
 Image read_png(const std::string& path) {
@@ -384,7 +360,8 @@ Image read_png(const std::string& path) {
 }
 
 struct EpisodeVideo::Impl {
-  std::string path, temp;
+  std::string path, temp;  // temp: the pending file's, where the frames go
+  std::unique_ptr<base::PendingFile> file;
   double fps = 4;
   bool gif = false;
   bool closed = false;
@@ -401,7 +378,8 @@ EpisodeVideo::EpisodeVideo(const std::string& path, double fps) : impl_(new Impl
   if (ext != ".gif" && ext != ".mp4" && ext != ".avi")
     throw std::invalid_argument("video: output '" + path + "' must end in .gif, .mp4 or .avi");
   impl_->path = path;
-  impl_->temp = temp_path_for(path);
+  impl_->file = std::make_unique<base::PendingFile>(path);
+  impl_->temp = impl_->file->temp_path().string();
   impl_->fps = fps;
   impl_->gif = ext == ".gif";
 }
@@ -410,9 +388,7 @@ EpisodeVideo::~EpisodeVideo() {
   if (impl_ && !impl_->closed) {
     impl_->gif_writer.reset();
     if (impl_->video.isOpened()) impl_->video.release();
-    std::error_code ec;
-    std::filesystem::remove(impl_->temp, ec);
-  }
+  }  // the pending file removes what was written
 }
 
 void EpisodeVideo::add(const Image& frame) {
@@ -454,7 +430,7 @@ void EpisodeVideo::close() {
     impl_->video.release();
   }
   impl_->closed = true;
-  rename_into_place(impl_->temp, impl_->path);
+  impl_->file->commit();
 }
 
 }  // namespace vlmhrl::env

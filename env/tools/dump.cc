@@ -7,25 +7,11 @@
 #include <string>
 
 #include "commands.h"
+#include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/env/scene.h"
 
 namespace vlmhrl::env::tools {
-
-namespace {
-// Temp file in the same folder, then rename.
-void write_atomically(const std::string& path, const std::string& text) {
-  const std::string tmp = path + ".tmp";
-  {
-    std::ofstream f(tmp, std::ios::binary | std::ios::trunc);
-    if (!f) throw std::runtime_error("cannot write '" + tmp + "'");
-    f << text;
-    if (!f.flush()) throw std::runtime_error("cannot write '" + tmp + "'");
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0)
-    throw std::runtime_error("cannot rename '" + tmp + "' to '" + path + "'");
-}
-}  // namespace
 
 void register_dump_command(CLI::App& app) {
   struct Opts {
@@ -46,7 +32,7 @@ void register_dump_command(CLI::App& app) {
     if (opts->out.empty())
       std::cout << text;
     else
-      write_atomically(opts->out, text);
+      base::write_file_atomically(opts->out, text);
   });
 }
 

@@ -8,6 +8,7 @@
 #include <stdexcept>
 #include <string>
 
+#include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/model/ops/cross_entropy.h"
 #include "vlmhrl/model/rng.h"
 #include "vlmhrl/model/safetensors.h"
@@ -198,9 +199,7 @@ void LmPretrainer::run(const std::atomic<bool>* cancel, bool print) {
         if (!line.empty() && std::stoll(line.substr(0, line.find(','))) <= step_)
           kept += line + "\n";
     }
-    const fs::path tmp = log_path.string() + ".tmp";
-    std::ofstream(tmp, std::ios::trunc) << kept;
-    fs::rename(tmp, log_path);
+    base::write_file_atomically(log_path, kept);
   }
   auto log_row = [&](double train_loss, double tps) {
     const double ho = held_out_loss();

@@ -10,6 +10,7 @@
 
 #include "vlmhrl/server/convert.h"
 #include "vlmhrl/server/reported_experience.h"
+#include "vlmhrl/wire/names.h"
 
 namespace vlmhrl::server {
 namespace {
@@ -122,7 +123,7 @@ void JobManager::start() {
       continue;
     }
     const std::string id = job->proto.id();
-    if (!is_terminal(job->proto.state())) {
+    if (!wire::is_terminal(job->proto.state())) {
       try {
         v1::TrainRequest request = job->proto.request();
         job->config = train_config_from_proto(request, registry_, options_.default_history_mode);
@@ -211,7 +212,7 @@ v1::TrainJob JobManager::submit(const v1::TrainRequest& request) {
     }
     if (stopping_) throw_precondition("the server is shutting down");
     const auto live = std::count_if(jobs_.begin(), jobs_.end(), [](const auto& kv) {
-      return !is_terminal(kv.second->proto.state());
+      return !wire::is_terminal(kv.second->proto.state());
     });
     if (static_cast<std::uint64_t>(live) >= options_.max_jobs) {
       if (metrics_) metrics_->limit_hit("train_jobs");
@@ -280,8 +281,8 @@ v1::TrainJob JobManager::cancel(const std::string& id) {
     if (it == jobs_.end()) throw_not_found("job_id: unknown job \"" + id + "\"");
     job = it->second;
     const v1::JobState s = job->proto.state();
-    if (is_terminal(s)) {
-      throw_precondition("job_id: job " + id + " already ended (" + job_state_name(s) + ")");
+    if (wire::is_terminal(s)) {
+      throw_precondition("job_id: job " + id + " already ended (" + wire::job_state_name(s) + ")");
     }
     if (s == v1::JOB_STATE_RUNNING) {
       job->user_cancelled = true;
@@ -315,7 +316,7 @@ bool JobManager::watch(const std::string& id,
       v1::TrainProgress snapshot = job->proto.progress();
       snapshot.set_job_id(job->proto.id());
       snapshot.set_state(job->proto.state());
-      const bool terminal = is_terminal(job->proto.state());
+      const bool terminal = wire::is_terminal(job->proto.state());
       lock.unlock();
       if (!write(snapshot) || terminal) return true;
       lock.lock();
@@ -490,7 +491,7 @@ void JobManager::finish(const std::shared_ptr<Job>& job, v1::JobState state,
   if (state == v1::JOB_STATE_FAILED) {
     spdlog::warn("job {}: failed: {}", job->proto.id(), error);
   } else {
-    spdlog::info("job {}: {}", job->proto.id(), job_state_name(state));
+    spdlog::info("job {}: {}", job->proto.id(), wire::job_state_name(state));
   }
 }
 

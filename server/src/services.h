@@ -20,10 +20,11 @@
 #include "vlmhrl/server/store.h"
 #include "vlmhrl/server/task_registry.h"
 #include "vlmhrl/v1/subgoal.grpc.pb.h"
+#include "vlmhrl/wire/names.h"
 
 namespace vlmhrl::server {
 
-const char* status_code_name(grpc::StatusCode code);
+using wire::status_code_name;
 
 // Live episodes: seen (proposal or report) within the idle timeout and not yet ended by their
 // final report. touch() and end() return the count.

@@ -113,7 +113,7 @@ void col2im_add(float* dx, const float* dcols, int B) {
   });
 }
 
-// Row-normalised N(0,1) init of a [out, in] weight (models.md 1.5).
+// Row-normalised N(0,1) init of a [out, in] weight (docs/design/skill-network.md §1.5).
 void init_linear(model::ParamStore& ps, model::ParamStore::Id w, model::ParamStore::Id b,
                  model::Rng& rng) {
   model::init_row_normalized(ps.value(w), rng);
@@ -213,7 +213,7 @@ void ACModel::params_changed() {
   }
 }
 
-// ---- Conv2d 3x3 (models.md 5.12) -------------------------------------------------------
+// ---- Conv2d 3x3 (docs/design/backward.md §5.12) -------------------------------------------
 // out [B*49, O] = im2col(x) Wp^T + b.
 void ACModel::conv_forward(int k, const float* x, float* out, int B) {
   const int64_t M = static_cast<int64_t>(B) * kCells;
@@ -250,7 +250,8 @@ void ACModel::conv_backward(int k, const float* x, const float* dy, float* dx, i
   }
 }
 
-// ---- BatchNorm2d (models.md 1.6, 5.10), per channel over B*49 rows -----------------------
+// ---- BatchNorm2d (docs/design/skill-network.md §1.6, docs/design/backward.md §5.10) -------
+// Per channel over B*49 rows.
 void ACModel::bn_forward(int k, const float* x, float* out, int B, bool train, StepCache& cache) {
   const int64_t M = static_cast<int64_t>(B) * kCells;
   const float* gamma = P(bn_[k].w);
@@ -601,7 +602,7 @@ void ACModel::backward(StepCache& c, const float* dlogits, const float* dvalue,
                 dhead2_.data(), h1.data(), P(critic0_.w), B, kHeadHidden, C);
   }
 
-  // 12. LSTMCell (models.md 5.9).
+  // 12. LSTMCell (docs/design/backward.md §5.9).
   zero(dlstm_, BC * 4);
   for (int b = 0; b < B; ++b) {
     const float* g = c.lstm_gates.data() + static_cast<size_t>(b) * 4 * C;
@@ -661,7 +662,7 @@ void ACModel::backward(StepCache& c, const float* dlogits, const float* dvalue,
     grow(dt2_, BI);
     for (size_t i = 0; i < BI; ++i) dt2_[i] = f.o[i] > 0.0f ? dx_[i] : 0.0f;  // d bn2 out
     bn_backward(3 + 2 * k, f.w.data(), dt2_.data(), dt1_.data(), B, c);
-    // FiLM modulation (models.md 5.13).
+    // FiLM modulation (docs/design/backward.md §5.13).
     zero(dt3_, BI);  // dv
     grow(dt4_, 2 * BC);
     float* dgamma = dt4_.data();
@@ -717,7 +718,7 @@ void ACModel::backward(StepCache& c, const float* dlogits, const float* dvalue,
     }
   }
 
-  // 8-6. Instruction GRU (models.md 5.8), through time from the readout step.
+  // 8-6. Instruction GRU (docs/design/backward.md §5.8), through time from the readout step.
   const size_t BL = static_cast<size_t>(B) * L;
   zero(dgi_, BL * 3 * C);
   zero(dgh_, BL * 3 * C);

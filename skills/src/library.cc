@@ -212,7 +212,8 @@ void SkillRunner::begin_subgoal(int slot, const env::Subgoal& subgoal, std::stri
   if (s.words.empty()) {
     throw std::invalid_argument("SkillRunner: mission '" + std::string(mission) + "' has no words");
   }
-  // models.md 6.2 rule 1: reset only when the subgoal id changes (or the episode starts).
+  // docs/design/high-level-policy.md §6.2 rule 1: reset only when the subgoal id changes (or the
+  // episode starts).
   if (s.subgoal_id < 0 || s.subgoal_id != subgoal.id) {
     std::fill(s.memory.begin(), s.memory.end(), 0.0f);
   }

@@ -6,6 +6,7 @@
 #include <fstream>
 #include <string>
 
+#include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/model/safetensors.h"
 #include "vlmhrl/model/threads.h"
 #include "vlmhrl/skills/checkpoint.h"
@@ -41,9 +42,7 @@ void trim_csv_to_frames(const std::filesystem::path& csv, int64_t frames) {
   while (std::getline(in, line))
     if (!line.empty() && std::stoll(line.substr(0, line.find(','))) <= frames) kept += line + "\n";
   in.close();
-  const std::filesystem::path tmp = csv.string() + ".tmp";
-  std::ofstream(tmp, std::ios::trunc) << kept;
-  std::filesystem::rename(tmp, csv);
+  base::write_file_atomically(csv, kept);
 }
 
 }  // namespace
@@ -268,9 +267,7 @@ int run_training(const TrainJob& job) {
   status = "done";
   save_state();
   if (std::filesystem::exists(best_path)) {
-    const fs::path tmp = final_path.string() + ".tmp";
-    fs::copy_file(best_path, tmp, fs::copy_options::overwrite_existing);
-    fs::rename(tmp, final_path);
+    base::copy_file_atomically(best_path, final_path);
   }
   std::fprintf(stderr, "[%s] frame budget spent; best success %.3f at %lld frames\n",
                job.name.c_str(), best_success, static_cast<long long>(best_frames));

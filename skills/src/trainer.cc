@@ -51,7 +51,7 @@ int32_t sample_action(const float* logp, model::Rng& rng) {
 
 }  // namespace
 
-// Frames of one collection, flattened k = p * T + t (models.md 2.4).
+// Frames of one collection, flattened k = p * T + t (docs/design/skill-ppo.md §2.4).
 struct Trainer::Batch {
   int64_t n = 0;
   std::vector<uint8_t> obs;                                // [N,147]
@@ -304,7 +304,7 @@ void Trainer::collect(bool imitation, UpdateStats& st) {
   }
 }
 
-// GAE per env, backwards in time (models.md 2.3).
+// GAE per env, backwards in time (docs/design/skill-ppo.md §2.3).
 void Trainer::compute_advantages() {
   const int P = config_.procs, T = config_.frames_per_proc;
   Batch& b = *batch_;

@@ -1,6 +1,7 @@
-// The subgoal execution rules every SkillExecutor obeys (models.md 6.2): Psi decides Success,
-// the step budget decides Failure, the episode's end stops a subgoal, and skill memory is reset
-// only when the subgoal id changes. Also the oracle skills on a testing level.
+// The subgoal execution rules every SkillExecutor obeys (docs/design/high-level-policy.md §6.2):
+// Psi decides Success, the step budget decides Failure, the episode's end stops a subgoal, and
+// skill memory is reset only when the subgoal id changes. Also the oracle skills on a testing
+// level.
 #include <gtest/gtest.h>
 
 #include <vector>

@@ -1,4 +1,5 @@
-// Step dynamics (spec 2-3): movement, pickup/drop, toggles, reward and truncation.
+// Step dynamics (docs/design/environment.md §2-§3): movement, pickup/drop, toggles, reward and
+// truncation.
 #include <gtest/gtest.h>
 
 #include <cstring>

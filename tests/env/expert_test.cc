@@ -162,8 +162,8 @@ TEST(Expert, AdvisesMissionsFromOffPolicyStates) {
 }
 
 TEST(Expert, TestingLevelDemosChainTheLevelSubgoals) {
-  // The demonstrations of the spec: the level's own subgoals in order, each solved by the
-  // expert, end with the mission's success.
+  // The demonstrations of docs/design/environment.md §7: the level's own subgoals in order, each
+  // solved by the expert, end with the mission's success.
   for (int seed = 0; seed < 50; ++seed) {
     for (const char* name : {"DiscoverHiddenBallBlueBoxR2", "GoToBallNeighborOpenRoomR2",
                              "MoveToNeighborClosedRoomR2"}) {
@@ -246,8 +246,8 @@ TEST(ExpertScenes, PassDoorClearsAnObjectRightBehindTheDoor) {
 }
 
 TEST(ExpertScenes, PassDoorArmedOnAClosedDoorAtReset) {
-  // Reset while facing the closed door arms the verifier (spec 9.3.9); the expert still
-  // passes.
+  // Reset while facing the closed door arms the verifier (docs/design/environment.md §9.3.9); the
+  // expert still passes.
   Scene s = scene(R"({"x":7,"y":3,"type":"door","color":"red","state":"closed"})", 6, 3, 0,
                   R"({"text":"pass the red door","instr":{"kind":"pass",
                       "obj":{"type":"door","color":"red"}}})");

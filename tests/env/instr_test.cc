@@ -1,4 +1,5 @@
-// Instruction surfaces and verifiers (spec 6), through missions loaded from scenes.
+// Instruction surfaces and verifiers (docs/design/environment.md §6), through missions loaded from
+// scenes.
 #include <gtest/gtest.h>
 
 #include <vector>
@@ -200,8 +201,8 @@ TEST(Verify, PassDoorWalkingBackDisarms) {
 }
 
 TEST(Verify, PassDoorQuirkClosedDoorAtReset) {
-  // 9.3.9: reset facing a closed door, a blocked forward arms "inside"; toggle it open and
-  // step forward: success while standing in the doorway.
+  // docs/design/environment.md §9.3.9: reset facing a closed door, a blocked forward arms
+  // "inside"; toggle it open and step forward: success while standing in the doorway.
   const std::string door = R"({"x": 7, "y": 3, "type": "door", "color": "red", "state": "closed"})";
   Scene sc = load(door, 6, 3, 0, mission("pass the red door", leaf("pass", obj("door", "red"))));
   EXPECT_EQ(run(sc.env, {A::Forward, A::Toggle, A::Forward}), (std::vector<Status>{C, C, S}));

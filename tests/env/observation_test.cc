@@ -1,4 +1,4 @@
-// Golden observation vectors of spec 4.6 and visibility rules of 4.3.
+// Golden observation vectors (docs/design/environment.md §4.6) and visibility rules (§4.3).
 #include <gtest/gtest.h>
 
 #include <sstream>

@@ -1,6 +1,7 @@
 // Traces recorded from the authors' reference implementation (the fork the paper ran) on our
-// scene files: edge cases of spec 9.2 and random-action rollouts of every level. Our replay
-// must reproduce them field by field (images bit-exact, reward strings equal).
+// scene files: edge cases (docs/design/environment.md §9.2) and random-action rollouts of every
+// level. Our replay must reproduce them field by field (images bit-exact, reward strings
+// equal).
 #include <gtest/gtest.h>
 
 #include <filesystem>

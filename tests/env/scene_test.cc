@@ -1,4 +1,5 @@
-// Scene loading rules (9.1, 9.3.8) and the babyai-trace/1 output (9.2, 9.3).
+// Scene loading rules (docs/design/environment.md §9.1, §9.3.8) and the babyai-trace/1 output
+// (§9.2, §9.3).
 #include <gtest/gtest.h>
 
 #include <nlohmann/json.hpp>

@@ -1,4 +1,5 @@
-// Subgoal vocabularies (8.5), the Psi oracle and the DropNextTo text rewrite (8.6).
+// Subgoal vocabularies (docs/design/environment.md §8.5), the Psi oracle and the DropNextTo text
+// rewrite (§8.6).
 #include <gtest/gtest.h>
 
 #include "test_scenes.h"

@@ -50,8 +50,8 @@ TEST(FlamingoParamCounts, DistilGpt2SizesMatchTheSpec) {
     EXPECT_EQ(registered(s), 10'960'128);
   }
   {
-    // The spec's count is at the authors' 16 media positions; our default holds 129 images
-    // (113 more 768-wide position embeddings).
+    // docs/design/flamingo.md §3.7 counts at the authors' 16 media positions; our default holds 129
+    // images (113 more 768-wide position embeddings).
     ParamStore s;
     PerceiverResampler r;
     FlamingoResamplerConfig authors = c.resampler;

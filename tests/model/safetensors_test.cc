@@ -249,7 +249,7 @@ TEST_F(SafetensorsTest, AtomicWriteReplacesAndLeavesNoTemporaries) {
     EXPECT_EQ(entry.path().filename(), "ckpt.safetensors");
   }
   EXPECT_EQ(files, 1);
-  EXPECT_THROW(write_file_atomic(dir_ / "no-such-dir" / "x", "data"), std::runtime_error);
+  EXPECT_THROW(SafetensorsWriter().write(dir_ / "no-such-dir" / "x"), std::runtime_error);
 }
 
 TEST_F(SafetensorsTest, ParamStoreSaveAndLoadByName) {

@@ -1,6 +1,6 @@
-// ACModel: parameter count and shapes (models.md 1.2, 1.5), and a finite-difference check of
-// the whole network's backward over two recurrent steps (BPTT through the LSTM memory, with a
-// mask that cuts one sample's memory), in train and in eval mode.
+// ACModel: parameter count and shapes (docs/design/skill-network.md §1.2, §1.5), and a
+// finite-difference check of the whole network's backward over two recurrent steps (BPTT through
+// the LSTM memory, with a mask that cuts one sample's memory), in train and in eval mode.
 #include "vlmhrl/skills/acmodel.h"
 
 #include <gtest/gtest.h>

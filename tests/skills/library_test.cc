@@ -1,6 +1,6 @@
 // Skill library: subgoal -> skill mapping over the whole vocabulary, loading from a folder of
 // <Skill>.safetensors, batched inference equal to one-at-a-time inference, and the
-// skill-memory reset rule of models.md 6.2.
+// skill-memory reset rule of docs/design/high-level-policy.md §6.2.
 #include "vlmhrl/skills/library.h"
 
 #include <gtest/gtest.h>
@@ -53,8 +53,8 @@ const env::Subgoal& find_subgoal(const std::string& text) {
 TEST(SkillLibrary, EverySubgoalMapsToItsSkill) {
   const auto& vocab = env::six_skill_vocabulary();
   ASSERT_EQ(vocab.size(), 84u);
-  // models.md 6.1: ids 0-5 OpenDoor, 6-11 PassDoor, 12-17 OpenBox, 18-35 Pickup, 36-59 GoTo,
-  // 60-83 DropNextTo.
+  // docs/design/high-level-policy.md §6.1: ids 0-5 OpenDoor, 6-11 PassDoor, 12-17 OpenBox, 18-35
+  // Pickup, 36-59 GoTo, 60-83 DropNextTo.
   for (const env::Subgoal& sg : vocab) {
     env::Skill want = sg.id < 6    ? env::Skill::OpenDoor
                       : sg.id < 12 ? env::Skill::PassDoor

@@ -5,6 +5,7 @@
 
 #include "vlmhrl/agent/capacity.h"
 #include "vlmhrl/agent/trainer.h"
+#include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/model/bpe_tokenizer.h"
 
 namespace vlmhrl::server_app {
@@ -131,9 +132,9 @@ server::ModelSummary FlamingoSubgoalPolicy::model() const {
 }
 
 bool FlamingoSubgoalPolicy::save_weights(const std::string& path) const {
-  const std::string tmp = path + ".tmp";
-  policy_->save(tmp, {{"origin", origin_}, {"policy_version", std::to_string(version_)}});
-  std::filesystem::rename(tmp, path);
+  base::replace_file_atomically(path, [&](const std::filesystem::path& tmp) {
+    policy_->save(tmp, {{"origin", origin_}, {"policy_version", std::to_string(version_)}});
+  });
   return true;
 }
 

@@ -10,6 +10,7 @@
 #include "vlmhrl/agent/ppo.h"
 #include "vlmhrl/agent/rollout.h"
 #include "vlmhrl/agent/trainer.h"
+#include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/model/safetensors.h"
 
@@ -81,8 +82,10 @@ class Listener final : public agent::HrlProgressListener {
   // The best policy so far: written to best.safetensors (temp file, then rename) and published.
   void publish_snapshot() {
     const fs::path dir = config_.checkpoint_dir;
-    auto flamingo = trainer_.snapshot_policy(dir / "best.safetensors.tmp");
-    fs::rename(dir / "best.safetensors.tmp", dir / "best.safetensors");
+    std::shared_ptr<const model::FlamingoPolicy> flamingo;
+    base::replace_file_atomically(dir / "best.safetensors", [&](const fs::path& tmp) {
+      flamingo = trainer_.snapshot_policy(tmp);
+    });
     auto policy = std::make_shared<FlamingoSubgoalPolicy>(
         flamingo, tokenizer_, next_version_, config_.lm_preset,
         config_.job_id + " at " + std::to_string(trainer_.frames()) + " frames", cache_);
@@ -176,9 +179,7 @@ agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
 
 void save_atomically(model::FlamingoPolicy& policy, const fs::path& path,
                      const std::map<std::string, std::string>& metadata) {
-  const fs::path tmp = path.string() + ".tmp";
-  policy.save(tmp, metadata);
-  fs::rename(tmp, path);
+  base::replace_file_atomically(path, [&](const fs::path& tmp) { policy.save(tmp, metadata); });
 }
 
 }  // namespace

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/server/convert.h"
 
 namespace vlmhrl::server_app {
@@ -125,9 +126,7 @@ std::string SkillLibraryRunner::install(const std::string& skill_name,
     namespace fs = std::filesystem;
     fs::create_directories(install_.install_dir);
     const fs::path dst = install_.install_dir / (skill_name + ".safetensors");
-    const fs::path tmp = dst.string() + ".tmp";
-    fs::copy_file(checkpoint, tmp, fs::copy_options::overwrite_existing);
-    fs::rename(tmp, dst);
+    base::copy_file_atomically(checkpoint, dst);
     candidate = current->with_file(*skill, dst);
   }
   {

@@ -13,6 +13,7 @@
 #include <string>
 
 #include "vlmhrl/v1/subgoal.grpc.pb.h"
+#include "vlmhrl/wire/names.h"
 
 namespace vlmhrl::client {
 
@@ -36,8 +37,7 @@ std::shared_ptr<grpc::ChannelCredentials> channel_credentials(const ClientOption
 enum class Health { kUnknown = 0, kServing = 1, kNotServing = 2, kServiceUnknown = 3 };
 const char* health_name(Health h);
 
-// "OK", "UNAVAILABLE", "DEADLINE_EXCEEDED", ... as gRPC spells the codes.
-std::string status_code_name(grpc::StatusCode code);
+using wire::status_code_name;
 
 // The CapacityExceeded detail of an OUT_OF_RANGE ProposeSubgoal answer (what ran out, what the
 // history holds, what the model reads); nullopt for any other status.

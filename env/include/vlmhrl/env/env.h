@@ -1,4 +1,5 @@
-// The BabyAI environment: world state, dynamics (spec 3) and observation (spec 4).
+// The BabyAI environment: world state, dynamics (docs/design/environment.md §3) and observation
+// (docs/design/environment.md §4).
 //
 // Env is a plain value: copying it gives an independent simulation (the expert planner and
 // tests simulate on copies). No globals; each Env owns its random generator.

@@ -1,4 +1,4 @@
-// The cell grid and the room layout it is divided into (spec 5.1).
+// The cell grid and the room layout it is divided into (docs/design/environment.md §5.1).
 #pragma once
 
 #include <vector>

@@ -1,4 +1,4 @@
-// Object descriptions, instruction trees and their verifiers (spec section 6).
+// Object descriptions, instruction trees and their verifiers (docs/design/environment.md §6).
 //
 // An instruction is a flat tree of nodes (value type, cheap to copy with the Env). Leaves
 // hold their object descriptions with the object sets resolved at reset; verify() is called
@@ -140,9 +140,9 @@ class Instr {
 
   // Number of navigations (PutNext 2, other leaves 1, compositions sum).
   int num_navs() const;
-  // Generation-time validation of 6.10 for PutNext leaves (also inside compositions): no
-  // object in both sets, no on-grid moved object already next to a fixed position, not the
-  // same single object. Requires reset() against env first.
+  // Generation-time validation of docs/design/environment.md §6.10 for PutNext leaves (also inside
+  // compositions): no object in both sets, no on-grid moved object already next to a fixed
+  // position, not the same single object. Requires reset() against env first.
   bool valid_for_generation(const Env& env) const;
 
  private:
@@ -151,7 +151,7 @@ class Instr {
   void reset_node(const Env& env, int i);
   Status verify_node(const Env& env, int i, Action action);
 
-  // The per-kind rules of 6.3-6.9, without the done-action wrapper.
+  // The per-kind rules of docs/design/environment.md §6.3-§6.9, without the done-action wrapper.
   Status verify_rules(const Env& env, int i, Action action);
 
   std::vector<InstrNode> nodes_;

@@ -1,4 +1,4 @@
-// The paper's levels (spec 8) and the level registry (name -> factory).
+// The paper's levels (docs/design/environment.md §8) and the level registry (name -> factory).
 #pragma once
 
 #include <cstdint>
@@ -14,7 +14,8 @@
 
 namespace vlmhrl::env {
 
-// A RoomGrid level: reset() generates an episode from a seed (5.7-5.8).
+// A RoomGrid level: reset() generates an episode from a seed
+// (docs/design/environment.md §5.7-§5.8).
 class Level {
  public:
   virtual ~Level() = default;

@@ -1,5 +1,5 @@
-// World objects (spec section 2). Objects live in a pool owned by the Env and are referred to
-// by ObjId, so identity is stable through pickup, drop and box contents.
+// World objects (docs/design/environment.md §2). Objects live in a pool owned by the Env and are
+// referred to by ObjId, so identity is stable through pickup, drop and box contents.
 #pragma once
 
 #include <cstdint>
@@ -24,7 +24,7 @@ struct Object {
   std::optional<Vec2> init_pos;
   std::optional<Vec2> cur_pos;
 
-  // Door state index: open wins over locked (spec 1.3).
+  // Door state index: open wins over locked (docs/design/environment.md §1.3).
   DoorState door_state() const {
     if (is_open) return DoorState::Open;
     return is_locked ? DoorState::Locked : DoorState::Closed;

@@ -1,4 +1,4 @@
-// The agent's 7x7x3 egocentric observation (spec section 4).
+// The agent's 7x7x3 egocentric observation (docs/design/environment.md §4).
 #pragma once
 
 #include <array>
@@ -22,7 +22,8 @@ inline constexpr Vec2 view_to_world(Vec2 pos, Dir dir, int vx, int vy) {
   return pos + dir_vec(dir) * (kAgentViewY - vy) + right_vec(dir) * (vx - kAgentViewX);
 }
 
-// Visibility propagation of spec 4.3 over an opacity pattern indexed vx * 7 + vy.
+// Visibility propagation of docs/design/environment.md §4.3 over an opacity pattern indexed
+// vx * 7 + vy.
 VisMask compute_visibility(const std::array<bool, kViewSize * kViewSize>& opaque);
 
 }  // namespace vlmhrl::env

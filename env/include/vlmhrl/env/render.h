@@ -1,6 +1,6 @@
-// RGB rendering of the gridworld (spec Appendix A): full-grid frames, the agent's-eye
-// view (7x7 tiles) as an image observation for camera-fed agents, captions, and episode
-// videos (GIF through giflib, MP4 through OpenCV). OpenCV stays inside the .cc files.
+// RGB rendering of the gridworld (docs/design/environment.md Appendix A): full-grid frames, the
+// agent's-eye view (7x7 tiles) as an image observation for camera-fed agents, captions, and
+// episode videos (GIF through giflib, MP4 through OpenCV). OpenCV stays inside the .cc files.
 #pragma once
 
 #include <cstdint>
@@ -33,7 +33,8 @@ struct Image {
 
 inline constexpr int kDefaultTileSize = 32;
 
-// One cell in encoding terms (spec 4.5): object type index, COLOR_TO_IDX colour, state.
+// One cell in encoding terms (docs/design/environment.md §4.5): object type index, COLOR_TO_IDX
+// colour, state.
 // (1,0,0) is an empty cell; (0,0,0) an unseen one (drawn like an empty cell).
 struct CellCode {
   std::uint8_t type = 1;

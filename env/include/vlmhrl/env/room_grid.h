@@ -1,4 +1,5 @@
-// RoomGrid layout and the generation helpers levels are written with (spec 5).
+// RoomGrid layout and the generation helpers levels are written with
+// (docs/design/environment.md §5).
 #pragma once
 
 #include <array>

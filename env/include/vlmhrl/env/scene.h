@@ -1,4 +1,5 @@
-// Explicit scenes (babyai-scene/1) and replay traces (babyai-trace/1), spec section 9.
+// Explicit scenes (babyai-scene/1) and replay traces (babyai-trace/1),
+// docs/design/environment.md §9.
 #pragma once
 
 #include <string>
@@ -24,8 +25,8 @@ struct Scene {
   std::vector<Action> actions;
 };
 
-// Parses and validates a scene (every 9.1/9.3.8 rule). Throws std::invalid_argument with a
-// message naming the field and the value.
+// Parses and validates a scene (every rule of docs/design/environment.md §9.1 and §9.3.8). Throws
+// std::invalid_argument with a message naming the field and the value.
 Scene load_scene(std::string_view json_text);
 Scene load_scene_file(const std::string& path);
 

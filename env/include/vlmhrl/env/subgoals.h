@@ -1,4 +1,5 @@
-// Subgoal vocabularies (spec 8.5) and the subgoal-status oracle Psi (spec 8.6).
+// Subgoal vocabularies (docs/design/environment.md §8.5) and the subgoal-status oracle Psi
+// (docs/design/environment.md §8.6).
 #pragma once
 
 #include <string>

@@ -1,4 +1,4 @@
-// Basic enums and constants of the BabyAI gridworld (spec section 1).
+// Basic enums and constants of the BabyAI gridworld (docs/design/environment.md §1).
 #pragma once
 
 #include <array>

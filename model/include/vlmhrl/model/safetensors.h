@@ -127,9 +127,6 @@ class SafetensorsWriter {
   std::vector<Pending> tensors_;
 };
 
-// Writes `data` to `path` atomically (temp file in the same folder + rename).
-void write_file_atomic(const std::filesystem::path& path, std::string_view data);
-
 // Checkpoints of a ParamStore: every parameter by name, F32, plus metadata.
 void save_params(const std::filesystem::path& path, ParamStore& params,
                  const std::map<std::string, std::string>& metadata = {});

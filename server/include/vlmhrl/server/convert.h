@@ -103,7 +103,5 @@ TrainConfig train_config_from_proto(v1::TrainRequest& request, const TaskRegistr
                                     HistoryMode default_mode);
 
 const char* target_name(TrainTarget target);
-const char* job_state_name(v1::JobState state);
-bool is_terminal(v1::JobState state);
 
 }  // namespace vlmhrl::server

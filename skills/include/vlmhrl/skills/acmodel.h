@@ -1,6 +1,6 @@
-// The BabyAI 1.1 ACModel used by every skill (models.md 1): arch "bow_endpool_res",
-// GRU instruction encoder (128), two FiLM blocks with residuals, global max-pool, LSTMCell
-// memory (128), actor and critic heads. 1,270,536 trainable parameters.
+// The BabyAI 1.1 ACModel used by every skill (docs/design/skill-network.md): arch
+// "bow_endpool_res", GRU instruction encoder (128), two FiLM blocks with residuals, global
+// max-pool, LSTMCell memory (128), actor and critic heads. 1,270,536 trainable parameters.
 //
 // Activations are kept channel-last ([B, 49 cells, 128 channels], cell = view_x * 7 + view_y)
 // so that the 3x3 convolutions are one im2col + matrix product with no transposes. The
@@ -72,7 +72,7 @@ struct StepCache {
 
 class ACModel {
  public:
-  // Creates and initialises the parameters (models.md 1.5) from seed.
+  // Creates and initialises the parameters (docs/design/skill-network.md §1.5) from seed.
   explicit ACModel(uint64_t seed = 1);
   ACModel(const ACModel&) = delete;
   ACModel& operator=(const ACModel&) = delete;

@@ -1,6 +1,6 @@
-// The skill library: which skill serves which subgoal (models.md 6.1), the shipped skill
-// networks (skills/pretrained/<Skill>.safetensors), and batched eval-mode inference for many
-// concurrent episodes with the skill-memory rule of models.md 6.2.
+// The skill library: which skill serves which subgoal (docs/design/high-level-policy.md §6.1), the
+// shipped skill networks (skills/pretrained/<Skill>.safetensors), and batched eval-mode inference
+// for many concurrent episodes with the skill-memory rule of docs/design/high-level-policy.md §6.2.
 //
 // - SkillLibrary holds the loaded networks and their vocabularies. It is immutable after
 //   loading and may be shared by any number of threads.
@@ -30,7 +30,8 @@
 
 namespace vlmhrl::skills {
 
-// The skill that serves a subgoal: its skill type (models.md 6.1, 6.2 rule 1).
+// The skill that serves a subgoal: its skill type
+// (docs/design/high-level-policy.md §6.1, §6.2 rule 1).
 inline env::Skill skill_for(const env::Subgoal& subgoal) {
   return subgoal.skill;
 }

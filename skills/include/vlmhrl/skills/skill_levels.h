@@ -1,4 +1,5 @@
-// Which basic level trains which skill (models.md 1: the author notebook's levels).
+// Which basic level trains which skill (docs/design/skill-network.md: the author notebook's
+// levels).
 #pragma once
 
 #include <string_view>

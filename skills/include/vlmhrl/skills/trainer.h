@@ -1,4 +1,4 @@
-// Skill training on one level with P parallel environments (models.md 2): each update
+// Skill training on one level with P parallel environments (docs/design/skill-ppo.md): each update
 // collects P x T frames, then runs K epochs of recurrence-length BPTT minibatches.
 //
 // Two losses share the collection and the minibatch machinery:
@@ -7,8 +7,9 @@
 //   by the expert with probability beta, by the learner's sampled action otherwise; beta
 //   decays linearly from 1 to 0 over bc_expert_frames. The critic is trained at the same time
 //   on the collected returns, so PPO fine-tuning starts from a useful value function.
-// - BabyAI PPO (models.md 2.2-2.8): clipped policy and value losses, entropy bonus, GAE, no
-//   advantage normalisation, Adam, global grad-norm clipping; training reward = 20 x reward.
+// - BabyAI PPO (docs/design/skill-ppo.md §2.2-§2.8): clipped policy and value losses, entropy
+//   bonus, GAE, no advantage normalisation, Adam, global grad-norm clipping; training reward =
+//   20 x reward.
 // The model stays in train mode (BatchNorm on batch statistics) for collection and updates.
 #pragma once
 
@@ -32,7 +33,7 @@ inline constexpr int kMaxWords = 16;  // longest mission stored per frame
 struct TrainConfig {
   std::string level = "GoToLocalR2";
   uint64_t seed = 1;
-  // PPO, paper Table 2 (models.md 2.1).
+  // PPO, paper Table 2 (docs/design/skill-ppo.md §2.1).
   int procs = 16;
   int frames_per_proc = 40;
   int recurrence = 20;

@@ -1,6 +1,6 @@
-// The skill network's word vocabulary (models.md 1.1): missions are lower-cased and split
-// into [a-z]+ words; ids start at 1 in order of first appearance; at most 99 words fit the
-// 100-row word embedding (row 0 is never assigned). The vocabulary is saved with the model.
+// The skill network's word vocabulary (docs/design/skill-network.md §1.1): missions are lower-cased
+// and split into [a-z]+ words; ids start at 1 in order of first appearance; at most 99 words fit
+// the 100-row word embedding (row 0 is never assigned). The vocabulary is saved with the model.
 #pragma once
 
 #include <cstdint>

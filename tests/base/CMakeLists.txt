@@ -1,0 +1,3 @@
+if(TARGET vlmhrl_base)
+  vlmhrl_module_tests(MODULE base DEPS vlmhrl_base)
+endif()
