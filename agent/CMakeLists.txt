@@ -21,3 +21,12 @@ vlmhrl_executable(NAME vlmhrl-train
                   SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/tools/train_main.cc
                           ${CMAKE_CURRENT_SOURCE_DIR}/tools/sweep.cc
                   DEPS vlmhrl_agent CLI11::CLI11)
+
+# vlmhrl-model's `flamingo` subcommand reads histories in the wire contract's JSON form, which
+# agent/ owns, so it joins the tool here; the model library itself stays independent of agent/.
+if(TARGET vlmhrl-model)
+  target_sources(vlmhrl-model PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/tools/flamingo_command.cc)
+  target_include_directories(vlmhrl-model PRIVATE ${CMAKE_SOURCE_DIR}/model/tools)
+  target_link_libraries(vlmhrl-model PRIVATE vlmhrl_agent)
+  target_compile_definitions(vlmhrl-model PRIVATE VLMHRL_MODEL_FLAMINGO_COMMAND=1)
+endif()

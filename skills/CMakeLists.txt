@@ -5,11 +5,12 @@ if(NOT skills_sources OR NOT TARGET vlmhrl_env OR NOT TARGET vlmhrl_model)
   return()
 endif()
 vlmhrl_library(NAME vlmhrl_skills SOURCES ${skills_sources}
-               DEPS vlmhrl_env vlmhrl_model PRIVATE_DEPS nlohmann_json::nlohmann_json)
+               DEPS vlmhrl_env vlmhrl_model nlohmann_json::nlohmann_json)
 target_compile_definitions(vlmhrl_skills PUBLIC
   VLMHRL_SKILLS_PRETRAINED="${CMAKE_CURRENT_SOURCE_DIR}/pretrained")
 
 vlmhrl_executable(NAME vlmhrl-skills SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/tools/skills_main.cc
+                                           ${CMAKE_CURRENT_SOURCE_DIR}/tools/forward_command.cc
                   DEPS vlmhrl_skills CLI11::CLI11)
 vlmhrl_executable(NAME vlmhrl-baseline SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/tools/baseline_main.cc
                   DEPS vlmhrl_skills CLI11::CLI11)

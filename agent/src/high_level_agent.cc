@@ -75,6 +75,14 @@ ProposalResult HighLevelAgent::choose(const float* logp_row, float value, bool g
 
 ProposalResult HighLevelAgent::propose(const EpisodeView& view, HistoryMode mode, bool greedy,
                                        uint64_t seed) const {
+  model::Arena arena;
+  const model::FlamingoOutputs out = forward(view, mode, arena);
+  return choose(out.logp.data, out.value.data[0], greedy, seed);
+}
+
+model::FlamingoOutputs HighLevelAgent::forward(const EpisodeView& view, HistoryMode mode,
+                                               model::Arena& arena,
+                                               TokenizedHistory* tokenized) const {
   const model::FlamingoConfig& mc = policy_->config();
   validate(view, mc.image_bytes());
   HistoryBuilder b(*tokenizer_, mode, style_);
@@ -85,12 +93,12 @@ ProposalResult HighLevelAgent::propose(const EpisodeView& view, HistoryMode mode
     ptrs.push_back(s.observations.data());
   }
   const TokenizedHistory& h = b.history();
+  if (tokenized) *tokenized = h;
   check_capacity(mc, h);
   std::vector<uint8_t> images;
   gather_images(h.media, 0, h.media.size(), view.initial_observation.data(), ptrs, images);
   std::vector<int32_t> index(h.media.size());
   for (size_t m = 0; m < index.size(); ++m) index[m] = static_cast<int32_t>(m);
-  model::Arena arena;
   model::FlamingoEncodePass enc;
   const model::TensorView latents = encode_images_shared(*policy_, enc, images, index, arena);
   const int32_t decision = h.decision_positions.back();
@@ -100,8 +108,7 @@ ProposalResult HighLevelAgent::propose(const EpisodeView& view, HistoryMode mode
   fe.decision_positions = std::span<const int32_t>(&decision, 1);
   fe.action_mask = actions_.mask();
   model::FlamingoEpisodePass pass;
-  const model::FlamingoOutputs out = policy_->forward(pass, fe, latents, arena, false);
-  return choose(out.logp.data, out.value.data[0], greedy, seed);
+  return policy_->forward(pass, fe, latents, arena, false);
 }
 
 EpisodeCache::EpisodeCache(const HighLevelAgent& agent, HistoryMode mode)

@@ -1,4 +1,5 @@
-// vlmhrl-model: inspection tool for the model module (tokenizer, GPT-2, checkpoints).
+// vlmhrl-model: inspection tool for the model module (tokenizer, GPT-2, the Flamingo policy,
+// checkpoints).
 // Results go to stdout, diagnostics to stderr; exit status 1 on errors.
 #include <CLI/CLI.hpp>
 #include <exception>
@@ -15,6 +16,9 @@ int main(int argc, char** argv) {
   vlmhrl::model::tools::add_gpt2_init_command(app);
   vlmhrl::model::tools::add_inspect_command(app);
   vlmhrl::model::tools::add_pretrain_command(app);
+#ifdef VLMHRL_MODEL_FLAMINGO_COMMAND
+  vlmhrl::model::tools::add_flamingo_command(app);
+#endif
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

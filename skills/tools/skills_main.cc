@@ -1,11 +1,13 @@
 // vlmhrl-skills: train and evaluate the skill networks.
 //   vlmhrl-skills train --skill GoTo [--frames N] [--bc-frames N] [--out DIR] ...
 //   vlmhrl-skills eval --skill GoTo [--weights FILE] [--episodes 1000]
+//   vlmhrl-skills forward --weights FILE --input FILE.json
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
 #include <string>
 
+#include "forward_command.h"
 #include "vlmhrl/model/threads.h"
 #include "vlmhrl/skills/checkpoint.h"
 #include "vlmhrl/skills/evaluate.h"
@@ -111,9 +113,13 @@ int main(int argc, char** argv) {
   probe->add_flag("--bc-critic-shared", critic_shared, "value loss trains the trunk too");
   probe->add_option("--bc-value-coef", pcfg.bc_value_coef, "value-loss weight during imitation");
 
+  skills::tools::ForwardOptions forward_options;
+  CLI::App* forward = skills::tools::add_forward_command(app, forward_options);
+
   CLI11_PARSE(app, argc, argv);
+  if (threads > 0) model::set_num_threads(threads);
+  if (*forward) return skills::tools::run_forward(forward_options);
   try {
-    if (threads > 0) model::set_num_threads(threads);
     const env::Skill skill = skills::parse_skill_or_throw(skill_name);
     const std::string sname(env::skill_name(skill));
     if (*train) {

@@ -64,6 +64,11 @@ class HighLevelAgent {
   // token or image capacity.
   ProposalResult propose(const EpisodeView& history, HistoryMode mode, bool greedy,
                          uint64_t seed) const;
+  // propose()'s forward without the choice: the actor row (logits and log-probabilities over
+  // every actor output, the task's mask applied) and the value at the history's last decision,
+  // in `arena`. `tokenized`, when given, receives the history as the model reads it.
+  model::FlamingoOutputs forward(const EpisodeView& history, HistoryMode mode, model::Arena& arena,
+                                 TokenizedHistory* tokenized = nullptr) const;
 
   const ActionSpace& actions() const { return actions_; }
   const std::vector<std::string>& subgoal_texts() const { return texts_; }
