@@ -12,8 +12,12 @@ if(TARGET vlmhrl_agent)
   vlmhrl_executable(NAME vlmhrl-bench-hrl SOURCES hrl_bench.cc hrl_train_loop.cc DEPS vlmhrl_agent)
   if(TARGET vlmhrl_client AND TARGET vlmhrl-server)
     vlmhrl_executable(NAME vlmhrl-bench-serve SOURCES serve_bench.cc
-                      DEPS vlmhrl_agent vlmhrl_client CLI11::CLI11)
+                      DEPS vlmhrl_robot CLI11::CLI11)
     add_dependencies(vlmhrl-bench-serve vlmhrl-server)
+  endif()
+  if(TARGET vlmhrl_robot)
+    vlmhrl_executable(NAME vlmhrl-bench-propose SOURCES propose_bench.cc
+                      DEPS vlmhrl_robot CLI11::CLI11)
   endif()
 endif()
 if(TARGET vlmhrl_skills)

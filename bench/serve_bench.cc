@@ -42,6 +42,7 @@
 #include "vlmhrl/client/client.h"
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/env/subgoals.h"
+#include "vlmhrl/robot/records.h"
 
 namespace {
 
@@ -139,25 +140,6 @@ int free_port() {
 // ---------------------------------------------------------------------------------------
 // Recorded episodes
 
-v1::Observation to_proto(const uint8_t* bytes, int direction) {
-  v1::Observation o;
-  o.mutable_symbolic()->set_grid(reinterpret_cast<const char*>(bytes), agent::kObservationBytes);
-  o.set_direction(static_cast<std::uint32_t>(direction));
-  return o;
-}
-
-v1::SubgoalStatus to_proto(agent::SubgoalOutcome o) {
-  switch (o) {
-    case agent::SubgoalOutcome::kSuccess:
-      return v1::SUBGOAL_STATUS_SUCCESS;
-    case agent::SubgoalOutcome::kFailure:
-      return v1::SUBGOAL_STATUS_FAILURE;
-    case agent::SubgoalOutcome::kInProgress:
-      break;
-  }
-  return v1::SUBGOAL_STATUS_IN_PROGRESS;
-}
-
 struct Episode {
   v1::History history;  // every subgoal it will report
   double episode_return = 0.0;
@@ -178,7 +160,7 @@ std::vector<Episode> record_episodes(const env::Level& level, int count, std::ui
     ep.history.set_goal(e.mission());
     uint8_t obs0[agent::kObservationBytes];
     e.observe(obs0);
-    *ep.history.mutable_initial_observation() = to_proto(obs0, e.agent_dir());
+    *ep.history.mutable_initial_observation() = robot::symbolic_observation(obs0, e.agent_dir());
     const int n = 4 + static_cast<int>(rng() % 5);
     int previous = -1;
     for (int k = 0; k < n && !ep.done; ++k) {
@@ -186,19 +168,8 @@ std::vector<Episode> record_episodes(const env::Level& level, int count, std::ui
       const int start_step = e.step_count();
       const agent::SubgoalRun run = agent::run_subgoal(e, sg, previous, *oracle, 16);
       previous = sg.id;
-      v1::SubgoalRecord* r = ep.history.add_subgoals();
-      r->set_subgoal_seq(static_cast<std::uint32_t>(k));
-      r->set_subgoal_id(static_cast<std::uint32_t>(sg.id));
-      r->set_subgoal_text(run.text);
-      r->set_skill(std::string(env::skill_name(sg.skill)));
-      r->set_start_step(static_cast<std::uint32_t>(start_step));
-      r->set_end_step(static_cast<std::uint32_t>(e.step_count()));
-      for (int i = 0; i < run.steps; ++i) {
-        *r->add_observations() = to_proto(
-            &run.observations[static_cast<size_t>(i) * agent::kObservationBytes], e.agent_dir());
-      }
-      r->set_status(to_proto(run.outcome));
-      r->set_reward(run.last_reward);
+      *ep.history.add_subgoals() = robot::subgoal_record(static_cast<std::uint32_t>(k), sg, run,
+                                                         start_step, e.step_count(), e.agent_dir());
       ep.episode_return += run.last_reward;
       ep.done = run.episode_done;
     }

@@ -1,5 +1,6 @@
 # client/: the gRPC client wrapper and CLI (vlmhrl_client) and the `vlmhrl` binary.
-file(GLOB client_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
+file(GLOB client_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc
+     ${CMAKE_CURRENT_SOURCE_DIR}/src/cli/*.cc)
 vlmhrl_library(NAME vlmhrl_client SOURCES ${client_sources}
                DEPS vlmhrl_proto gRPC::grpc++ protobuf::libprotobuf Threads::Threads
                PRIVATE_DEPS CLI11::CLI11)
@@ -21,6 +22,7 @@ vlmhrl_executable(NAME vlmhrl SOURCES tools/vlmhrl.cc DEPS vlmhrl_client)
 # vlmhrl-agent: simulated BabyAI agents against a server (needs env/ and agent/ for the
 # environment and the oracle skills; it uses no model internals).
 if(TARGET vlmhrl_agent)
-  vlmhrl_executable(NAME vlmhrl-agent SOURCES tools/vlmhrl_agent.cc
-                    DEPS vlmhrl_client vlmhrl_agent vlmhrl_env CLI11::CLI11)
+  add_subdirectory(robot)
+  vlmhrl_executable(NAME vlmhrl-agent SOURCES tools/agent/main.cc tools/agent/episode.cc
+                    DEPS vlmhrl_robot CLI11::CLI11)
 endif()
