@@ -1,6 +1,7 @@
 #include "vlmhrl/env/subgoals.h"
 
 #include <array>
+#include <optional>
 #include <stdexcept>
 
 #include "vlmhrl/env/env.h"
@@ -84,11 +85,39 @@ Instr subgoal_instr(const Subgoal& sg) {
 }
 
 std::string subgoal_runtime_text(const Subgoal& sg, const Env& env) {
-  if (sg.skill != Skill::DropNextTo || env.carrying() == kNoObj) return sg.text;
+  if (env.carrying() == kNoObj) return sg.text;
   const Object& c = env.object(env.carrying());
+  return subgoal_text_carrying(sg, c.type, c.color);
+}
+
+std::string subgoal_text_carrying(const Subgoal& sg, Type carried, Color color) {
+  if (sg.skill != Skill::DropNextTo) return sg.text;
   std::string s("drop ");
-  s.append(object_text(c.type, c.color)).append(" next to ").append(object_text(sg.type, sg.color));
+  s.append(object_text(carried, color)).append(" next to ").append(object_text(sg.type, sg.color));
   return s;
+}
+
+std::string subgoal_text_in_view(const Subgoal& sg, const uint8_t* view) {
+  const int cell = (kAgentViewX * kViewSize + kAgentViewY) * 3;
+  const auto type = static_cast<Type>(view[cell]);
+  const uint8_t color = view[cell + 1];
+  const bool carriable = type == Type::Key || type == Type::Ball || type == Type::Box;
+  if (!carriable || color >= kNumColors) return sg.text;
+  return subgoal_text_carrying(sg, type, static_cast<Color>(color));
+}
+
+std::optional<Subgoal> subgoal_of_text(std::string_view text) {
+  const auto& vocabulary = seven_skill_vocabulary();
+  for (const Subgoal& sg : vocabulary)
+    if (sg.text == text) return sg;
+  // A runtime DropNextTo text: read back with the phrase's own maker, over every carriable.
+  for (const Subgoal& sg : vocabulary) {
+    if (sg.skill != Skill::DropNextTo) continue;
+    for (Type t : {Type::Key, Type::Ball, Type::Box})
+      for (int c = 0; c < kNumColors; ++c)
+        if (subgoal_text_carrying(sg, t, static_cast<Color>(c)) == text) return sg;
+  }
+  return std::nullopt;
 }
 
 void SubgoalOracle::select(const Subgoal& sg, const Env& env) {

@@ -125,8 +125,6 @@ SubgoalStatus status_from_proto(const std::string& field, int status) {
   }
 }
 
-const char* kColourNames[] = {"red", "green", "blue", "purple", "yellow", "grey"};
-
 }  // namespace
 
 void validate_id(const std::string& field, const std::string& value) {
@@ -332,27 +330,6 @@ ProposalQuery proposal_query_from_proto(const v1::ProposeSubgoalRequest& req,
   return q;
 }
 
-std::string subgoal_text_for(const SubgoalSpec& spec, const EpisodeHistory& history) {
-  static const std::string kPrefix = "drop next to ";
-  if (spec.skill != "DropNextTo" || spec.text.rfind(kPrefix, 0) != 0) return spec.text;
-  const Observation* last = &history.initial_observation;
-  for (auto it = history.subgoals.rbegin(); it != history.subgoals.rend(); ++it) {
-    if (!it->observations.empty()) {
-      last = &it->observations.back();
-      break;
-    }
-  }
-  if (last->kind != Observation::Kind::kSymbolic) return spec.text;
-  // The agent sits at (3, 6); BabyAI shows the carried object in its cell.
-  const std::size_t cell = (3 * kViewSize + 6) * kViewChannels;
-  const std::uint8_t type = last->grid[cell];
-  const std::uint8_t colour = last->grid[cell + 1];
-  const char* noun = type == 5 ? "key" : type == 6 ? "ball" : type == 7 ? "box" : nullptr;
-  if (noun == nullptr || colour > kMaxColour) return spec.text;
-  return std::string("drop the ") + kColourNames[colour] + " " + noun + " next to " +
-         spec.text.substr(kPrefix.size());
-}
-
 void proposal_to_proto(const ProposalQuery& q, const Proposal& p, std::uint32_t subgoal_seq,
                        v1::ProposeSubgoalResponse* resp) {
   const std::size_t n = q.task->subgoals.size();
@@ -367,8 +344,8 @@ void proposal_to_proto(const ProposalQuery& q, const Proposal& p, std::uint32_t 
   }
   const SubgoalSpec& spec = q.task->subgoals[p.subgoal_id];
   resp->set_subgoal_id(p.subgoal_id);
-  resp->set_subgoal_text(subgoal_text_for(spec, q.history));
-  resp->set_skill(spec.skill);
+  resp->set_subgoal_text(p.text.empty() ? spec.text : p.text);
+  resp->set_skill(p.skill.empty() ? spec.skill : p.skill);
   resp->set_value(p.value);
   resp->set_log_prob(p.log_prob);
   resp->mutable_probs()->Assign(p.probs.begin(), p.probs.end());

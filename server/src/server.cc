@@ -115,6 +115,7 @@ struct Server::Impl {
               metrics,
               episodes,
               components.skills,
+              components.subgoal_text,
               VLMHRL_VERSION,
               VLMHRL_SOURCE_REVISION},
         subgoal_service(state),

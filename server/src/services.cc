@@ -174,6 +174,9 @@ grpc::ServerUnaryReactor* SubgoalServiceImpl::ProposeSubgoal(grpc::CallbackServe
       try {
         switch (r.outcome) {
           case ProposalBatcher::Outcome::kOk: {
+            Proposal& p = r.proposal;
+            if (p.text.empty() && s.subgoal_text && p.subgoal_id < r.query.task->subgoals.size())
+              p.text = s.subgoal_text(r.query.task->subgoals[p.subgoal_id], r.query.history);
             v1::ProposeSubgoalResponse response;
             proposal_to_proto(r.query, r.proposal, seq, &response);
             *response_bytes = to_bytes(response);

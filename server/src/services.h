@@ -55,6 +55,7 @@ struct ServiceState {
   Metrics& metrics;
   EpisodeTracker& episodes;
   std::shared_ptr<const SkillRunner> skills;
+  SubgoalTextResolver subgoal_text;
   std::string version;
   std::string source_revision;
 };

@@ -25,6 +25,7 @@
 #include "vlmhrl/server_app/hrl_backend.h"
 #include "vlmhrl/server_app/skill_backend.h"
 #include "vlmhrl/server_app/skill_library_runner.h"
+#include "vlmhrl/server_app/subgoal_text.h"
 #endif
 
 namespace {
@@ -44,6 +45,7 @@ vlmhrl::server::ServerComponents make_components(const vlmhrl::server::ServerCon
   vlmhrl::server::ServerComponents comp;
 #ifdef VLMHRL_HAVE_SERVER_APP
   namespace app = vlmhrl::server_app;
+  comp.subgoal_text = app::subgoal_text_in_episode;
   auto tokenizer = app::load_tokenizer(c.assets_dir);
   app::EpisodeCacheOptions cache;
   cache.max_bytes = std::size_t{c.policy_cache_mib} << 20;

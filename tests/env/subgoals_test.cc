@@ -92,6 +92,42 @@ TEST(Oracle, DropNextToRewriteAndDesignation) {
   EXPECT_EQ(psi.status(later.env, Action::Drop), Status::Continue);
 }
 
+// The DropNextTo phrase from the carried object, from the agent's view (the carried object in
+// the agent's cell) and back to its vocabulary subgoal, for every DropNextTo subgoal and every
+// carriable object.
+TEST(SubgoalText, TheDropNextToPhraseIsMadeAndReadBackHere) {
+  const auto& sgs = make_level("MoveToNeighborClosedRoomR2")->subgoals();
+  const Subgoal& drop = sgs[4];
+  EXPECT_EQ(subgoal_text_carrying(drop, Type::Ball, Color::Red),
+            "drop the red ball next to the blue box");
+  EXPECT_EQ(subgoal_text_carrying(sgs[0], Type::Ball, Color::Red), sgs[0].text);
+  uint8_t view[kObsSize] = {};
+  EXPECT_EQ(subgoal_text_in_view(drop, view), "drop next to the blue box");  // nothing carried
+  const int cell = (kAgentViewX * kViewSize + kAgentViewY) * 3;
+  view[cell] = static_cast<uint8_t>(Type::Key);
+  view[cell + 1] = static_cast<uint8_t>(Color::Purple);
+  EXPECT_EQ(subgoal_text_in_view(drop, view), "drop the purple key next to the blue box");
+  view[cell] = static_cast<uint8_t>(Type::Wall);  // not carriable
+  EXPECT_EQ(subgoal_text_in_view(drop, view), "drop next to the blue box");
+  int read_back = 0;
+  for (const Subgoal& sg : six_skill_vocabulary()) {
+    ASSERT_TRUE(subgoal_of_text(sg.text));
+    EXPECT_EQ(subgoal_of_text(sg.text)->id, sg.id);
+    if (sg.skill != Skill::DropNextTo) continue;
+    for (Type t : {Type::Key, Type::Ball, Type::Box}) {
+      for (int c = 0; c < kNumColors; ++c) {
+        const auto named = subgoal_of_text(subgoal_text_carrying(sg, t, static_cast<Color>(c)));
+        ASSERT_TRUE(named);
+        EXPECT_EQ(named->text, sg.text);
+        ++read_back;
+      }
+    }
+  }
+  EXPECT_GT(read_back, 0);
+  EXPECT_FALSE(subgoal_of_text("fly to the moon"));
+  EXPECT_FALSE(subgoal_of_text("drop the red ball next to the moon"));
+}
+
 TEST(Oracle, DropNothingDesignatesWhateverIsCarried) {
   const auto& v7 = seven_skill_vocabulary();
   const Subgoal* red_ball = nullptr;

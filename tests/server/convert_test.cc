@@ -434,25 +434,6 @@ TEST_F(ConvertTest, TrainRequestRejectionsAndDefaults) {
   EXPECT_EQ(c.task->name, testing::kTask);
 }
 
-TEST_F(ConvertTest, DropNextToNamesTheCarriedObject) {
-  auto task = registry.find("MoveToNeighborClosedRoomR2");
-  ASSERT_TRUE(task);
-  const SubgoalSpec& drop = task->subgoals[4];
-  ASSERT_EQ(drop.skill, "DropNextTo");
-  EpisodeHistory h;
-  h.initial_observation.kind = Observation::Kind::kSymbolic;
-  EXPECT_EQ(subgoal_text_for(drop, h), "drop next to the blue box");  // nothing carried
-  SubgoalRecord r;
-  Observation carried;
-  const std::size_t cell = (3 * 7 + 6) * 3;
-  carried.grid[cell] = 6;      // ball
-  carried.grid[cell + 1] = 0;  // red
-  r.observations.push_back(carried);
-  h.subgoals.push_back(r);
-  EXPECT_EQ(subgoal_text_for(drop, h), "drop the red ball next to the blue box");
-  EXPECT_EQ(subgoal_text_for(task->subgoals[0], h), "open the yellow door");
-}
-
 TEST_F(ConvertTest, ProposalCheckedAgainstTheQuery) {
   ProposalQuery q;
   q.task = registry.find(testing::kTask);

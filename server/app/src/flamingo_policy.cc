@@ -7,6 +7,7 @@
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/model/bpe_tokenizer.h"
+#include "vlmhrl/server_app/subgoal_text.h"
 
 namespace vlmhrl::server_app {
 
@@ -304,7 +305,7 @@ server::Proposal FlamingoSubgoalPolicy::propose_one(const server::ProposalQuery&
   }
   const server::SubgoalSpec& chosen = q.task->subgoals.at(static_cast<std::size_t>(r.subgoal_id));
   p.subgoal_id = static_cast<std::uint32_t>(r.subgoal_id);
-  p.text = chosen.text;
+  p.text = subgoal_text_in_episode(chosen, q.history);
   p.skill = chosen.skill;
   p.value = r.value;
   p.log_prob = r.log_prob;

@@ -6,25 +6,10 @@
 #include <stdexcept>
 
 #include "vlmhrl/base/atomic_file.h"
+#include "vlmhrl/env/subgoals.h"
 #include "vlmhrl/server/convert.h"
 
 namespace vlmhrl::server_app {
-
-std::optional<env::Subgoal> subgoal_for_text(const std::string& text) {
-  for (const env::Subgoal& sg : env::seven_skill_vocabulary()) {
-    if (sg.text == text) return sg;
-  }
-  // "drop the red ball next to the blue box" -> "drop next to the blue box".
-  const std::string prefix = "drop the ", middle = " next to ";
-  const auto at = text.find(middle);
-  if (text.rfind(prefix, 0) == 0 && at != std::string::npos) {
-    const std::string vocab_text = "drop next to " + text.substr(at + middle.size());
-    for (const env::Subgoal& sg : env::six_skill_vocabulary()) {
-      if (sg.text == vocab_text) return sg;
-    }
-  }
-  return std::nullopt;
-}
 
 namespace {
 
@@ -41,7 +26,7 @@ class Session final : public server::SkillSession {
       server::throw_invalid("observation: skills read BabyAI symbolic views, not images");
     }
     if (!started_ || subgoal_text != text_) {
-      const auto sg = subgoal_for_text(subgoal_text);
+      const auto sg = env::subgoal_of_text(subgoal_text);
       if (!sg) server::throw_invalid("subgoal_text: \"" + subgoal_text + "\" is no subgoal");
       if (sg->skill != skill_) {
         server::throw_invalid("subgoal_text: \"" + subgoal_text + "\" is not a " +
@@ -152,7 +137,7 @@ std::vector<server::SkillDescription> SkillLibraryRunner::skills() const {
 }
 
 std::string SkillLibraryRunner::skill_for(const std::string& subgoal_text) const {
-  const auto sg = subgoal_for_text(subgoal_text);
+  const auto sg = env::subgoal_of_text(subgoal_text);
   if (!sg || !library()->has(sg->skill)) return "";
   return std::string(env::skill_name(sg->skill));
 }

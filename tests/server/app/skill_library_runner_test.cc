@@ -14,17 +14,6 @@
 namespace vlmhrl::server_app {
 namespace {
 
-TEST(SkillLibraryRunner, MapsVocabularyAndRuntimeTexts) {
-  auto open_box = subgoal_for_text("open the blue box");
-  ASSERT_TRUE(open_box);
-  EXPECT_EQ(open_box->skill, env::Skill::OpenBox);
-  auto drop = subgoal_for_text("drop the red ball next to the blue box");
-  ASSERT_TRUE(drop);
-  EXPECT_EQ(drop->skill, env::Skill::DropNextTo);
-  EXPECT_EQ(drop->text, "drop next to the blue box");
-  EXPECT_FALSE(subgoal_for_text("fly to the moon"));
-}
-
 std::vector<server::Observation> episode_observations(int n) {
   auto level = env::make_level("GoToBallNeighborOpenRoomR2");
   env::Env e;

@@ -2,6 +2,8 @@
 // (docs/design/environment.md §8.6).
 #pragma once
 
+#include <cstdint>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -45,6 +47,18 @@ Instr subgoal_instr(const Subgoal& sg);
 // Text used as the skill mission and in the history: for DropNextTo,
 // "drop the <c> <t> next to the <c'> <t'>" when carrying, else the vocabulary text.
 std::string subgoal_runtime_text(const Subgoal& sg, const Env& env);
+
+// The DropNextTo phrase is made and read back here only. With the carried object's type and
+// colour: "drop the <c> <t> next to <target>" for a DropNextTo subgoal, else its text.
+std::string subgoal_text_carrying(const Subgoal& sg, Type carried, Color color);
+// The same from the agent's symbolic view (147 bytes; BabyAI shows the carried object in the
+// agent's own cell, (kAgentViewX, kAgentViewY)): the vocabulary text when nothing carriable
+// is there.
+std::string subgoal_text_in_view(const Subgoal& sg, const uint8_t* view);
+// The vocabulary subgoal a text names (the seven-skill vocabulary), a DropNextTo subgoal's
+// runtime text included ("drop the red ball next to the blue box" names "drop next to the blue
+// box"); nullopt when none does.
+std::optional<Subgoal> subgoal_of_text(std::string_view text);
 
 // Psi: tracks one selected subgoal. select() resets its instruction against the current state
 // (drop subgoals designate what is carried now); after each env.step(a) call status(env, a).

@@ -75,13 +75,9 @@ ProposalQuery proposal_query_from_proto(const v1::ProposeSubgoalRequest& request
 std::uint64_t derive_seed(const std::string& run_id, const std::string& episode_id,
                           std::uint32_t subgoal_seq);
 
-// A DropNextTo subgoal names the carried object when the latest symbolic observation
-// shows one in the agent's cell, e.g. "drop next to the blue box" ->
-// "drop the red ball next to the blue box". Other subgoals are returned unchanged.
-std::string subgoal_text_for(const SubgoalSpec& spec, const EpisodeHistory& history);
-
-// Fills a response; checks the policy's answer against the query first (INTERNAL when a
-// policy breaks its contract: bad id, wrong probs size, non-finite numbers).
+// Fills a response (the subgoal's text and skill: the policy's, else the subgoal set's); checks the
+// policy's answer against the query first (INTERNAL when a policy breaks its contract: bad id,
+// wrong probs size, non-finite numbers).
 void proposal_to_proto(const ProposalQuery& query, const Proposal& proposal,
                        std::uint32_t subgoal_seq, v1::ProposeSubgoalResponse* response);
 

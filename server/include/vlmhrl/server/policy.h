@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -24,6 +25,11 @@ struct ProposalQuery {
   std::string episode_key;
 };
 
+// The text a subgoal of a task runs as given the episode so far (server.h's
+// ServerComponents::subgoal_text).
+using SubgoalTextResolver =
+    std::function<std::string(const SubgoalSpec& subgoal, const EpisodeHistory& history)>;
+
 // A history longer than the model reads: what ran out ("tokens" or "images"; empty: not a
 // capacity refusal), what the history holds and what the model reads.
 struct CapacityShortfall {
@@ -35,10 +41,10 @@ struct CapacityShortfall {
 // The policy's answer to one query.
 struct Proposal {
   std::uint32_t subgoal_id = 0;  // index into query.task->subgoals
-  std::string text;              // the subgoal's text (the server may rewrite DropNextTo)
-  std::string skill;
-  float value = 0.0F;        // critic's value of the history
-  float log_prob = 0.0F;     // log-probability of subgoal_id
+  std::string text;       // the text to run it as; empty: the server's resolver or the set's text
+  std::string skill;      // empty: the subgoal set's
+  float value = 0.0F;     // critic's value of the history
+  float log_prob = 0.0F;  // log-probability of subgoal_id
   std::vector<float> probs;  // one per subgoal of the task, summing to 1
   std::uint64_t policy_version = 0;
   bool cache_hit = false;

@@ -37,6 +37,10 @@ struct ServerComponents {
   std::map<TrainTarget, std::string> unavailable;
   // RunSkill's library; finished SKILL jobs offer it their weights (SkillRunner::install).
   std::shared_ptr<SkillRunner> skills;
+  // The text a chosen subgoal runs as in this episode (e.g. a DropNextTo subgoal naming the
+  // carried object), for answers whose policy gave none (Proposal::text empty). The generic
+  // server knows no environment: without it the reply carries the subgoal set's text.
+  SubgoalTextResolver subgoal_text;
 };
 
 // The readiness service name of grpc.health.v1 ("" is liveness).

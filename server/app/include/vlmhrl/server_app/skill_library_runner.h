@@ -48,10 +48,6 @@ class SkillLibraryRunner final : public server::SkillRunner {
   std::shared_ptr<const skills::SkillLibrary> library_;
 };
 
-// The vocabulary subgoal a text names: exact vocabulary texts (seven skills), and the
-// DropNextTo runtime form "drop the <c> <t> next to the <c'> <t'>"; nullopt otherwise.
-std::optional<env::Subgoal> subgoal_for_text(const std::string& text);
-
 }  // namespace vlmhrl::server_app
 
 #endif
