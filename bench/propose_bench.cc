@@ -23,6 +23,7 @@
 #include "vlmhrl/client/client.h"
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/robot/records.h"
+#include "vlmhrl/robot/stats.h"
 
 namespace {
 
@@ -42,12 +43,7 @@ struct Options {
   int timeout_ms = 10000;
 };
 
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t i = std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size())));
-  return v[i];
-}
+using robot::percentile;
 
 // A real history of `n` finished subgoals (oracle skills, subgoals in a fixed rotation),
 // from the first seed at or after `seed` whose episode lasts that long; `seed` becomes it.

@@ -77,14 +77,8 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
                   mem_b.data() + static_cast<size_t>(j) * kMemorySize);
       mask_b[j] = mask[s];
     }
-    StepInput in;
-    in.batch = n;
-    in.obs = obs_b.data();
-    in.instr = packed.data();
-    in.instr_len = lens.data();
-    in.instr_max_len = L;
-    in.memory = mem_b.data();
-    in.mask = mask_b.data();
+    const StepInput in =
+        StepInput::of(n, obs_b.data(), packed.data(), lens.data(), L, mem_b.data(), mask_b.data());
     model.forward(in, cache, /*train=*/batch_stats);
     for (int j = 0; j < n; ++j) {
       const float* z = cache.logits.data() + static_cast<size_t>(j) * kNumActions;

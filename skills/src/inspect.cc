@@ -98,14 +98,9 @@ json forward_json(ACModel& net, const Vocab& vocab, const json& input) {
   if (input.contains("mask")) mask = row<float>(input.at("mask"), "mask", B);
   const bool batch_stats = input.value("batch_statistics", false);
 
-  StepInput in;
-  in.batch = B;
-  in.obs = obs.data();
-  in.instr = instr.data();
-  in.instr_len = lens.data();
-  in.instr_max_len = L;
-  in.memory = memory.empty() ? nullptr : memory.data();
-  in.mask = mask.empty() ? nullptr : mask.data();
+  const StepInput in =
+      StepInput::of(B, obs.data(), instr.data(), lens.data(), L,
+                    memory.empty() ? nullptr : memory.data(), mask.empty() ? nullptr : mask.data());
   StepCache cache;
   net.forward(in, cache, batch_stats);
 

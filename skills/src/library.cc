@@ -261,13 +261,7 @@ void SkillRunner::act(std::span<const int> slots, const uint8_t* observations, i
       std::copy(s.memory.begin(), s.memory.end(),
                 mem_.begin() + static_cast<size_t>(b) * kMemorySize);
     }
-    StepInput in;
-    in.batch = B;
-    in.obs = obs_.data();
-    in.instr = instr_.data();
-    in.instr_len = lens_.data();
-    in.instr_max_len = L;
-    in.memory = mem_.data();
+    const StepInput in = StepInput::of(B, obs_.data(), instr_.data(), lens_.data(), L, mem_.data());
     network(skill).forward(in, cache_, /*train=*/false);
     for (int b = 0; b < B; ++b) {
       const int j = group_[b];

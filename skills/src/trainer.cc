@@ -209,14 +209,8 @@ void Trainer::forward_current(std::vector<int32_t>& packed) {
     std::copy_n(instr_.data() + static_cast<size_t>(p) * kMaxWords, L,
                 packed.data() + static_cast<size_t>(p) * L);
   }
-  StepInput in;
-  in.batch = P;
-  in.obs = obs_.data();
-  in.instr = packed.data();
-  in.instr_len = instr_len_.data();
-  in.instr_max_len = L;
-  in.memory = memory_.data();
-  in.mask = mask_.data();
+  const StepInput in = StepInput::of(P, obs_.data(), packed.data(), instr_len_.data(), L,
+                                     memory_.data(), mask_.data());
   model_.forward(in, collect_cache_, /*train=*/true);
 }
 
@@ -378,14 +372,9 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
           lens[j] = b.instr_len[ki];
           mask[j] = b.mask[k];
         }
-        StepInput in;
-        in.batch = n;
-        in.obs = obs.data();
-        in.instr = instr.data();
-        in.instr_len = lens.data();
-        in.instr_max_len = L;
-        in.memory = i == 0 ? mem0.data() : caches_[i - 1].memory_out.data();
-        in.mask = mask.data();
+        const StepInput in =
+            StepInput::of(n, obs.data(), instr.data(), lens.data(), L,
+                          i == 0 ? mem0.data() : caches_[i - 1].memory_out.data(), mask.data());
         StepCache& c = caches_[i];
         model_.forward(in, c, /*train=*/true);
         dlogits[i].assign(static_cast<size_t>(n) * kNumActions, 0.0f);

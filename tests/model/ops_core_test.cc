@@ -12,11 +12,7 @@
 namespace vlmhrl::model {
 namespace {
 
-using testing::gradcheck;
-using testing::random_vector;
-using testing::view;
-using testing::weighted_sum;
-using testing::zeros;
+using namespace testing;  // gradcheck.h: gradcheck, random_vector, view, weighted_sum, zeros
 
 struct LinearCase {
   WeightLayout layout;

@@ -11,11 +11,7 @@
 namespace vlmhrl::model {
 namespace {
 
-using testing::gradcheck;
-using testing::random_vector;
-using testing::view;
-using testing::weighted_sum;
-using testing::zeros;
+using namespace testing;  // gradcheck.h: gradcheck, random_vector, view, weighted_sum, zeros
 
 TEST(Categorical, LogProbEntropyAndCombinedGradient) {
   const int64_t B = 3, A = 7;

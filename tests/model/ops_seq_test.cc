@@ -11,11 +11,7 @@
 namespace vlmhrl::model {
 namespace {
 
-using testing::gradcheck;
-using testing::random_vector;
-using testing::view;
-using testing::weighted_sum;
-using testing::zeros;
+using namespace testing;  // gradcheck.h: gradcheck, random_vector, view, weighted_sum, zeros
 
 float sig(float x) {
   return 1.0f / (1.0f + std::exp(-x));

@@ -20,6 +20,15 @@ std::vector<float> grid(float lo, float hi, float step) {
   return xs;
 }
 
+// The largest |fast(x) - exact(x)| over the grid, printed.
+template <class Fast, class Exact>
+double worst_error(float lo, float hi, float step, Fast fast, Exact exact) {
+  double worst = 0.0;
+  for (float x : grid(lo, hi, step)) worst = std::max(worst, std::fabs(fast(x) - exact(double{x})));
+  std::printf("worst %g\n", worst);
+  return worst;
+}
+
 float ulp_distance(float a, double exact) {
   const float e = static_cast<float>(exact);
   return std::fabs(a - e) / (std::nextafter(std::fabs(e), INFINITY) - std::fabs(e));
@@ -35,11 +44,9 @@ TEST(Transcendental, ExpWithinTwoUlp) {
 }
 
 TEST(Transcendental, TanhWithinAbsoluteBound) {
-  double worst = 0.0;
-  for (float x : grid(-12.0f, 12.0f, 1.3e-5f))
-    worst = std::max(worst, std::fabs(fastmath::tanh(x) - std::tanh(double{x})));
-  std::printf("worst %g\n", static_cast<double>(worst));
-  EXPECT_LE(worst, 2.5e-7);
+  EXPECT_LE(
+      worst_error(-12.0f, 12.0f, 1.3e-5f, fastmath::tanh, [](double x) { return std::tanh(x); }),
+      2.5e-7);
   EXPECT_EQ(fastmath::tanh(0.0f), 0.0f);
   EXPECT_NEAR(fastmath::tanh(20.0f), 1.0f, 6e-8f);
   EXPECT_NEAR(fastmath::tanh(-20.0f), -1.0f, 6e-8f);
@@ -47,11 +54,8 @@ TEST(Transcendental, TanhWithinAbsoluteBound) {
 }
 
 TEST(Transcendental, ErfWithinAbsoluteBound) {
-  double worst = 0.0;
-  for (float x : grid(-6.0f, 6.0f, 1.1e-5f))
-    worst = std::max(worst, std::fabs(fastmath::erf(x) - std::erf(double{x})));
-  std::printf("worst %g\n", static_cast<double>(worst));
-  EXPECT_LE(worst, 2.5e-7);
+  EXPECT_LE(worst_error(-6.0f, 6.0f, 1.1e-5f, fastmath::erf, [](double x) { return std::erf(x); }),
+            2.5e-7);
   EXPECT_EQ(fastmath::erf(10.0f), 1.0f);
   EXPECT_EQ(fastmath::erf(-10.0f), -1.0f);
 }

@@ -62,18 +62,13 @@ TEST(SkillForwardJson, EqualsTheLibraryCallsOverTwoSteps) {
     std::copy(ids[b].begin(), ids[b].end(), instr.begin() + b * L);
     lens[b] = static_cast<int32_t>(ids[b].size());
   }
-  StepInput in;
-  in.batch = B;
-  in.obs = obs.data();
-  in.instr = instr.data();
-  in.instr_len = lens.data();
-  in.instr_max_len = L;
+  const StepInput in = StepInput::of(B, obs.data(), instr.data(), lens.data(), L);
   std::vector<float> mask = {1.0f, 0.0f, 1.0f};
   StepCache c1, c2;
   s.net.forward(in, c1, false);
-  in.memory = c1.memory_out.data();
-  in.mask = mask.data();
-  s.net.forward(in, c2, false);
+  s.net.forward(
+      StepInput::of(B, obs.data(), instr.data(), lens.data(), L, c1.memory_out.data(), mask.data()),
+      c2, false);
 
   const json out1 = forward_json(s.net, s.vocab, input);
   json second = input;

@@ -37,6 +37,7 @@
 #include "episode.h"
 #include "vlmhrl/agent/pretrained_skills.h"
 #include "vlmhrl/robot/retry.h"
+#include "vlmhrl/robot/stats.h"
 
 namespace {
 
@@ -51,12 +52,7 @@ std::string random_run_id() {
   return buf;
 }
 
-double percentile(std::vector<double> v, double p) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  const size_t i = std::min(v.size() - 1, static_cast<size_t>(p * static_cast<double>(v.size())));
-  return v[i];
-}
+using robot::percentile;
 
 int run(const Options& o) {
   if (o.episodes < 0 || o.concurrency < 1) {

@@ -83,28 +83,26 @@ void gelu_backward_impl(const char* op, TensorView dinp, TensorView dout, Tensor
       dx[i] += g[i] * d;
     }
   };
+  // The stored term when t is given, else recomputed; compile-time, so each loop vectorizes.
+  auto term = [&](auto has_t, int64_t i, auto k) {
+    if constexpr (decltype(has_t)::value) {
+      return tt[i];
+    } else {
+      return gelu_term(x[i], decltype(k)::value);
+    }
+  };
+  using Tanh = std::integral_constant<GeluKind, GeluKind::kTanh>;
+  using Erf = std::integral_constant<GeluKind, GeluKind::kErf>;
   auto run = [&](auto has_t) {
     if (kind == GeluKind::kTanh) {
       map_parallel(inp.numel(), [&](int64_t i) {
-        const float v = x[i];
-        float e;
-        if constexpr (decltype(has_t)::value) {
-          e = tt[i];
-        } else {
-          e = gelu_term(v, GeluKind::kTanh);
-        }
+        const float v = x[i], e = term(has_t, i, Tanh{});
         put(i, 0.5f * (1.0f + e) +
                    0.5f * v * (1.0f - e * e) * kSqrt2OverPi * (1.0f + 3.0f * kGeluC * v * v));
       });
     } else {
       map_parallel(inp.numel(), [&](int64_t i) {
-        const float v = x[i];
-        float e;
-        if constexpr (decltype(has_t)::value) {
-          e = tt[i];
-        } else {
-          e = gelu_term(v, GeluKind::kErf);
-        }
+        const float v = x[i], e = term(has_t, i, Erf{});
         put(i, 0.5f * (1.0f + e) + v * kInvSqrt2Pi * fastmath::exp(-0.5f * v * v));
       });
     }

@@ -39,6 +39,12 @@ struct StepInput {
   int instr_max_len = 0;               // L
   const float* memory = nullptr;       // [B,256] or null (zeros)
   const float* mask = nullptr;         // [B] or null (ones); the model reads memory * mask
+
+  static StepInput of(int batch, const uint8_t* obs, const int32_t* instr, const int32_t* instr_len,
+                      int instr_max_len, const float* memory = nullptr,
+                      const float* mask = nullptr) {
+    return {batch, obs, instr, instr_len, instr_max_len, memory, mask};
+  }
 };
 
 // Everything one forward step keeps for its backward; outputs included. Buffers only grow,
