@@ -2,7 +2,7 @@
 file(GLOB server_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc
      ${CMAKE_CURRENT_SOURCE_DIR}/src/*/*.cc)
 vlmhrl_library(NAME vlmhrl_server SOURCES ${server_sources}
-               DEPS vlmhrl_proto gRPC::grpc++ protobuf::libprotobuf Threads::Threads
+               DEPS vlmhrl_base vlmhrl_proto gRPC::grpc++ protobuf::libprotobuf Threads::Threads
                PRIVATE_DEPS gRPC::grpc++_reflection SQLite::SQLite3 spdlog::spdlog
                             nlohmann_json::nlohmann_json prometheus-cpp::pull
                             prometheus-cpp::core OpenCV::core OpenCV::imgproc

@@ -5,39 +5,17 @@
 
 namespace vlmhrl::model {
 
-uint64_t splitmix64(uint64_t& state) {
-  uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
-
 Rng::Rng(uint64_t s) {
   seed(s);
 }
 
 void Rng::seed(uint64_t s) {
-  uint64_t st = s;
-  for (uint64_t& w : s_) w = splitmix64(st);
+  gen_.reseed(s);
   has_spare_ = false;
 }
 
-namespace {
-inline uint64_t rotl(uint64_t x, int k) {
-  return (x << k) | (x >> (64 - k));
-}
-}  // namespace
-
-uint64_t Rng::next_u64() {  // xoshiro256**
-  const uint64_t result = rotl(s_[1] * 5, 7) * 9;
-  const uint64_t t = s_[1] << 17;
-  s_[2] ^= s_[0];
-  s_[3] ^= s_[1];
-  s_[1] ^= s_[2];
-  s_[0] ^= s_[3];
-  s_[2] ^= t;
-  s_[3] = rotl(s_[3], 45);
-  return result;
+uint64_t Rng::next_u64() {
+  return gen_.next();
 }
 
 float Rng::uniform() {

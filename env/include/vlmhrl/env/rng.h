@@ -1,40 +1,24 @@
-// Seeded random numbers whose streams are defined by our code only (splitmix64 seeding a
-// xoshiro256** generator, uniform integers by rejection), so a seed gives the same episode on
-// every machine and standard library.
+// Seeded random numbers whose streams are defined by our code only (the project's
+// xoshiro256**, base/random.h; uniform integers by rejection), so a seed gives the same
+// episode on every machine and standard library.
 #pragma once
 
 #include <cstdint>
 
+#include "vlmhrl/base/random.h"
+
 namespace vlmhrl::env {
 
-inline uint64_t splitmix64(uint64_t& state) {
-  uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
-  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
-  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
-  return z ^ (z >> 31);
-}
+using base::splitmix64;
 
 class Rng {
  public:
   explicit Rng(uint64_t seed = 0) { seed_with(seed); }
 
-  void seed_with(uint64_t seed) {
-    uint64_t sm = seed;
-    for (auto& w : s_) w = splitmix64(sm);
-  }
+  void seed_with(uint64_t seed) { gen_.reseed(seed); }
 
   // xoshiro256**: next 64 random bits.
-  uint64_t next() {
-    const uint64_t result = rotl(s_[1] * 5, 7) * 9;
-    const uint64_t t = s_[1] << 17;
-    s_[2] ^= s_[0];
-    s_[3] ^= s_[1];
-    s_[1] ^= s_[2];
-    s_[0] ^= s_[3];
-    s_[2] ^= t;
-    s_[3] = rotl(s_[3], 45);
-    return result;
-  }
+  uint64_t next() { return gen_.next(); }
 
   // Uniform in [0, n) for n >= 1, exact (rejects the biased tail of the 64-bit range).
   uint64_t below(uint64_t n) {
@@ -57,8 +41,7 @@ class Rng {
   bool operator==(const Rng&) const = default;
 
  private:
-  static uint64_t rotl(uint64_t x, int k) { return (x << k) | (x >> (64 - k)); }
-  uint64_t s_[4] = {};
+  base::Xoshiro256 gen_;
 };
 
 }  // namespace vlmhrl::env

@@ -1,4 +1,4 @@
-// Our own seeded random numbers: xoshiro256** seeded through splitmix64, with our own
+// Our own seeded random numbers: the project's xoshiro256** (base/random.h), with our own
 // distributions (uniform from the top 24/53 bits, Box-Muller normals), so a seed gives the
 // same stream on any machine and standard library. Also the PyTorch-style initialisers.
 #pragma once
@@ -6,11 +6,12 @@
 #include <array>
 #include <cstdint>
 
+#include "vlmhrl/base/random.h"
 #include "vlmhrl/model/tensor.h"
 
 namespace vlmhrl::model {
 
-uint64_t splitmix64(uint64_t& state);
+using base::splitmix64;
 
 class Rng {
  public:
@@ -28,14 +29,14 @@ class Rng {
   float normal(float mean, float std) { return mean + std * normal(); }
   // The generator's words, for checkpoints (the spare normal is not part of it: restoring
   // drops it, so save between whole pairs when normals are drawn).
-  std::array<uint64_t, 4> state() const { return s_; }
+  std::array<uint64_t, 4> state() const { return gen_.state(); }
   void set_state(const std::array<uint64_t, 4>& s) {
-    s_ = s;
+    gen_.set_state(s);
     has_spare_ = false;
   }
 
  private:
-  std::array<uint64_t, 4> s_{};
+  base::Xoshiro256 gen_;
   double spare_ = 0.0;
   bool has_spare_ = false;
 };

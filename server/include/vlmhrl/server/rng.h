@@ -4,14 +4,11 @@
 #include <cstdint>
 #include <string_view>
 
+#include "vlmhrl/base/random.h"
+
 namespace vlmhrl::server {
 
-inline std::uint64_t splitmix64(std::uint64_t& state) {
-  std::uint64_t z = (state += 0x9E3779B97F4A7C15ULL);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
-  return z ^ (z >> 31);
-}
+using base::splitmix64;
 
 // FNV-1a 64 over bytes, folded into `h` (start with kFnvOffset).
 inline constexpr std::uint64_t kFnvOffset = 0xCBF29CE484222325ULL;
