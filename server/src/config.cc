@@ -37,9 +37,7 @@ std::string mode_name(HistoryMode m) {
 }  // namespace
 
 ServerConfig default_config() {
-  ServerConfig c;
-  c.tasks = default_tasks();
-  return c;
+  return ServerConfig{};
 }
 
 void apply_config_json(const std::string& json_text, ServerConfig& c) {

@@ -4,28 +4,6 @@
 
 namespace vlmhrl::server {
 
-std::vector<TaskSpec> default_tasks() {
-  return {
-      {"DiscoverHiddenBallBlueBoxR2",
-       {{"open the blue box", "OpenBox"},
-        {"pick up the green ball", "Pickup"},
-        {"pick up the red ball", "Pickup"}}},
-      {"GoToBallNeighborOpenRoomR2",
-       {{"pass the red door", "PassDoor"},
-        {"pass the green door", "PassDoor"},
-        {"go to the red ball", "GoTo"},
-        {"go to the green ball", "GoTo"},
-        {"go to the blue ball", "GoTo"},
-        {"go to the purple ball", "GoTo"}}},
-      {"MoveToNeighborClosedRoomR2",
-       {{"open the yellow door", "OpenDoor"},
-        {"pass the yellow door", "PassDoor"},
-        {"pick up the green ball", "Pickup"},
-        {"pick up the red ball", "Pickup"},
-        {"drop next to the blue box", "DropNextTo"}}},
-  };
-}
-
 TaskRegistry::TaskRegistry(const std::vector<TaskSpec>& tasks) {
   for (const TaskSpec& t : tasks) {
     if (t.name.empty()) throw std::invalid_argument("tasks: a task has an empty name");

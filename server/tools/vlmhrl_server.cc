@@ -23,6 +23,7 @@
 #include "vlmhrl/model/threads.h"
 #include "vlmhrl/server_app/flamingo_policy.h"
 #include "vlmhrl/server_app/hrl_backend.h"
+#include "vlmhrl/server_app/level_tasks.h"
 #include "vlmhrl/server_app/skill_backend.h"
 #include "vlmhrl/server_app/skill_library_runner.h"
 #include "vlmhrl/server_app/subgoal_text.h"
@@ -193,6 +194,9 @@ int main(int argc, char** argv) {
 #endif
   try {
     if (!config_file.empty()) vlmhrl::server::apply_config_file(config_file, c);
+#ifdef VLMHRL_HAVE_SERVER_APP
+    if (c.tasks.empty()) c.tasks = vlmhrl::server_app::level_tasks();
+#endif
     if (listen) c.listen = *listen;
     if (metrics_listen) c.metrics_listen = *metrics_listen;
     if (db) c.db_path = *db;

@@ -1,11 +1,11 @@
 # Fuzz harnesses (fuzz_target.h). Always: one replay binary per harness, run by CTest over its
 # seeds and its committed corpus (tests/fuzz/corpus/<name>/). With -DVLMHRL_FUZZ=ON and clang:
 # libFuzzer binaries vlmhrl-fuzz-<name> (scripts/fuzz.sh builds and runs them).
-if(NOT TARGET vlmhrl_server OR NOT TARGET vlmhrl_agent)
+if(NOT TARGET vlmhrl_server_app OR NOT TARGET vlmhrl_agent)
   return()
 endif()
 set(fuzz_harnesses
-    request:vlmhrl_server
+    request:vlmhrl_server_app
     scene:vlmhrl_env
     safetensors:vlmhrl_model
     tokenizer:vlmhrl_model

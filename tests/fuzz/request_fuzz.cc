@@ -8,13 +8,14 @@
 #include "vlmhrl/server/config.h"
 #include "vlmhrl/server/convert.h"
 #include "vlmhrl/server/task_registry.h"
+#include "vlmhrl/server_app/level_tasks.h"
 #include "vlmhrl/v1/subgoal.pb.h"
 
 namespace vlmhrl::fuzz {
 namespace {
 
 const server::TaskRegistry& registry() {
-  static const server::TaskRegistry r(server::default_tasks());
+  static const server::TaskRegistry r(server_app::level_tasks());
   return r;
 }
 

@@ -48,7 +48,7 @@ std::string jpeg_bytes(int w, int h) {
 
 class ConvertTest : public ::testing::Test {
  protected:
-  TaskRegistry registry{default_tasks()};
+  TaskRegistry registry{testing::level_tasks_fixture()};
   ValidationLimits limits;
 };
 
@@ -460,7 +460,7 @@ TEST_F(ConvertTest, ProposalCheckedAgainstTheQuery) {
 }
 
 TEST(UniformRandomPolicy, UniformDeterministicAndCoversTheSet) {
-  TaskRegistry registry(default_tasks());
+  TaskRegistry registry(testing::level_tasks_fixture());
   UniformRandomPolicy policy(3);
   std::vector<ProposalQuery> qs;
   for (std::uint64_t seed = 1; seed <= 600; ++seed) {
@@ -493,7 +493,7 @@ TEST(UniformRandomPolicy, UniformDeterministicAndCoversTheSet) {
 }
 
 TEST(TaskRegistry, DefaultsAndConflicts) {
-  TaskRegistry r(default_tasks());
+  TaskRegistry r(testing::level_tasks_fixture());
   EXPECT_EQ(r.tasks().size(), 3U);
   EXPECT_EQ(r.find("GoToBallNeighborOpenRoomR2")->subgoals.size(), 6U);
   EXPECT_EQ(r.find("MoveToNeighborClosedRoomR2")->subgoals[4].text, "drop next to the blue box");

@@ -220,8 +220,33 @@ inline std::filesystem::path temp_dir(const std::string& name) {
   return dir;
 }
 
+// The three testing levels' subgoal sets, as the vlmhrl-server binary loads them from env/
+// (tests/server/app/flamingo_policy_test.cc checks this copy against server_app::level_tasks).
+inline std::vector<server::TaskSpec> level_tasks_fixture() {
+  return {
+      {"DiscoverHiddenBallBlueBoxR2",
+       {{"open the blue box", "OpenBox"},
+        {"pick up the green ball", "Pickup"},
+        {"pick up the red ball", "Pickup"}}},
+      {"GoToBallNeighborOpenRoomR2",
+       {{"pass the red door", "PassDoor"},
+        {"pass the green door", "PassDoor"},
+        {"go to the red ball", "GoTo"},
+        {"go to the green ball", "GoTo"},
+        {"go to the blue ball", "GoTo"},
+        {"go to the purple ball", "GoTo"}}},
+      {"MoveToNeighborClosedRoomR2",
+       {{"open the yellow door", "OpenDoor"},
+        {"pass the yellow door", "PassDoor"},
+        {"pick up the green ball", "Pickup"},
+        {"pick up the red ball", "Pickup"},
+        {"drop next to the blue box", "DropNextTo"}}},
+  };
+}
+
 inline server::ServerConfig test_config(const std::filesystem::path& dir) {
   server::ServerConfig c = server::default_config();
+  c.tasks = level_tasks_fixture();
   c.listen = "127.0.0.1:0";
   c.metrics_listen = "";
   c.db_path = (dir / "test.db").string();

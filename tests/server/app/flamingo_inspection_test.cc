@@ -12,6 +12,7 @@
 #include "vlmhrl/server/convert.h"
 #include "vlmhrl/server/task_registry.h"
 #include "vlmhrl/server_app/flamingo_policy.h"
+#include "vlmhrl/server_app/level_tasks.h"
 #include "vlmhrl/v1/subgoal.pb.h"
 
 namespace vlmhrl::server_app {
@@ -85,7 +86,7 @@ TEST(FlamingoInspection, TheRequestsJsonFormGivesTheServingPolicysAnswer) {
     const json out =
         agent::flamingo_forward_json(shared_model(), shared_tokenizer(), as_json(req, false));
     // The same request through the server's own conversion and policy.
-    server::TaskRegistry registry(server::default_tasks());
+    server::TaskRegistry registry(level_tasks());
     const server::ProposalQuery q = server::proposal_query_from_proto(
         req, registry, server::ValidationLimits{}, server::HistoryMode::kAbstract);
     FlamingoSubgoalPolicy policy(shared_model(), shared_tokenizer(), 1, "small", "test");

@@ -6,11 +6,13 @@
 #include <cmath>
 #include <thread>
 
+#include "../test_support.h"
 #include "vlmhrl/agent/skill_executor.h"
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/server/policy_table.h"
 #include "vlmhrl/server/task_registry.h"
 #include "vlmhrl/server_app/flamingo_policy.h"
+#include "vlmhrl/server_app/level_tasks.h"
 
 namespace vlmhrl::server_app {
 namespace {
@@ -28,7 +30,7 @@ std::shared_ptr<const model::BpeTokenizer> shared_tokenizer() {
 }
 
 std::shared_ptr<const server::TaskSpec> task(const std::string& name) {
-  for (const server::TaskSpec& t : server::default_tasks()) {
+  for (const server::TaskSpec& t : level_tasks()) {
     if (t.name == name) return std::make_shared<const server::TaskSpec>(t);
   }
   return nullptr;
@@ -327,7 +329,7 @@ TEST(FlamingoPolicy, AHistoryBeyondTheCapacitySaysWhatRanOut) {
 
 TEST(FlamingoPolicy, PassesTheServersProbeOnEveryDefaultTask) {
   FlamingoSubgoalPolicy p(shared_model(), shared_tokenizer(), 2, "small", "test");
-  for (const server::TaskSpec& t : server::default_tasks()) {
+  for (const server::TaskSpec& t : level_tasks()) {
     EXPECT_NO_THROW(server::PolicyTable::validate(p, t)) << t.name;
   }
   const server::ModelSummary m = p.model();
@@ -338,8 +340,19 @@ TEST(FlamingoPolicy, PassesTheServersProbeOnEveryDefaultTask) {
 }
 
 TEST(FlamingoPolicy, DefaultTasksMatchTheLevelsSubgoalSets) {
-  // The trainer learns a level's own set in its order; the server's tasks must agree.
-  for (const server::TaskSpec& t : server::default_tasks()) {
+  // The trainer learns a level's own set in its order; the server's tasks must agree, and so
+  // must the generic server tests' copy of them.
+  const auto tasks = level_tasks(), fixture = vlmhrl::testing::level_tasks_fixture();
+  ASSERT_EQ(tasks.size(), fixture.size());
+  for (size_t k = 0; k < tasks.size(); ++k) {
+    EXPECT_EQ(tasks[k].name, fixture[k].name);
+    ASSERT_EQ(tasks[k].subgoals.size(), fixture[k].subgoals.size()) << tasks[k].name;
+    for (size_t i = 0; i < tasks[k].subgoals.size(); ++i) {
+      EXPECT_EQ(tasks[k].subgoals[i].text, fixture[k].subgoals[i].text);
+      EXPECT_EQ(tasks[k].subgoals[i].skill, fixture[k].subgoals[i].skill);
+    }
+  }
+  for (const server::TaskSpec& t : tasks) {
     auto level = env::make_level(t.name);
     ASSERT_EQ(level->subgoals().size(), t.subgoals.size()) << t.name;
     for (size_t i = 0; i < t.subgoals.size(); ++i) {

@@ -1,6 +1,7 @@
 // The server's subgoal text resolver (env's phrase, read from the episode's latest symbolic
 // observation) and the reply built from the policy's own text and skill.
 #include "vlmhrl/server_app/subgoal_text.h"
+#include "vlmhrl/server_app/level_tasks.h"
 
 #include <gtest/gtest.h>
 
@@ -11,7 +12,7 @@ namespace vlmhrl::server_app {
 namespace {
 
 TEST(SubgoalText, DropNextToNamesTheCarriedObjectOfTheLatestView) {
-  server::TaskRegistry registry(server::default_tasks());
+  server::TaskRegistry registry(level_tasks());
   auto task = registry.find("MoveToNeighborClosedRoomR2");
   ASSERT_TRUE(task);
   const server::SubgoalSpec& drop = task->subgoals[4];
@@ -32,7 +33,7 @@ TEST(SubgoalText, DropNextToNamesTheCarriedObjectOfTheLatestView) {
 }
 
 TEST(SubgoalText, TheReplyCarriesThePolicysTextAndSkill) {
-  server::TaskRegistry registry(server::default_tasks());
+  server::TaskRegistry registry(level_tasks());
   server::ProposalQuery q;
   q.task = registry.find("MoveToNeighborClosedRoomR2");
   server::Proposal p;

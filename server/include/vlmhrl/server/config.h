@@ -83,7 +83,8 @@ struct ServerConfig {
   std::vector<TaskSpec> tasks;
 };
 
-// Defaults with the three testing levels as tasks.
+// Defaults, without tasks: the generic server knows no environment; the vlmhrl-server binary
+// adds the testing levels' (server_app::level_tasks()) when the config names none.
 ServerConfig default_config();
 
 // Applies the keys of a JSON object (same names as the fields; "tasks" maps a task name to

@@ -12,9 +12,6 @@
 
 namespace vlmhrl::server {
 
-// The three BabyAI testing levels and their subgoal sets.
-std::vector<TaskSpec> default_tasks();
-
 class TaskRegistry {
  public:
   // Throws std::invalid_argument on an empty or duplicate name, an empty subgoal set, or
