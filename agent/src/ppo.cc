@@ -216,29 +216,10 @@ void SparseRowAdam::step() {
     return;
   }
   sync();
-  model::ParamStore& ps = policy_.params();
-  // model::Adam::step() with weight_decay 0, expression for expression.
-  const int64_t t = adam_.steps() + 1;
-  adam_.set_steps(t);
-  const model::AdamConfig& c = adam_.config();
-  const double bc1 = 1.0 - std::pow(static_cast<double>(c.beta1), static_cast<double>(t));
-  const double bc2 = 1.0 - std::pow(static_cast<double>(c.beta2), static_cast<double>(t));
-  const float step_size = static_cast<float>(c.lr / bc1);
-  const float bc2_sqrt = static_cast<float>(std::sqrt(bc2));
-  for_each_range([&](size_t off, int64_t n) {
-    float* w = ps.data() + off;
-    const float* g = ps.grads() + off;
-    float* m = adam_.m() + off;
-    float* v = adam_.v() + off;
-    for (int64_t i = 0; i < n; ++i) {
-      const float gi = g[i];
-      m[i] = c.beta1 * m[i] + (1.0f - c.beta1) * gi;
-      v[i] = c.beta2 * v[i] + (1.0f - c.beta2) * gi * gi;
-      const float denom = std::sqrt(v[i]) / bc2_sqrt + c.eps;
-      w[i] -= step_size * m[i] / denom;
-    }
-  });
-  seen_steps_ = t;
+  std::vector<std::pair<size_t, int64_t>> ranges;
+  for_each_range([&](size_t off, int64_t n) { ranges.emplace_back(off, n); });
+  adam_.step_ranges(ranges);
+  seen_steps_ = adam_.steps();
 }
 
 HrlPpo::HrlPpo(model::FlamingoPolicy& policy, model::Adam& adam, PpoConfig config,

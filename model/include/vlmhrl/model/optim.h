@@ -3,6 +3,8 @@
 #pragma once
 
 #include <cstdint>
+#include <span>
+#include <utility>
 
 #include "vlmhrl/model/arena.h"
 #include "vlmhrl/model/params.h"
@@ -27,6 +29,10 @@ class Adam {
   //   m = b1 m + (1-b1) g;  v = b2 v + (1-b2) g^2
   //   theta -= lr * (m / (1-b1^t)) / (sqrt(v) / sqrt(1-b2^t) + eps)
   void step();
+  // step() restricted to element ranges {offset, count} of the parameter layout, for a caller
+  // that knows every other trainable element would not change (zero gradient and moments, no
+  // weight decay): the sparse-row step of a token embedding. The same arithmetic as step().
+  void step_ranges(std::span<const std::pair<size_t, int64_t>> ranges);
   int64_t steps() const { return t_; }
   AdamConfig& config() { return config_; }
   // Optimizer state in the parameter layout (for checkpoints).
@@ -35,6 +41,13 @@ class Adam {
   void set_steps(int64_t t) { t_ = t; }
 
  private:
+  // The bias corrections of step t_.
+  struct StepSizes {
+    float step_size, bc2_sqrt;
+  };
+  StepSizes begin_step();
+  void update(size_t offset, int64_t count, const StepSizes& s);
+
   ParamStore& store_;
   AdamConfig config_;
   FloatBuffer m_, v_;
