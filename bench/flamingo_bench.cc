@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "vlmhrl/model/flamingo/policy.h"
+#include "vlmhrl/model/ops/categorical.h"
 #include "vlmhrl/model/rng.h"
 #include "vlmhrl/model/threads.h"
 
@@ -238,7 +239,8 @@ int main(int argc, char** argv) {
             std::vector<float> dl(static_cast<size_t>(K), -0.1f),
                 dh(static_cast<size_t>(K), -0.002f), dv(static_cast<size_t>(K), 0.05f);
             TensorView dlogits = arena.alloc_zero({K, o.logp.dim(1)});
-            flamingo::categorical_logits_grad(dlogits, dl, dh, o.logp, o.entropy, actions);
+            categorical_backward(dlogits, TensorView(dl.data(), {K}), TensorView(dh.data(), {K}),
+                                 o.logp, actions);
             policy.backward(passes[e], dlogits, TensorView(dv.data(), {K}), de, arena);
             row0 += x.M;
           }

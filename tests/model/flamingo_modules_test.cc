@@ -439,7 +439,8 @@ TEST(FlamingoHeads, GradientsThroughMaskedCategoricalMatch) {
   flamingo::categorical_logp_entropy(logp, ent, p.logits);
   for (int k = 0; k < K; ++k) EXPECT_EQ(std::exp(logp.data[k * 5 + 1]), 0.0f);
   TensorView dlogits = arena.alloc_zero({K, 5});
-  flamingo::categorical_logits_grad(dlogits, cl, ch, logp, ent, actions);
+  std::vector<float> dlp(cl), dh(ch);
+  categorical_backward(dlogits, testing::view(dlp, {K}), testing::view(dh, {K}), logp, actions);
   for (int k = 0; k < K; ++k) dlogits.data[k * 5 + 1] = 0.0f;  // masked logits are constants
   std::vector<float> dv(cv);
   h.backward(p, dlogits, testing::view(dv, {K}), testing::view(dx, {K, 8}), arena);

@@ -13,6 +13,7 @@
 
 #include "gradcheck.h"
 #include "vlmhrl/model/flamingo/policy.h"
+#include "vlmhrl/model/ops/categorical.h"
 #include "vlmhrl/model/optim.h"
 #include "vlmhrl/model/safetensors.h"
 
@@ -105,6 +106,14 @@ struct LossWeights {
   std::vector<float> cl = {0.8f, -0.5f, 1.1f}, ch = {0.3f, -0.6f, 0.2f}, cv = {0.9f, 0.4f, -0.7f};
 };
 
+// dlogits of sum cl logp(a) + ch H by the engine's one categorical backward (the PPO update's).
+void head_grad(TensorView dlogits, const LossWeights& w, TensorView logp) {
+  std::vector<float> cl = w.cl, ch = w.ch;
+  const int64_t K = logp.dim(0);
+  categorical_backward(dlogits, TensorView(cl.data(), {K}), TensorView(ch.data(), {K}), logp,
+                       w.actions);
+}
+
 double episode_loss(FlamingoPolicy& p, const TinyEpisode& e, Arena& arena, const LossWeights& w,
                     std::span<const uint8_t> mask = {}) {
   arena.reset();
@@ -132,7 +141,7 @@ void episode_grad(FlamingoPolicy& p, const TinyEpisode& e, Arena& arena, const L
   FlamingoEpisodePass pass;
   const FlamingoOutputs o = p.forward(pass, e.view(mask), lat, arena);
   TensorView dlogits = arena.alloc_zero({o.logp.dim(0), o.logp.dim(1)});
-  flamingo::categorical_logits_grad(dlogits, w.cl, w.ch, o.logp, o.entropy, w.actions);
+  head_grad(dlogits, w, o.logp);
   std::vector<float> dv = w.cv;
   TensorView dlat = arena.alloc_zero({lat.dim(0), lat.dim(1), lat.dim(2)});
   p.backward(pass, dlogits, TensorView(dv.data(), {3}), dlat, arena);
@@ -445,7 +454,7 @@ TEST(FlamingoPolicy, MinibatchSlicesMatchSeparateEpisodes) {
     for (int64_t j = 0; j < o.logp.numel(); ++j, ++k)
       EXPECT_NEAR(o.logp.data[j], separate_logp[k], 1e-5);
     TensorView dlogits = arena.alloc_zero({o.logp.dim(0), o.logp.dim(1)});
-    flamingo::categorical_logits_grad(dlogits, w.cl, w.ch, o.logp, o.entropy, w.actions);
+    head_grad(dlogits, w, o.logp);
     std::vector<float> dv = w.cv;
     p.backward(passes[e], dlogits, TensorView(dv.data(), {3}), latents_slice(dlat, r, x.M), arena);
     r += x.M;

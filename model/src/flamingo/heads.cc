@@ -100,36 +100,4 @@ void categorical_logp_entropy(TensorView logp, TensorView entropy, TensorView lo
   }
 }
 
-void categorical_logits_grad(TensorView dlogits, std::span<const float> dlogp_action,
-                             std::span<const float> dentropy, TensorView logp, TensorView entropy,
-                             std::span<const int32_t> actions) {
-  const int64_t K = logp.rows(), A = logp.cols();
-  check_same_shape("flamingo categorical grad", "dlogits", dlogits, "logp", logp);
-  if (!dlogp_action.empty() &&
-      (static_cast<int64_t>(dlogp_action.size()) != K || static_cast<int64_t>(actions.size()) != K))
-    throw std::invalid_argument("flamingo categorical grad: need one action and one dlogp per row");
-  if (!dentropy.empty() && static_cast<int64_t>(dentropy.size()) != K)
-    throw std::invalid_argument("flamingo categorical grad: need one dentropy per row");
-  for (int64_t k = 0; k < K; ++k) {
-    const float* l = logp.data + k * A;
-    float* g = dlogits.data + k * A;
-    const float cl = dlogp_action.empty() ? 0.0f : dlogp_action[k];
-    const float ch = dentropy.empty() ? 0.0f : dentropy[k];
-    const float H = entropy.data[k];
-    if (cl != 0.0f) {
-      const int32_t a = actions[k];
-      if (a < 0 || a >= A)
-        throw std::invalid_argument("flamingo categorical grad: action " + std::to_string(a) +
-                                    " outside [0, " + std::to_string(A) + ")");
-    }
-    for (int64_t a = 0; a < A; ++a) {
-      const float p = std::exp(l[a]);
-      if (p == 0.0f) continue;  // masked (or negligible) actions get no gradient
-      float v = -cl * p - ch * p * (l[a] + H);
-      if (cl != 0.0f && a == actions[k]) v += cl;
-      g[a] += v;
-    }
-  }
-}
-
 }  // namespace vlmhrl::model::flamingo

@@ -248,12 +248,8 @@ class ActorCriticHeads {
 // all) get the logit kMaskedLogit, so their probability is exactly 0 and they get no gradient.
 inline constexpr float kMaskedLogit = -1e9f;
 void apply_action_mask(TensorView logits, std::span<const uint8_t> mask);
-// logp [K,A] = log_softmax(logits); entropy [K] = -sum p logp (both written).
+// logp [K,A] = log_softmax(logits); entropy [K] = -sum p logp (both written). Its backward is
+// the engine's categorical_backward (ops/categorical.h), which the PPO update uses.
 void categorical_logp_entropy(TensorView logp, TensorView entropy, TensorView logits);
-// dlogits [K,A] += dlogp_action[k] (e_{a_k} - p) - dentropy[k] p (logp + H)
-// (docs/design/backward.md §5.16); either upstream gradient may be empty.
-void categorical_logits_grad(TensorView dlogits, std::span<const float> dlogp_action,
-                             std::span<const float> dentropy, TensorView logp, TensorView entropy,
-                             std::span<const int32_t> actions);
 
 }  // namespace vlmhrl::model::flamingo
