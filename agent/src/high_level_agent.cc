@@ -75,7 +75,10 @@ ProposalResult HighLevelAgent::choose(const float* logp_row, float value, bool g
 
 ProposalResult HighLevelAgent::propose(const EpisodeView& view, HistoryMode mode, bool greedy,
                                        uint64_t seed) const {
-  model::Arena arena;
+  // The temporaries belong to the calling thread, reused across calls (reset() keeps the
+  // blocks): a served stateless proposal allocates nothing once warm.
+  thread_local model::Arena arena;
+  arena.reset();
   const model::FlamingoOutputs out = forward(view, mode, arena);
   return choose(out.logp.data, out.value.data[0], greedy, seed);
 }
