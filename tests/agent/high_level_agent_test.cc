@@ -79,6 +79,52 @@ TEST(HighLevelAgent, StatelessAndCachedAnswersAgree) {
   }
 }
 
+// The trainer's rollout and the server's incremental path read an episode alike: replaying a
+// collected episode's history through EpisodeCache, one subgoal at a time, gives the
+// rollout's own choices, log-probabilities and values.
+TEST(HighLevelAgent, ServedProposalsEqualTheTrainingRollout) {
+  Fixture f;
+  model::FlamingoPolicy policy(testing::tiny_config(), 5);  // the same weights as f.policy
+  const ActionSpace& actions = f.agent.actions();
+  for (HistoryMode mode : {HistoryMode::kAbstract, HistoryMode::kFull}) {
+    RolloutConfig rc;
+    rc.history_mode = mode;
+    OracleSkillExecutor oracle;
+    model::Arena arena;
+    const HrlEpisode ep =
+        collect_episode(policy, *tokenizer(), *f.level, 21, actions, oracle, rc, nullptr, arena);
+    ASSERT_GE(ep.num_subgoals(), 2);
+    // The history as a client would send it, from the rollout's images in attachment order.
+    auto image = [&](size_t i) {
+      return std::vector<uint8_t>(
+          ep.images.begin() + static_cast<long>(i * kObservationBytes),
+          ep.images.begin() + static_cast<long>((i + 1) * kObservationBytes));
+    };
+    EpisodeView view;
+    view.goal = ep.goal;
+    view.initial_observation = image(0);
+    size_t next = 1;
+    EpisodeCache cache(f.agent, mode);
+    model::Arena scratch;
+    for (int k = 0; k < ep.num_subgoals(); ++k) {
+      const ProposalResult r = cache.propose(view, true, 0, scratch);
+      EXPECT_EQ(r.subgoal_id, ep.subgoals[static_cast<size_t>(k)]) << "subgoal " << k;
+      EXPECT_NEAR(r.log_prob, ep.logp_old[static_cast<size_t>(k)], 1e-5) << "subgoal " << k;
+      EXPECT_NEAR(r.value, ep.value_old[static_cast<size_t>(k)], 1e-5) << "subgoal " << k;
+      FinishedSubgoal s;
+      s.text = f.level->subgoals()[static_cast<size_t>(ep.subgoals[static_cast<size_t>(k)])].text;
+      s.outcome = ep.outcomes[static_cast<size_t>(k)];
+      const int n = mode == HistoryMode::kFull ? ep.steps[static_cast<size_t>(k)] : 2;
+      for (int i = 0; i < n; ++i) {
+        const auto o = image(next++);
+        s.observations.insert(s.observations.end(), o.begin(), o.end());
+      }
+      view.subgoals.push_back(std::move(s));
+    }
+    EXPECT_EQ(next * kObservationBytes, ep.images.size());
+  }
+}
+
 TEST(HighLevelAgent, CacheRebuildsWhenTheHistoryDoesNotExtendIt) {
   Fixture f;
   EpisodeCache cache(f.agent, HistoryMode::kAbstract);
