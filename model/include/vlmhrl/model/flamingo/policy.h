@@ -24,7 +24,7 @@
 //   for each episode e, whose images are rows [r, r + M) of lat:
 //     FlamingoOutputs o = policy.forward(pass[e], episode[e], latents_slice(lat, r, M), arena);
 //     // PPO terms (ops/ppo.h) give dlogp(a_k), dH_k and dV_k per decision k; then
-//     flamingo::categorical_logits_grad(dlogits, dlogp, dH, o.logp, o.entropy, actions);
+//     categorical_backward(dlogits, dlogp, dH, o.logp, actions);  // ops/categorical.h
 //     policy.backward(pass[e], dlogits, dV, latents_slice(dlat, r, M), arena);
 //   policy.encode_backward(enc, dlat, arena);
 //   clip_grad_norm(policy.params(), 0.5); adam.step(); policy.zero_grad();
