@@ -50,8 +50,10 @@ void append_symbolic(const server::Observation& o, const std::string& where,
 }
 
 // The model's view of a validated history; throws std::invalid_argument for what the model
-// cannot read (images, a subgoal without observations).
-agent::EpisodeView to_view(const server::EpisodeHistory& h) {
+// cannot read (images, a subgoal without observations). An abstract history reads only each
+// subgoal's first and last observation, so only those are copied (the same view as a client
+// that sends only those two).
+agent::EpisodeView to_view(const server::EpisodeHistory& h, agent::HistoryMode mode) {
   agent::EpisodeView v;
   v.goal = h.goal;
   append_symbolic(h.initial_observation, "history.initial_observation", v.initial_observation);
@@ -65,9 +67,15 @@ agent::EpisodeView to_view(const server::EpisodeHistory& h) {
     agent::FinishedSubgoal s;
     s.text = r.subgoal_text;
     s.outcome = to_agent(r.status);
-    s.observations.reserve(r.observations.size() * agent::kObservationBytes);
-    for (const server::Observation& o : r.observations) {
-      append_symbolic(o, where + ".observations", s.observations);
+    if (mode == agent::HistoryMode::kAbstract) {
+      append_symbolic(r.observations.front(), where + ".observations", s.observations);
+      if (r.observations.size() > 1)
+        append_symbolic(r.observations.back(), where + ".observations", s.observations);
+    } else {
+      s.observations.reserve(r.observations.size() * agent::kObservationBytes);
+      for (const server::Observation& o : r.observations) {
+        append_symbolic(o, where + ".observations", s.observations);
+      }
     }
     v.subgoals.push_back(std::move(s));
   }
@@ -263,9 +271,9 @@ server::Proposal FlamingoSubgoalPolicy::propose_one(const server::ProposalQuery&
   p.policy_version = version_;
   agent::ProposalResult r;
   try {
-    const agent::EpisodeView view = to_view(q.history);
-    const agent::HighLevelAgent& agent = agent_for(*q.task);
     const agent::HistoryMode mode = to_agent(q.history_mode);
+    const agent::EpisodeView view = to_view(q.history, mode);
+    const agent::HighLevelAgent& agent = agent_for(*q.task);
     // One entry per (episode, history mode, subgoal set): the cached state depends on all
     // three. The entry belongs to this policy instance, so a newly published version starts
     // with an empty cache.

@@ -142,6 +142,23 @@ TEST(FlamingoPolicy, CachedAnswersEqualStatelessAnswers) {
   EXPECT_GT(plain.cache_stats().bypassed, 0U);
 }
 
+// An abstract history reads each subgoal's first and last observation only: a client that
+// sends just those two gets the answers of one that sends every step.
+TEST(FlamingoPolicy, AbstractHistoriesNeedOnlyFirstAndLastObservations) {
+  FlamingoSubgoalPolicy p(shared_model(), shared_tokenizer(), 3, "small", "test");
+  const std::string level = "DiscoverHiddenBallBlueBoxR2";
+  const EpisodeHistory full = simulate(level, 4, 5);
+  EpisodeHistory ends = full;
+  for (auto& r : ends.subgoals) {
+    if (r.observations.size() > 2) r.observations = {r.observations.front(), r.observations.back()};
+  }
+  for (size_t n = 0; n <= full.subgoals.size(); ++n) {
+    const auto a = p.propose_batch({query(level, prefix(full, n), "every-step", true, 1)}).at(0);
+    const auto b = p.propose_batch({query(level, prefix(ends, n), "two-each", true, 1)}).at(0);
+    expect_same(a, b, "after " + std::to_string(n) + " subgoals");
+  }
+}
+
 TEST(FlamingoPolicy, HistoryThatDoesNotExtendTheCacheIsRebuilt) {
   FlamingoSubgoalPolicy cached(shared_model(), shared_tokenizer(), 1, "small", "test");
   FlamingoSubgoalPolicy plain(shared_model(), shared_tokenizer(), 1, "small", "test",
