@@ -1,10 +1,11 @@
 #include "vlmhrl/skills/inspect.h"
 
 #include <algorithm>
-#include <cmath>
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "vlmhrl/model/ops/softmax.h"
 
 namespace vlmhrl::skills {
 
@@ -104,15 +105,9 @@ json forward_json(ACModel& net, const Vocab& vocab, const json& input) {
   StepCache cache;
   net.forward(in, cache, batch_stats);
 
-  std::vector<float> logp(cache.logits);
-  for (int b = 0; b < B; ++b) {
-    float* l = logp.data() + b * kNumActions;
-    const float mx = *std::max_element(l, l + kNumActions);
-    double sum = 0.0;
-    for (int a = 0; a < kNumActions; ++a) sum += std::exp(static_cast<double>(l[a] - mx));
-    const float lse = mx + static_cast<float>(std::log(sum));
-    for (int a = 0; a < kNumActions; ++a) l[a] -= lse;
-  }
+  std::vector<float> logp(static_cast<size_t>(B) * kNumActions);
+  model::log_softmax_forward(model::TensorView(logp.data(), {B, kNumActions}),
+                             model::TensorView(cache.logits.data(), {B, kNumActions}));
   json out;
   out["logits"] = rows_json(cache.logits, B, kNumActions);
   out["log_probs"] = rows_json(logp, B, kNumActions);
