@@ -2,8 +2,10 @@
 
 #include <cmath>
 #include <stdexcept>
+#include <string>
 
 #include "vlmhrl/env/subgoals.h"
+#include "vlmhrl/model/ops/categorical.h"
 
 namespace vlmhrl::agent {
 
@@ -38,6 +40,21 @@ std::vector<float> ActionSpace::subgoal_probs(const float* logp_row) const {
   std::vector<float> p(actions_.size());
   for (size_t i = 0; i < actions_.size(); ++i) p[i] = std::exp(logp_row[actions_[i]]);
   return p;
+}
+
+int ActionSpace::subgoal(int action) const {
+  for (size_t i = 0; i < actions_.size(); ++i)
+    if (actions_[i] == action) return static_cast<int>(i);
+  throw std::out_of_range("action space: actor output " + std::to_string(action) +
+                          " is not one of the task's subgoals");
+}
+
+int ActionSpace::sample_subgoal(const float* logp_row, double u) const {
+  return subgoal(model::categorical_sample(logp_row, num_actions_, u));
+}
+
+int ActionSpace::greedy_subgoal(const float* logp_row) const {
+  return subgoal(model::categorical_argmax(logp_row, num_actions_));
 }
 
 }  // namespace vlmhrl::agent

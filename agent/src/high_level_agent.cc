@@ -63,10 +63,10 @@ ProposalResult HighLevelAgent::choose(const float* logp_row, float value, bool g
   ProposalResult r;
   r.probs = actions_.subgoal_probs(logp_row);
   if (greedy) {
-    r.subgoal_id = argmax_index(r.probs);
+    r.subgoal_id = actions_.greedy_subgoal(logp_row);
   } else {
     AgentRng rng(seed);
-    r.subgoal_id = sample_index(r.probs, rng);
+    r.subgoal_id = actions_.sample_subgoal(logp_row, rng.uniform());
   }
   r.value = value;
   r.log_prob = logp_row[actions_.action(r.subgoal_id)];

@@ -92,8 +92,8 @@ HrlEpisode collect_episode(model::FlamingoPolicy& policy, const model::BpeTokeni
         std::span<const uint8_t>(h.media_locations).subspan(tokens_done), actions.mask(), arena);
     tokens_done = h.ids.size();
     media_done = h.media.size();
-    const std::vector<float> probs = actions.subgoal_probs(out.logp.data);
-    const int choice = rng ? sample_index(probs, *rng) : argmax_index(probs);
+    const int choice = rng ? actions.sample_subgoal(out.logp.data, rng->uniform())
+                           : actions.greedy_subgoal(out.logp.data);
     const int action = actions.action(choice);
     ep.subgoals.push_back(choice);
     ep.actions.push_back(action);

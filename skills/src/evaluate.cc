@@ -7,6 +7,7 @@
 
 #include "vlmhrl/env/env.h"
 #include "vlmhrl/env/levels.h"
+#include "vlmhrl/model/ops/categorical.h"
 #include "vlmhrl/model/rng.h"
 #include "vlmhrl/model/threads.h"
 
@@ -33,6 +34,7 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
   std::vector<std::vector<int32_t>> words(B);
   std::vector<float> memory(static_cast<size_t>(B) * kMemorySize, 0.0f), mask(B, 0.0f);
   std::vector<int32_t> act(B), packed, lens;
+  std::vector<float> logp;  // [n,7] when sampling
   std::vector<uint8_t> done(B);
   std::vector<double> rewards(B);
   StepCache cache;
@@ -80,20 +82,15 @@ EvalResult evaluate(ACModel& model, Vocab& vocab, std::string_view level_name, i
     const StepInput in =
         StepInput::of(n, obs_b.data(), packed.data(), lens.data(), L, mem_b.data(), mask_b.data());
     model.forward(in, cache, /*train=*/batch_stats);
+    if (sample) {
+      logp.resize(static_cast<size_t>(n) * kNumActions);
+      model::categorical_forward(model::TensorView(logp.data(), {n, kNumActions}), {}, {},
+                                 model::TensorView(cache.logits.data(), {n, kNumActions}), {});
+    }
     for (int j = 0; j < n; ++j) {
-      const float* z = cache.logits.data() + static_cast<size_t>(j) * kNumActions;
-      act[j] = static_cast<int32_t>(std::max_element(z, z + kNumActions) - z);
-      if (sample) {
-        double p[kNumActions], sum = 0.0;
-        for (int a = 0; a < kNumActions; ++a) sum += p[a] = std::exp(double(z[a]) - z[act[j]]);
-        double u = rng.uniform_double() * sum;
-        for (int a = 0; a < kNumActions; ++a) {
-          if ((u -= p[a]) < 0.0 || a == kNumActions - 1) {
-            act[j] = a;
-            break;
-          }
-        }
-      }
+      const size_t row = static_cast<size_t>(j) * kNumActions;
+      act[j] = sample ? model::categorical_sample(logp.data() + row, kNumActions, rng)
+                      : model::categorical_argmax(cache.logits.data() + row, kNumActions);
     }
     model::parallel_for(n, 4, [&](int64_t j0, int64_t j1) {
       for (int64_t j = j0; j < j1; ++j) {

@@ -5,7 +5,7 @@
 #include <string>
 #include <vector>
 
-#include "vlmhrl/model/ops/softmax.h"
+#include "vlmhrl/model/ops/categorical.h"
 
 namespace vlmhrl::skills {
 
@@ -106,8 +106,8 @@ json forward_json(ACModel& net, const Vocab& vocab, const json& input) {
   net.forward(in, cache, batch_stats);
 
   std::vector<float> logp(static_cast<size_t>(B) * kNumActions);
-  model::log_softmax_forward(model::TensorView(logp.data(), {B, kNumActions}),
-                             model::TensorView(cache.logits.data(), {B, kNumActions}));
+  model::categorical_forward(model::TensorView(logp.data(), {B, kNumActions}), {}, {},
+                             model::TensorView(cache.logits.data(), {B, kNumActions}), {});
   json out;
   out["logits"] = rows_json(cache.logits, B, kNumActions);
   out["log_probs"] = rows_json(logp, B, kNumActions);

@@ -7,6 +7,7 @@
 #include <numeric>
 #include <stdexcept>
 
+#include "vlmhrl/model/ops/categorical.h"
 #include "vlmhrl/model/threads.h"
 
 namespace vlmhrl::skills {
@@ -21,32 +22,6 @@ double seconds_since(std::chrono::steady_clock::time_point t0) {
 uint64_t episode_seed(uint64_t seed, int p, uint64_t count) {
   uint64_t s = seed * 0x9E3779B97F4A7C15ull ^ (static_cast<uint64_t>(p) << 40) ^ count;
   return model::splitmix64(s);
-}
-
-// log_softmax of 7 logits into logp; returns the entropy.
-double log_softmax7(const float* z, float* logp) {
-  float m = z[0];
-  for (int k = 1; k < kNumActions; ++k) m = std::max(m, z[k]);
-  double s = 0.0;
-  for (int k = 0; k < kNumActions; ++k) s += std::exp(static_cast<double>(z[k] - m));
-  const double lse = m + std::log(s);
-  double h = 0.0;
-  for (int k = 0; k < kNumActions; ++k) {
-    logp[k] = static_cast<float>(z[k] - lse);
-    h -= std::exp(static_cast<double>(logp[k])) * logp[k];
-  }
-  return h;
-}
-
-// Inverse-CDF draw from 7 log-probabilities with one uniform double.
-int32_t sample_action(const float* logp, model::Rng& rng) {
-  const double u = rng.uniform_double();
-  double cum = 0.0;
-  for (int k = 0; k < kNumActions - 1; ++k) {
-    cum += std::exp(static_cast<double>(logp[k]));
-    if (u < cum) return k;
-  }
-  return kNumActions - 1;
 }
 
 }  // namespace
@@ -224,7 +199,7 @@ void Trainer::collect(bool imitation, UpdateStats& st) {
   }
   st.beta = beta;
   std::vector<int32_t> packed(static_cast<size_t>(P) * kMaxWords);
-  std::vector<float> logp(kNumActions);
+  std::vector<float> logp(static_cast<size_t>(P) * kNumActions);
   std::vector<int32_t> act(P), expert_act(P);
   std::vector<double> rewards(P);
   std::vector<uint8_t> done(P);
@@ -238,14 +213,13 @@ void Trainer::collect(bool imitation, UpdateStats& st) {
         }
       });
     }
+    model::categorical_forward(model::TensorView(logp.data(), {P, kNumActions}), {}, {},
+                               model::TensorView(collect_cache_.logits.data(), {P, kNumActions}),
+                               {});
     for (int p = 0; p < P; ++p) {
-      log_softmax7(collect_cache_.logits.data() + static_cast<size_t>(p) * kNumActions,
-                   logp.data());
-      int32_t a = sample_action(logp.data(), rng_);
-      if (imitation && config_.bc_greedy) {
-        a = static_cast<int32_t>(std::max_element(logp.data(), logp.data() + kNumActions) -
-                                 logp.data());
-      }
+      const float* lp = logp.data() + static_cast<size_t>(p) * kNumActions;
+      int32_t a = model::categorical_sample(lp, kNumActions, rng_);
+      if (imitation && config_.bc_greedy) a = model::categorical_argmax(lp, kNumActions);
       use_expert[p] = imitation && rng_.uniform_double() < beta;
       if (use_expert[p]) a = expert_act[p];
       act[p] = a;
@@ -262,7 +236,7 @@ void Trainer::collect(bool imitation, UpdateStats& st) {
       b.action[k] = a;
       b.expert[k] = imitation ? expert_act[p] : a;
       b.value[k] = collect_cache_.value[p];
-      b.logp[k] = logp[a];
+      b.logp[k] = lp[a];
     }
     model::parallel_for(P, 1, [&](int64_t p0, int64_t p1) {
       for (int64_t p = p0; p < p1; ++p) {
@@ -335,7 +309,8 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
   std::vector<float> dmem_a(static_cast<size_t>(n_max) * kMemorySize),
       dmem_b(static_cast<size_t>(n_max) * kMemorySize);
   std::vector<int32_t> act(n_max);
-  float logp[kNumActions];
+  std::vector<float> logp(static_cast<size_t>(n_max) * kNumActions), ent(n_max), dlp(n_max),
+      dent(n_max);
   const double c_h = config_.entropy_coef;
   const double c_v = imitation ? config_.bc_value_coef : config_.value_loss_coef;
   const double eps = config_.clip_eps;
@@ -379,45 +354,46 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
         model_.forward(in, c, /*train=*/true);
         dlogits[i].assign(static_cast<size_t>(n) * kNumActions, 0.0f);
         dvalue[i].assign(n, 0.0f);
+        const model::TensorView logp_v(logp.data(), {n, kNumActions});
+        model::categorical_forward(logp_v, {}, model::TensorView(ent.data(), {n}),
+                                   model::TensorView(c.logits.data(), {n, kNumActions}), {});
         for (int j = 0; j < n; ++j) {
           const int64_t k = starts[g0 + j] + i;
-          const float* z = c.logits.data() + static_cast<size_t>(j) * kNumActions;
-          const double H = log_softmax7(z, logp);
-          ent_sum += H;
-          double dlp = 0.0;  // dL / dlog pi(a)
+          const float* lp = logp.data() + static_cast<size_t>(j) * kNumActions;
+          ent_sum += ent[j];
+          double d_lp = 0.0;  // dL / dlog pi(a)
           int a;
           if (imitation) {
             a = b.expert[k];
-            bc_sum += -logp[a];
-            dlp = -w;
+            bc_sum += -lp[a];
+            d_lp = -w;
             ++labelled;
-            if (std::max_element(logp, logp + kNumActions) - logp == a) ++correct;
+            if (model::categorical_argmax(lp, kNumActions) == a) ++correct;
           } else {
             a = b.action[k];
-            const double ratio = std::exp(static_cast<double>(logp[a]) - b.logp[k]);
+            const double ratio = std::exp(static_cast<double>(lp[a]) - b.logp[k]);
             const double A = b.advantage[k];
             const double s1 = ratio * A;
             const double s2 = std::clamp(ratio, 1.0 - eps, 1.0 + eps) * A;
             pol_sum += -std::min(s1, s2);
             const bool clipped = (A > 0 && ratio > 1.0 + eps) || (A < 0 && ratio < 1.0 - eps);
-            dlp = clipped ? 0.0 : -A * ratio * w;
+            d_lp = clipped ? 0.0 : -A * ratio * w;
           }
+          act[j] = a;
+          dlp[j] = static_cast<float>(d_lp);
+          // The entropy bonus -c_H H.
+          dent[j] = imitation ? 0.0f : static_cast<float>(-c_h * w);
           // Value loss, clipped around the collection-time value.
           const double V = c.value[j], Vold = b.value[k], Ret = b.ret[k];
           const double vc = Vold + std::clamp(V - Vold, -eps, eps);
           const double l1 = (V - Ret) * (V - Ret), l2 = (vc - Ret) * (vc - Ret);
           val_sum += std::max(l1, l2);
           dvalue[i][j] = static_cast<float>(l1 >= l2 ? c_v * w * 2.0 * (V - Ret) : 0.0);
-          // dlogits = dlp (e_a - p) - c_H w (-p (logp + H)) for the entropy bonus -c_H H.
-          const double dH = imitation ? 0.0 : -c_h * w;
-          float* dz = dlogits[i].data() + static_cast<size_t>(j) * kNumActions;
-          for (int q = 0; q < kNumActions; ++q) {
-            const double pq = std::exp(static_cast<double>(logp[q]));
-            double d = dlp * ((q == a ? 1.0 : 0.0) - pq);
-            d += dH * (-pq * (logp[q] + H));
-            dz[q] = static_cast<float>(d);
-          }
         }
+        model::categorical_backward(model::TensorView(dlogits[i].data(), {n, kNumActions}),
+                                    model::TensorView(dlp.data(), {n}),
+                                    model::TensorView(dent.data(), {n}), logp_v,
+                                    std::span<const int32_t>(act.data(), n));
       }
       const double denom = static_cast<double>(R) * n;
       st.policy_loss += pol_sum / denom;

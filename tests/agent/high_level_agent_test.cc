@@ -5,6 +5,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <thread>
 #include <vector>
 
@@ -166,7 +167,7 @@ TEST(HighLevelAgent, DeterministicForASeedAndThreadSafe) {
       EXPECT_EQ(got[t][s].value, ref[s].value);
     }
   const ProposalResult g = f.agent.propose(v, HistoryMode::kFull, true, 99);
-  EXPECT_EQ(g.subgoal_id, argmax_index(g.probs));
+  EXPECT_EQ(g.subgoal_id, std::max_element(g.probs.begin(), g.probs.end()) - g.probs.begin());
 }
 
 TEST(HighLevelAgent, RefusesMalformedHistories) {

@@ -363,6 +363,33 @@ INSTANTIATE_TEST_SUITE_P(Inputs, FlamingoVision,
                                            VisionCase{VisionInput::kRgb, true, 4, 4},
                                            VisionCase{VisionInput::kRgb, false, 3, 5}));
 
+TEST(MediaKeyRanges, WorkedExampleOfTheSpec) {
+  // docs/design/flamingo.md §3.3: media at tokens 13, 25, 27, 28, 39 of a 45-token history.
+  const int64_t T = 45, per = 64;
+  std::vector<uint8_t> ml(T, 0);
+  for (int t : {13, 25, 27, 28, 39}) ml[t] = 1;
+  std::vector<int32_t> kb, ke;
+  flamingo::media_key_ranges_from(ml, 0, 5, per, MediaMode::kAllPrevious, kb, ke);
+  EXPECT_EQ(ke[12], 0);  // goal text sees nothing
+  EXPECT_EQ(kb[32], 0);  // all-previous: media 1..4
+  EXPECT_EQ(ke[32], 4 * per);
+  flamingo::media_key_ranges_from(ml, 0, 5, per, MediaMode::kOnlyImmediate, kb, ke);
+  EXPECT_EQ(kb[32], 3 * per);  // immediate: media 4 only
+  EXPECT_EQ(ke[32], 4 * per);
+  EXPECT_EQ(kb[44], 4 * per);
+  EXPECT_EQ(ke[44], 5 * per);
+  // An incremental call resumes from the images already seen (tau0).
+  std::vector<uint8_t> tail(ml.begin() + 30, ml.end());
+  std::vector<int32_t> kb2, ke2;
+  flamingo::media_key_ranges_from(tail, 4, 5, per, MediaMode::kOnlyImmediate, kb2, ke2);
+  for (size_t t = 0; t < tail.size(); ++t) {
+    EXPECT_EQ(kb2[t], kb[30 + t]);
+    EXPECT_EQ(ke2[t], ke[30 + t]);
+  }
+  EXPECT_THROW(flamingo::media_key_ranges_from(ml, 0, 4, per, MediaMode::kOnlyImmediate, kb, ke),
+               std::invalid_argument);
+}
+
 TEST(FlamingoVision, BowTokenLayoutAndRunningStatsUpdate) {
   FlamingoVisionConfig cfg;
   cfg.width = 2;
@@ -380,11 +407,11 @@ TEST(FlamingoVision, BowTokenLayoutAndRunningStatsUpdate) {
   VisionEncoder::Pass p;
   TensorView stem_only = v.forward(p, img, 1, false, false, arena);
   (void)stem_only;
-  const float* stem = p.stem.data;  // [1, W, 7, 7]
+  const float* stem = p.stem.data;  // [1, 7, 7, W]
   const float* E = s.value(s.at("vision.bow.weight")).data;
   for (int c = 0; c < 2; ++c) {
-    EXPECT_FLOAT_EQ(stem[c * 49 + 19], E[7 * 2 + c] + E[(12 + 0) * 2 + c] + E[(24 + 0) * 2 + c]);
-    EXPECT_FLOAT_EQ(stem[c * 49 + 18], E[0 * 2 + c] + E[12 * 2 + c] + E[24 * 2 + c]);
+    EXPECT_FLOAT_EQ(stem[19 * 2 + c], E[7 * 2 + c] + E[(12 + 0) * 2 + c] + E[(24 + 0) * 2 + c]);
+    EXPECT_FLOAT_EQ(stem[18 * 2 + c], E[0 * 2 + c] + E[12 * 2 + c] + E[24 * 2 + c]);
   }
   const float rm0 = v.running_mean(0).data[0];
   v.forward(p, img, 1, true, false, arena);
@@ -426,7 +453,7 @@ TEST(FlamingoHeads, GradientsThroughMaskedCategoricalMatch) {
     h.forward(p, testing::view(x, {K, 8}), arena);
     flamingo::apply_action_mask(p.logits, mask);
     TensorView logp = arena.alloc({K, 5}), ent = arena.alloc({K});
-    flamingo::categorical_logp_entropy(logp, ent, p.logits);
+    categorical_forward(logp, {}, ent, p.logits, {});
     double l = 0.0;
     for (int k = 0; k < K; ++k)
       l += cl[k] * logp.data[k * 5 + actions[k]] + ch[k] * ent.data[k] + cv[k] * p.value.data[k];
@@ -436,7 +463,7 @@ TEST(FlamingoHeads, GradientsThroughMaskedCategoricalMatch) {
   h.forward(p, testing::view(x, {K, 8}), arena);
   flamingo::apply_action_mask(p.logits, mask);
   TensorView logp = arena.alloc({K, 5}), ent = arena.alloc({K});
-  flamingo::categorical_logp_entropy(logp, ent, p.logits);
+  categorical_forward(logp, {}, ent, p.logits, {});
   for (int k = 0; k < K; ++k) EXPECT_EQ(std::exp(logp.data[k * 5 + 1]), 0.0f);
   TensorView dlogits = arena.alloc_zero({K, 5});
   std::vector<float> dlp(cl), dh(ch);

@@ -182,38 +182,6 @@ TEST(Gelu, StoredTermGivesTheSameResultsBitForBit) {
   }
 }
 
-TEST(Softmax, RowsSumToOneAndGradientsMatch) {
-  const int64_t R = 3, C = 6;
-  auto x = random_vector(R * C, 31, -3.0f, 3.0f), dy = random_vector(R * C, 32);
-  auto y = zeros(R * C);
-  auto fwd = [&] {
-    softmax_forward(view(y, {R, C}), view(x, {R, C}));
-    return weighted_sum(y, dy);
-  };
-  fwd();
-  for (int64_t r = 0; r < R; ++r) {
-    double s = 0;
-    for (int64_t c = 0; c < C; ++c) s += y[r * C + c];
-    EXPECT_NEAR(s, 1.0, 1e-6);
-  }
-  auto dx = zeros(R * C);
-  softmax_backward(view(dx, {R, C}), view(dy, {R, C}), view(y, {R, C}));
-  EXPECT_GRADCHECK(gradcheck("softmax", fwd, x, dx));
-
-  auto fwd_log = [&] {
-    log_softmax_forward(view(y, {R, C}), view(x, {R, C}));
-    return weighted_sum(y, dy);
-  };
-  fwd_log();
-  auto dxl = zeros(R * C);
-  log_softmax_backward(view(dxl, {R, C}), view(dy, {R, C}), view(y, {R, C}));
-  EXPECT_GRADCHECK(gradcheck("log_softmax", fwd_log, x, dxl));
-  // Large logits do not overflow.
-  std::vector<float> big = {1000.0f, 999.0f}, out = {0, 0};
-  log_softmax_forward(view(out, {1, 2}), view(big, {1, 2}));
-  EXPECT_NEAR(out[0], -std::log1p(std::exp(-1.0)), 1e-5);
-}
-
 // Naive causal attention in double for one batch element.
 std::vector<double> naive_causal(const std::vector<float>& qkv, int64_t B, int64_t T, int64_t C,
                                  int NH) {

@@ -63,6 +63,27 @@ TEST(Categorical, SamplingFollowsTheDistributionAndIsSeeded) {
   EXPECT_EQ(categorical_argmax(tie.data(), 3), 1);
 }
 
+// A logit of -1e9 (an action the task masks) has probability exactly 0: it adds nothing to
+// the entropy, gets no gradient, and no uniform draws it, not even at the ends of [0, 1).
+TEST(Categorical, MaskedEntriesAreNeverDrawnAndGetNoGradient) {
+  std::vector<float> z = {-1e9f, 0.5f, -1e9f, -0.2f, -1e9f}, logp = zeros(5), ent = zeros(1);
+  categorical_forward(view(logp, {1, 5}), TensorView(), view(ent, {1}), view(z, {1, 5}), {});
+  for (int k : {0, 2, 4}) EXPECT_EQ(std::exp(logp[k]), 0.0f);
+  const double p1 = 1.0 / (1.0 + std::exp(-0.7));
+  EXPECT_NEAR(ent[0], -(p1 * std::log(p1) + (1 - p1) * std::log(1 - p1)), 1e-6);
+  for (double u : {0.0, 0.25, 0.5, 0.999999, std::nextafter(1.0, 0.0)}) {
+    const int32_t a = categorical_sample(logp.data(), 5, u);
+    EXPECT_TRUE(a == 1 || a == 3) << "u " << u << " drew " << a;
+  }
+  EXPECT_EQ(categorical_sample(logp.data(), 5, 0.0), 1);
+  EXPECT_EQ(categorical_sample(logp.data(), 5, std::nextafter(1.0, 0.0)), 3);
+  std::vector<float> dz = zeros(5), c_lp = {0.7f}, c_h = {-0.4f};
+  const std::vector<int32_t> act = {3};
+  categorical_backward(view(dz, {1, 5}), view(c_lp, {1}), view(c_h, {1}), view(logp, {1, 5}), act);
+  for (int k : {0, 2, 4}) EXPECT_EQ(dz[k], 0.0f);
+  EXPECT_NE(dz[1], 0.0f);
+}
+
 TEST(Ppo, PolicyAndValueTermsAndTheirGradients) {
   const float eps = 0.2f;
   // Samples inside and outside the clip range, with both signs of the advantage.

@@ -2,10 +2,12 @@
 // LSTM cell, and cross-attention with Perceiver (no mask) and Flamingo media masks.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <vector>
 
 #include "gradcheck.h"
+#include "vlmhrl/model/flamingo/modules.h"
 #include "vlmhrl/model/ops.h"
 
 namespace vlmhrl::model {
@@ -123,24 +125,6 @@ TEST(LstmCell, MatchesEquationsAndFiniteDifferences) {
   EXPECT_GRADCHECK(gradcheck("lstm db_hh", forward, bhh, dbhh));
 }
 
-TEST(MediaKeyRanges, WorkedExampleOfTheSpec) {
-  // docs/design/flamingo.md §3.3: media at tokens 13, 25, 27, 28, 39 of a 45-token history.
-  const int64_t T = 45, per = 64;
-  std::vector<uint8_t> ml(T, 0);
-  for (int t : {13, 25, 27, 28, 39}) ml[t] = 1;
-  std::vector<int32_t> kb(T), ke(T);
-  media_key_ranges(ml, 1, T, 5, per, false, kb, ke);
-  EXPECT_EQ(ke[12], 0);  // goal text sees nothing
-  EXPECT_EQ(kb[32], 0);  // all-previous: media 1..4
-  EXPECT_EQ(ke[32], 4 * per);
-  media_key_ranges(ml, 1, T, 5, per, true, kb, ke);
-  EXPECT_EQ(kb[32], 3 * per);  // immediate: media 4 only
-  EXPECT_EQ(ke[32], 4 * per);
-  EXPECT_EQ(kb[44], 4 * per);
-  EXPECT_EQ(ke[44], 5 * per);
-  EXPECT_THROW(media_key_ranges(ml, 1, T, 4, per, true, kb, ke), std::invalid_argument);
-}
-
 void cross_attention_case(bool masked, bool only_immediate) {
   // Two histories of T tokens over M media of P tokens each, 2 heads of 3.
   const int64_t B = 2, T = 6, M = 3, P = 2, Tk = M * P, NH = 2, hd = 3, C = NH * hd;
@@ -149,7 +133,16 @@ void cross_attention_case(bool masked, bool only_immediate) {
   std::vector<uint8_t> ml = {0, 1, 0, 1, 0, 0,   // row 0: tau = 0 1 1 2 2 2
                              0, 0, 1, 0, 1, 1};  // row 1: tau = 0 0 1 1 2 3
   std::vector<int32_t> kb(B * T), ke(B * T);
-  if (masked) media_key_ranges(ml, B, T, M, P, only_immediate, kb, ke);
+  if (masked) {  // the Flamingo mask's ranges, history by history
+    for (int64_t b = 0; b < B; ++b) {
+      std::vector<int32_t> rb, re;
+      flamingo::media_key_ranges_from(
+          std::span<const uint8_t>(ml).subspan(b * T, T), 0, M, P,
+          only_immediate ? MediaMode::kOnlyImmediate : MediaMode::kAllPrevious, rb, re);
+      std::copy(rb.begin(), rb.end(), kb.begin() + b * T);
+      std::copy(re.begin(), re.end(), ke.begin() + b * T);
+    }
+  }
   std::span<const int32_t> sb, se;
   if (masked) sb = kb, se = ke;
   auto y = zeros(B * T * C), att = zeros(B * NH * T * Tk);

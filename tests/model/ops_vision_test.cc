@@ -1,5 +1,5 @@
 // Gradient and value tests for the skill/vision-trunk ops: conv2d 3x3, batchnorm2d (train,
-// eval, running statistics), relu/tanh/sigmoid, FiLM, elementwise multiply, gated residual,
+// eval, running statistics), relu/tanh, FiLM, gated residual,
 // global max-pool.
 #include <gtest/gtest.h>
 
@@ -19,108 +19,122 @@ using testing::view;
 using testing::weighted_sum;
 using testing::zeros;
 
-TEST(Conv2d3x3, MatchesDirectConvolutionAndFiniteDifferences) {
+// Both weight layouts against a direct convolution in double, and their gradients; the two
+// layouts hold the same weight, so they must agree with each other within rounding.
+TEST(Conv2d3x3, BothLayoutsMatchDirectConvolutionAndFiniteDifferences) {
   const int64_t N = 2, C = 3, O = 4, H = 5, W = 4;
-  auto x = random_vector(N * C * H * W, 1), w = random_vector(O * C * 9, 2),
-       b = random_vector(O, 3), dy = random_vector(N * O * H * W, 4);
-  auto y = zeros(N * O * H * W), cols = zeros(N * H * W * C * 9);
-  auto forward = [&] {
-    conv2d_3x3_forward(view(y, {N, O, H, W}), view(cols, {N * H * W, C * 9}), view(x, {N, C, H, W}),
-                       view(w, {O, C, 3, 3}), view(b, {O}));
-    return weighted_sum(y, dy);
-  };
-  forward();
-  for (int64_t n = 0; n < N; ++n) {
-    for (int64_t o = 0; o < O; ++o) {
+  auto x = random_vector(N * H * W * C, 1), w = random_vector(O * C * 9, 2),
+       b = random_vector(O, 3), dy = random_vector(N * H * W * O, 4);
+  auto w_ohwi = zeros(w.size());
+  conv3x3_repack_ohwi(view(w_ohwi, {O, 3, 3, C}), view(w, {O, C, 3, 3}));
+  for (ConvLayout layout : {ConvLayout::kOIHW, ConvLayout::kOHWI}) {
+    const bool packed = layout == ConvLayout::kOHWI;
+    auto& wl = packed ? w_ohwi : w;
+    auto wview = [&](std::vector<float>& v) {
+      return packed ? view(v, {O, 3, 3, C}) : view(v, {O, C, 3, 3});
+    };
+    auto y = zeros(N * H * W * O), cols = zeros(N * H * W * C * 9);
+    auto forward = [&] {
+      conv2d_3x3_forward(view(y, {N, H, W, O}), view(cols, {N * H * W, C * 9}),
+                         view(x, {N, H, W, C}), wview(wl), view(b, {O}), layout);
+      return weighted_sum(y, dy);
+    };
+    forward();
+    for (int64_t n = 0; n < N; ++n) {
       for (int64_t i = 0; i < H; ++i) {
         for (int64_t j = 0; j < W; ++j) {
-          double ref = b[o];
-          for (int64_t c = 0; c < C; ++c) {
-            for (int64_t u = 0; u < 3; ++u) {
-              for (int64_t v = 0; v < 3; ++v) {
-                const int64_t ii = i + u - 1, jj = j + v - 1;
-                if (ii < 0 || ii >= H || jj < 0 || jj >= W) continue;
-                ref += static_cast<double>(w[((o * C + c) * 3 + u) * 3 + v]) *
-                       x[((n * C + c) * H + ii) * W + jj];
+          for (int64_t o = 0; o < O; ++o) {
+            double ref = b[o];
+            for (int64_t c = 0; c < C; ++c) {
+              for (int64_t u = 0; u < 3; ++u) {
+                for (int64_t v = 0; v < 3; ++v) {
+                  const int64_t ii = i + u - 1, jj = j + v - 1;
+                  if (ii < 0 || ii >= H || jj < 0 || jj >= W) continue;
+                  ref += static_cast<double>(w[((o * C + c) * 3 + u) * 3 + v]) *
+                         x[((n * H + ii) * W + jj) * C + c];
+                }
               }
             }
+            EXPECT_NEAR(y[((n * H + i) * W + j) * O + o], ref, 1e-5);
           }
-          EXPECT_NEAR(y[((n * O + o) * H + i) * W + j], ref, 1e-5);
         }
       }
     }
+    auto dx = zeros(x.size()), dw = zeros(w.size()), db = zeros(b.size());
+    conv2d_3x3_backward(view(dx, {N, H, W, C}), wview(dw), view(db, {O}), view(dy, {N, H, W, O}),
+                        view(cols, {N * H * W, C * 9}), wview(wl), layout);
+    EXPECT_GRADCHECK(gradcheck("conv2d dinp", forward, x, dx));
+    EXPECT_GRADCHECK(gradcheck("conv2d dweight", forward, wl, dw));
+    EXPECT_GRADCHECK(gradcheck("conv2d dbias", forward, b, db));
+    if (packed) {  // the packed gradient, reordered, is the PyTorch-layout one
+      auto dw_oihw = zeros(w.size());
+      conv3x3_add_ohwi_grad(view(dw_oihw, {O, C, 3, 3}), view(dw, {O, 3, 3, C}));
+      for (int64_t o = 0; o < O; ++o)
+        for (int64_t c = 0; c < C; ++c)
+          for (int64_t uv = 0; uv < 9; ++uv)
+            EXPECT_EQ(dw_oihw[(o * C + c) * 9 + uv], dw[(o * 9 + uv) * C + c]);
+    }
   }
-  auto dx = zeros(x.size()), dw = zeros(w.size()), db = zeros(b.size());
-  conv2d_3x3_backward(view(dx, {N, C, H, W}), view(dw, {O, C, 3, 3}), view(db, {O}),
-                      view(dy, {N, O, H, W}), view(cols, {N * H * W, C * 9}),
-                      view(w, {O, C, 3, 3}));
-  EXPECT_GRADCHECK(gradcheck("conv2d dinp", forward, x, dx));
-  EXPECT_GRADCHECK(gradcheck("conv2d dweight", forward, w, dw));
-  EXPECT_GRADCHECK(gradcheck("conv2d dbias", forward, b, db));
 }
 
 TEST(BatchNorm2d, TrainModeGradientsAndRunningStatistics) {
   const int64_t N = 3, C = 2, H = 2, W = 3, m = N * H * W;
-  auto x = random_vector(N * C * H * W, 11, -2.0f, 2.0f), g = random_vector(C, 12),
+  auto x = random_vector(N * H * W * C, 11, -2.0f, 2.0f), g = random_vector(C, 12),
        b = random_vector(C, 13), dy = random_vector(x.size(), 14);
   auto y = zeros(x.size()), mean = zeros(C), rstd = zeros(C);
   std::vector<float> rm = {0.5f, -0.5f}, rv = {1.0f, 2.0f};
   const auto rm0 = rm, rv0 = rv;
   auto forward = [&] {
-    batchnorm2d_forward_train(view(y, {N, C, H, W}), view(mean, {C}), view(rstd, {C}), TensorView(),
-                              TensorView(), view(x, {N, C, H, W}), view(g, {C}), view(b, {C}));
+    batchnorm_forward_train(view(y, {N, H, W, C}), view(mean, {C}), view(rstd, {C}), TensorView(),
+                            TensorView(), view(x, {N, H, W, C}), view(g, {C}), view(b, {C}));
     return weighted_sum(y, dy);
   };
-  batchnorm2d_forward_train(view(y, {N, C, H, W}), view(mean, {C}), view(rstd, {C}), view(rm, {C}),
-                            view(rv, {C}), view(x, {N, C, H, W}), view(g, {C}), view(b, {C}));
+  batchnorm_forward_train(view(y, {N, H, W, C}), view(mean, {C}), view(rstd, {C}), view(rm, {C}),
+                          view(rv, {C}), view(x, {N, H, W, C}), view(g, {C}), view(b, {C}));
   for (int64_t c = 0; c < C; ++c) {
     double mu = 0, var = 0;
-    for (int64_t n = 0; n < N; ++n) {
-      for (int64_t s = 0; s < H * W; ++s) mu += x[(n * C + c) * H * W + s];
-    }
+    for (int64_t r = 0; r < m; ++r) mu += x[r * C + c];
     mu /= m;
-    for (int64_t n = 0; n < N; ++n) {
-      for (int64_t s = 0; s < H * W; ++s) {
-        const double d = x[(n * C + c) * H * W + s] - mu;
-        var += d * d;
-      }
+    for (int64_t r = 0; r < m; ++r) {
+      const double d = x[r * C + c] - mu;
+      var += d * d;
     }
     var /= m;
     EXPECT_NEAR(rm[c], 0.9 * rm0[c] + 0.1 * mu, 1e-6);
     EXPECT_NEAR(rv[c], 0.9 * rv0[c] + 0.1 * var * m / (m - 1), 1e-6);  // unbiased update
-    EXPECT_NEAR(y[c * H * W], (x[c * H * W] - mu) / std::sqrt(var + 1e-5) * g[c] + b[c], 1e-5);
+    EXPECT_NEAR(y[c], (x[c] - mu) / std::sqrt(var + 1e-5) * g[c] + b[c], 1e-5);
   }
   auto dx = zeros(x.size()), dg = zeros(C), db = zeros(C);
-  batchnorm2d_backward_train(view(dx, {N, C, H, W}), view(dg, {C}), view(db, {C}),
-                             view(dy, {N, C, H, W}), view(x, {N, C, H, W}), view(g, {C}),
-                             view(mean, {C}), view(rstd, {C}));
+  batchnorm_backward_train(view(dx, {N, H, W, C}), view(dg, {C}), view(db, {C}),
+                           view(dy, {N, H, W, C}), view(x, {N, H, W, C}), view(g, {C}),
+                           view(mean, {C}), view(rstd, {C}));
   EXPECT_GRADCHECK(gradcheck("batchnorm train dinp", forward, x, dx));
   EXPECT_GRADCHECK(gradcheck("batchnorm train dweight", forward, g, dg));
   EXPECT_GRADCHECK(gradcheck("batchnorm train dbias", forward, b, db));
 }
 
 TEST(BatchNorm2d, EvalModeUsesRunningStatistics) {
-  const int64_t N = 2, C = 3, S = 4;
-  auto x = random_vector(N * C * S, 21), g = random_vector(C, 22), b = random_vector(C, 23),
-       dy = random_vector(N * C * S, 24);
+  const int64_t N = 2, S = 4, C = 3;
+  auto x = random_vector(N * S * C, 21), g = random_vector(C, 22), b = random_vector(C, 23),
+       dy = random_vector(N * S * C, 24);
   std::vector<float> rm = {0.1f, -0.2f, 0.3f}, rv = {0.5f, 1.5f, 2.0f};
   auto y = zeros(x.size());
   auto forward = [&] {
-    batchnorm2d_forward_eval(view(y, {N, C, S}), view(x, {N, C, S}), view(g, {C}), view(b, {C}),
-                             view(rm, {C}), view(rv, {C}));
+    batchnorm_forward_eval(view(y, {N, S, C}), view(x, {N, S, C}), view(g, {C}), view(b, {C}),
+                           view(rm, {C}), view(rv, {C}));
     return weighted_sum(y, dy);
   };
   forward();
-  EXPECT_NEAR(y[S * 1 + 2], (x[S + 2] - rm[1]) / std::sqrt(rv[1] + 1e-5) * g[1] + b[1], 1e-6);
+  EXPECT_NEAR(y[2 * C + 1], (x[2 * C + 1] - rm[1]) / std::sqrt(rv[1] + 1e-5) * g[1] + b[1], 1e-6);
   auto dx = zeros(x.size()), dg = zeros(C), db = zeros(C);
-  batchnorm2d_backward_eval(view(dx, {N, C, S}), view(dg, {C}), view(db, {C}), view(dy, {N, C, S}),
-                            view(x, {N, C, S}), view(g, {C}), view(rm, {C}), view(rv, {C}));
+  batchnorm_backward_eval(view(dx, {N, S, C}), view(dg, {C}), view(db, {C}), view(dy, {N, S, C}),
+                          view(x, {N, S, C}), view(g, {C}), view(rm, {C}), view(rv, {C}));
   EXPECT_GRADCHECK(gradcheck("batchnorm eval dinp", forward, x, dx));
   EXPECT_GRADCHECK(gradcheck("batchnorm eval dweight", forward, g, dg));
   EXPECT_GRADCHECK(gradcheck("batchnorm eval dbias", forward, b, db));
 }
 
-TEST(Activations, ReluTanhSigmoidGradients) {
+TEST(Activations, ReluTanhGradients) {
   // Inputs kept away from relu's kink so the central difference does not straddle it.
   auto x = random_vector(20, 31, -2.0f, 2.0f);
   for (float& v : x) v = std::abs(v) < 0.05f ? 0.3f : v;
@@ -133,8 +147,7 @@ TEST(Activations, ReluTanhSigmoidGradients) {
     Bwd b;
   };
   for (const Case& c :
-       {Case{"relu", relu_forward, relu_backward}, Case{"tanh", tanh_forward, tanh_backward},
-        Case{"sigmoid", sigmoid_forward, sigmoid_backward}}) {
+       {Case{"relu", relu_forward, relu_backward}, Case{"tanh", tanh_forward, tanh_backward}}) {
     auto forward = [&] {
       c.f(view(y, {4, 5}), view(x, {4, 5}));
       return weighted_sum(y, dy);
@@ -147,23 +160,21 @@ TEST(Activations, ReluTanhSigmoidGradients) {
   std::vector<float> v = {-1.0f, 0.0f, 2.0f}, out = zeros(3);
   relu_forward(view(out, {3}), view(v, {3}));
   EXPECT_EQ(out, (std::vector<float>{0.0f, 0.0f, 2.0f}));
-  sigmoid_forward(view(out, {3}), view(v, {3}));
-  EXPECT_NEAR(out[0], 1.0 / (1.0 + std::exp(1.0)), 1e-7);
 }
 
 TEST(Film, BroadcastsOverSpaceAndMatchesFiniteDifferences) {
   const int64_t N = 2, C = 3, H = 7, W = 7;
-  auto v = random_vector(N * C * H * W, 41), ga = random_vector(N * C, 42),
+  auto v = random_vector(N * H * W * C, 41), ga = random_vector(N * C, 42),
        be = random_vector(N * C, 43), dy = random_vector(v.size(), 44), y = zeros(v.size());
   auto forward = [&] {
-    film_forward(view(y, {N, C, H, W}), view(v, {N, C, H, W}), view(ga, {N, C}), view(be, {N, C}));
+    film_forward(view(y, {N, H, W, C}), view(v, {N, H, W, C}), view(ga, {N, C}), view(be, {N, C}));
     return weighted_sum(y, dy);
   };
   forward();
-  EXPECT_FLOAT_EQ(y[(1 * C + 2) * 49 + 10], v[(1 * C + 2) * 49 + 10] * ga[5] + be[5]);
+  EXPECT_FLOAT_EQ(y[(1 * 49 + 10) * C + 2], v[(1 * 49 + 10) * C + 2] * ga[5] + be[5]);
   auto dv = zeros(v.size()), dg = zeros(N * C), db = zeros(N * C);
-  film_backward(view(dv, {N, C, H, W}), view(dg, {N, C}), view(db, {N, C}), view(dy, {N, C, H, W}),
-                view(v, {N, C, H, W}), view(ga, {N, C}));
+  film_backward(view(dv, {N, H, W, C}), view(dg, {N, C}), view(db, {N, C}), view(dy, {N, H, W, C}),
+                view(v, {N, H, W, C}), view(ga, {N, C}));
   GradcheckOptions opt;
   opt.max_checks = 60;
   EXPECT_GRADCHECK(gradcheck("film dv", forward, v, dv, opt));
@@ -171,19 +182,9 @@ TEST(Film, BroadcastsOverSpaceAndMatchesFiniteDifferences) {
   EXPECT_GRADCHECK(gradcheck("film dbeta", forward, be, db));
 }
 
-TEST(Elementwise, MultiplyAndGatedResidual) {
+TEST(Elementwise, GatedResidual) {
   auto a = random_vector(12, 51), b = random_vector(12, 52), dy = random_vector(12, 53),
        y = zeros(12);
-  auto fmul = [&] {
-    mul_forward(view(y, {3, 4}), view(a, {3, 4}), view(b, {3, 4}));
-    return weighted_sum(y, dy);
-  };
-  auto da = zeros(12), db = zeros(12);
-  mul_backward(view(da, {3, 4}), view(db, {3, 4}), view(dy, {3, 4}), view(a, {3, 4}),
-               view(b, {3, 4}));
-  EXPECT_GRADCHECK(gradcheck("mul da", fmul, a, da));
-  EXPECT_GRADCHECK(gradcheck("mul db", fmul, b, db));
-
   std::vector<float> alpha = {0.4f};
   auto fgate = [&] {
     gated_residual_forward(view(y, {3, 4}), view(a, {3, 4}), view(b, {3, 4}), view(alpha, {1}));
@@ -205,45 +206,46 @@ TEST(Elementwise, MultiplyAndGatedResidual) {
 
 TEST(MaxPoolGlobal, FirstIndexTieBreakAndGradientRouting) {
   const int64_t N = 2, C = 3, H = 7, W = 7;
-  auto x = random_vector(N * C * H * W, 61);
+  auto x = random_vector(N * H * W * C, 61);
+  auto at = [&](int64_t n, int64_t s, int64_t c) -> float& { return x[(n * 49 + s) * C + c]; };
   // Ties: channel (0,1) has two equal maxima at positions 5 and 20; the first must win.
-  for (int64_t s = 0; s < 49; ++s) x[49 + s] = -1.0f;
-  x[49 + 5] = 3.0f;
-  x[49 + 20] = 3.0f;
+  for (int64_t s = 0; s < 49; ++s) at(0, s, 1) = -1.0f;
+  at(0, 5, 1) = 3.0f;
+  at(0, 20, 1) = 3.0f;
   auto y = zeros(N * C), dy = random_vector(N * C, 62);
   std::vector<int32_t> arg(N * C);
   auto forward = [&] {
-    maxpool_global_forward(view(y, {N, C}), arg, view(x, {N, C, H, W}));
+    maxpool_global_forward(view(y, {N, C}), arg, view(x, {N, H, W, C}));
     return weighted_sum(y, dy);
   };
   forward();
   EXPECT_EQ(arg[1], 5);
   EXPECT_EQ(y[1], 3.0f);
   auto dx = zeros(x.size());
-  maxpool_global_backward(view(dx, {N, C, H, W}), view(dy, {N, C}), arg);
-  EXPECT_EQ(dx[49 + 5], dy[1]);
-  EXPECT_EQ(dx[49 + 20], 0.0f);
+  maxpool_global_backward(view(dx, {N, H, W, C}), view(dy, {N, C}), arg);
+  EXPECT_EQ(dx[5 * C + 1], dy[1]);
+  EXPECT_EQ(dx[20 * C + 1], 0.0f);
   // Finite differences away from the tie (a random map has a unique, well-separated max).
-  for (int64_t s = 0; s < 49; ++s) x[49 + s] = 0.02f * static_cast<float>(s % 13);
-  x[49 + 30] = 2.0f;
+  for (int64_t s = 0; s < 49; ++s) at(0, s, 1) = 0.02f * static_cast<float>(s % 13);
+  at(0, 30, 1) = 2.0f;
   forward();
   std::fill(dx.begin(), dx.end(), 0.0f);
-  maxpool_global_backward(view(dx, {N, C, H, W}), view(dy, {N, C}), arg);
+  maxpool_global_backward(view(dx, {N, H, W, C}), view(dy, {N, C}), arg);
   GradcheckOptions opt;
   opt.step = 1e-3;
   opt.max_checks = 120;
   EXPECT_GRADCHECK(gradcheck("maxpool dinp", forward, x, dx, opt));
 }
 
-TEST(BowEmbedding, SumsChannelRowsIntoChannelFirstMapsAndScatterAdds) {
+TEST(BowEmbedding, SumsChannelRowsIntoChannelLastCellsAndScatterAdds) {
   const int64_t N = 2, H = 3, W = 2, K = 3, D = 4, maxv = 5;
   std::vector<uint8_t> img(N * H * W * K);
   Rng rng(71);
   for (auto& v : img) v = static_cast<uint8_t>(rng.below(maxv));
-  auto table = random_vector(K * maxv * D, 72), dy = random_vector(N * D * H * W, 73),
-       y = zeros(N * D * H * W);
+  auto table = random_vector(K * maxv * D, 72), dy = random_vector(N * H * W * D, 73),
+       y = zeros(N * H * W * D);
   auto forward = [&] {
-    bow_embedding_forward(view(y, {N, D, H, W}), img, view(table, {K * maxv, D}), maxv);
+    bow_embedding_forward(view(y, {N, H, W, D}), img, view(table, {K * maxv, D}), maxv);
     return weighted_sum(y, dy);
   };
   forward();
@@ -252,9 +254,9 @@ TEST(BowEmbedding, SumsChannelRowsIntoChannelFirstMapsAndScatterAdds) {
   const uint8_t* cell = img.data() + ((n * H + i) * W + j) * K;
   const float ref = table[(cell[0] + 0 * maxv) * D + d] + table[(cell[1] + 1 * maxv) * D + d] +
                     table[(cell[2] + 2 * maxv) * D + d];
-  EXPECT_FLOAT_EQ(y[((n * D + d) * H + i) * W + j], ref);
+  EXPECT_FLOAT_EQ(y[((n * H + i) * W + j) * D + d], ref);
   auto dt = zeros(table.size());
-  bow_embedding_backward(view(dt, {K * maxv, D}), view(dy, {N, D, H, W}), img, maxv);
+  bow_embedding_backward(view(dt, {K * maxv, D}), view(dy, {N, H, W, D}), img, maxv);
   EXPECT_GRADCHECK(gradcheck("bow embedding dtable", forward, table, dt));
   img[0] = maxv;  // out of range for its channel
   EXPECT_THROW(forward(), std::invalid_argument);

@@ -80,24 +80,4 @@ void apply_action_mask(TensorView logits, std::span<const uint8_t> mask) {
       if (!mask[a]) logits.data[k * A + a] = kMaskedLogit;
 }
 
-void categorical_logp_entropy(TensorView logp, TensorView entropy, TensorView logits) {
-  const int64_t K = logits.rows(), A = logits.cols();
-  for (int64_t k = 0; k < K; ++k) {
-    const float* z = logits.data + k * A;
-    float* l = logp.data + k * A;
-    float mx = z[0];
-    for (int64_t a = 1; a < A; ++a) mx = std::max(mx, z[a]);
-    double s = 0.0;
-    for (int64_t a = 0; a < A; ++a) s += std::exp(static_cast<double>(z[a] - mx));
-    const float lse = mx + static_cast<float>(std::log(s));
-    double h = 0.0;
-    for (int64_t a = 0; a < A; ++a) {
-      l[a] = z[a] - lse;
-      const double pa = std::exp(static_cast<double>(l[a]));
-      if (pa > 0.0) h -= pa * l[a];
-    }
-    if (!entropy.empty()) entropy.data[k] = static_cast<float>(h);
-  }
-}
-
 }  // namespace vlmhrl::model::flamingo

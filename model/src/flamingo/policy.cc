@@ -138,7 +138,7 @@ FlamingoOutputs FlamingoPolicy::heads_forward(FlamingoEpisodePass& pass, TensorV
   flamingo::apply_action_mask(o.logits, mask);
   o.logp = arena.alloc({K, A});
   o.entropy = arena.alloc({K});
-  flamingo::categorical_logp_entropy(o.logp, o.entropy, o.logits);
+  categorical_forward(o.logp, {}, o.entropy, o.logits, {});
   o.value = pass.heads.value.reshape({K});
   return o;
 }

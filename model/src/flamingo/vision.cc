@@ -8,19 +8,6 @@ namespace vlmhrl::model::flamingo {
 
 namespace {
 constexpr int64_t kGrid = 7, kCells = 49;
-
-// [N,W,49] (channel-major) <-> [N,49,W] (token-major).
-void to_tokens(float* dst, const float* src, int64_t N, int64_t W) {
-  for (int64_t n = 0; n < N; ++n)
-    for (int64_t c = 0; c < W; ++c)
-      for (int64_t s = 0; s < kCells; ++s)
-        dst[(n * kCells + s) * W + c] = src[(n * W + c) * kCells + s];
-}
-void to_channels(float* dst, const float* src, int64_t N, int64_t W) {
-  for (int64_t n = 0; n < N; ++n)
-    for (int64_t s = 0; s < kCells; ++s)
-      for (int64_t c = 0; c < W; ++c) dst[(n * W + c) * kCells + s] = src[(n * kCells + s) * W + c];
-}
 }  // namespace
 
 void VisionEncoder::register_params(ParamStore& store, const std::string& prefix, int64_t d,
@@ -83,27 +70,10 @@ TensorView VisionEncoder::forward(Pass& p, std::span<const uint8_t> images, int6
                                 std::to_string(image_bytes()) + " bytes");
   p.N = N;
   p.batch_stats = batch_stats;
-  p.stem = arena.alloc({N, W, kGrid, kGrid});
+  p.stem = arena.alloc({N, kGrid, kGrid, W});
   if (cfg_.input == VisionInput::kSymbolic) {
-    const int64_t maxv = cfg_.bow_max_value;
-    p.idx.resize(static_cast<size_t>(N * kCells * 3));
-    for (size_t k = 0; k < p.idx.size(); ++k) {
-      const int64_t v = images[k];
-      if (v >= maxv)
-        throw std::invalid_argument("flamingo vision: image value " + std::to_string(v) +
-                                    " at byte " + std::to_string(k) + " is not below " +
-                                    std::to_string(maxv));
-      p.idx[k] = static_cast<int32_t>(v + static_cast<int64_t>(k % 3) * maxv);
-    }
-    // stem[n, :, i, j] = sum over the 3 channels of bow[idx]; cell s = i*7+j.
-    const float* E = s_->value(bow_).data;
-    for (int64_t n = 0; n < N; ++n)
-      for (int64_t s = 0; s < kCells; ++s) {
-        const int32_t* id = p.idx.data() + (n * kCells + s) * 3;
-        const float *e0 = E + id[0] * W, *e1 = E + id[1] * W, *e2 = E + id[2] * W;
-        float* dst = p.stem.data + n * W * kCells + s;
-        for (int64_t c = 0; c < W; ++c) dst[c * kCells] = e0[c] + e1[c] + e2[c];
-      }
+    p.symbols.assign(images.begin(), images.end());
+    bow_embedding_forward(p.stem, p.symbols, s_->value(bow_), cfg_.bow_max_value);
   } else {
     const int64_t S = cfg_.rgb_size, P = S / kGrid, K = P * P * 3;
     p.patches = arena.alloc({N * kCells, K});
@@ -116,9 +86,8 @@ TensorView VisionEncoder::forward(Pass& p, std::span<const uint8_t> images, int6
             for (int64_t x = 0; x < P * 3; ++x) row[y * P * 3 + x] = src[x] * (1.0f / 255.0f);
           }
         }
-    TensorView lin = arena.alloc({N * kCells, W});
-    linear_forward(lin, p.patches, s_->value(patch_w_), s_->value(patch_b_));
-    to_channels(p.stem.data, lin.data, N, W);
+    linear_forward(TensorView(p.stem.data, {N * kCells, W}), p.patches, s_->value(patch_w_),
+                   s_->value(patch_b_));
   }
   TensorView x = p.stem;
   TensorView* cols[2] = {&p.cols1, &p.cols2};
@@ -129,40 +98,39 @@ TensorView VisionEncoder::forward(Pass& p, std::span<const uint8_t> images, int6
   for (int k = 0; k < 2; ++k) {
     const ConvBn& l = layer_[k];
     *cols[k] = arena.alloc({N * kCells, W * 9});
-    *conv[k] = arena.alloc({N, W, kGrid, kGrid});
+    *conv[k] = arena.alloc({N, kGrid, kGrid, W});
     conv2d_3x3_forward(*conv[k], *cols[k], x, s_->value(l.conv_w), s_->value(l.conv_b));
-    *relu[k] = arena.alloc({N, W, kGrid, kGrid});
+    *relu[k] = arena.alloc({N, kGrid, kGrid, W});
     *mean[k] = arena.alloc({W});
     *rstd[k] = arena.alloc({W});
     if (batch_stats) {
-      batchnorm2d_forward_train(
-          *relu[k], *mean[k], *rstd[k], update_running_stats ? running_mean(k) : TensorView{},
-          update_running_stats ? running_var(k) : TensorView{}, *conv[k], s_->value(l.bn_w),
-          s_->value(l.bn_b), cfg_.bn_momentum, cfg_.bn_eps);
+      batchnorm_forward_train(*relu[k], *mean[k], *rstd[k],
+                              update_running_stats ? running_mean(k) : TensorView{},
+                              update_running_stats ? running_var(k) : TensorView{}, *conv[k],
+                              s_->value(l.bn_w), s_->value(l.bn_b), cfg_.bn_momentum, cfg_.bn_eps);
     } else {
       // Eval mode: keep the running statistics used here (mean / var) for the backward.
       detail::copy_into(*mean[k], running_mean(k));
       detail::copy_into(*rstd[k], running_var(k));
-      batchnorm2d_forward_eval(*relu[k], *conv[k], s_->value(l.bn_w), s_->value(l.bn_b), *mean[k],
-                               *rstd[k], cfg_.bn_eps);
+      batchnorm_forward_eval(*relu[k], *conv[k], s_->value(l.bn_w), s_->value(l.bn_b), *mean[k],
+                             *rstd[k], cfg_.bn_eps);
       if (update_running_stats) {
-        TensorView tmp = arena.alloc({N, W, kGrid, kGrid});
+        TensorView tmp = arena.alloc({N, kGrid, kGrid, W});
         TensorView m = arena.alloc({W}), r = arena.alloc({W});
-        batchnorm2d_forward_train(tmp, m, r, running_mean(k), running_var(k), *conv[k],
-                                  s_->value(l.bn_w), s_->value(l.bn_b), cfg_.bn_momentum,
-                                  cfg_.bn_eps);
+        batchnorm_forward_train(tmp, m, r, running_mean(k), running_var(k), *conv[k],
+                                s_->value(l.bn_w), s_->value(l.bn_b), cfg_.bn_momentum,
+                                cfg_.bn_eps);
       }
     }
     relu_forward(*relu[k], *relu[k]);
     x = *relu[k];
   }
-  p.tok_w = arena.alloc({N, kCells, W});
-  to_tokens(p.tok_w.data, p.r2.data, N, W);
+  const TensorView tokens(p.r2.data, {N, kCells, W});
   if (proj_ < 0) {
-    p.out = p.tok_w;
+    p.out = tokens;
   } else {
     p.out = arena.alloc({N, kCells, d_});
-    linear_forward(p.out, p.tok_w, s_->value(proj_), {});
+    linear_forward(p.out, tokens, s_->value(proj_), {});
   }
   return p.out;
 }
@@ -170,13 +138,12 @@ TensorView VisionEncoder::forward(Pass& p, std::span<const uint8_t> images, int6
 void VisionEncoder::backward(const Pass& p, TensorView dout, Arena& arena) const {
   const int64_t N = p.N, W = cfg_.width;
   check_shape("flamingo vision backward", "dout", dout, {N, kCells, d_});
-  TensorView dtok = dout;
+  TensorView dx(dout.data, {N, kGrid, kGrid, W});
   if (proj_ >= 0) {
-    dtok = arena.alloc_zero({N, kCells, W});
-    linear_backward(dtok, s_->grad(proj_), {}, dout, p.tok_w, s_->value(proj_));
+    dx = arena.alloc_zero({N, kGrid, kGrid, W});
+    linear_backward(TensorView(dx.data, {N, kCells, W}), s_->grad(proj_), {}, dout,
+                    TensorView(p.r2.data, {N, kCells, W}), s_->value(proj_));
   }
-  TensorView dx = arena.alloc({N, W, kGrid, kGrid});
-  to_channels(dx.data, dtok.data, N, W);
   const TensorView* cols[2] = {&p.cols1, &p.cols2};
   const TensorView* conv[2] = {&p.c1, &p.c2};
   const TensorView* mean[2] = {&p.bn1_mean, &p.bn2_mean};
@@ -184,39 +151,27 @@ void VisionEncoder::backward(const Pass& p, TensorView dout, Arena& arena) const
   const TensorView* relu[2] = {&p.r1, &p.r2};
   for (int k = 1; k >= 0; --k) {
     const ConvBn& l = layer_[k];
-    TensorView dbn = arena.alloc_zero({N, W, kGrid, kGrid});
+    TensorView dbn = arena.alloc_zero({N, kGrid, kGrid, W});
     relu_backward(dbn, dx, *relu[k]);
-    TensorView dconv = arena.alloc_zero({N, W, kGrid, kGrid});
+    TensorView dconv = arena.alloc_zero({N, kGrid, kGrid, W});
     if (p.batch_stats) {
-      batchnorm2d_backward_train(dconv, s_->grad(l.bn_w), s_->grad(l.bn_b), dbn, *conv[k],
-                                 s_->value(l.bn_w), *mean[k], *rstd[k]);
+      batchnorm_backward_train(dconv, s_->grad(l.bn_w), s_->grad(l.bn_b), dbn, *conv[k],
+                               s_->value(l.bn_w), *mean[k], *rstd[k]);
     } else {
-      batchnorm2d_backward_eval(dconv, s_->grad(l.bn_w), s_->grad(l.bn_b), dbn, *conv[k],
-                                s_->value(l.bn_w), *mean[k], *rstd[k], cfg_.bn_eps);
+      batchnorm_backward_eval(dconv, s_->grad(l.bn_w), s_->grad(l.bn_b), dbn, *conv[k],
+                              s_->value(l.bn_w), *mean[k], *rstd[k], cfg_.bn_eps);
     }
-    TensorView dprev = arena.alloc_zero({N, W, kGrid, kGrid});
+    TensorView dprev = arena.alloc_zero({N, kGrid, kGrid, W});
     conv2d_3x3_backward(dprev, s_->grad(l.conv_w), s_->grad(l.conv_b), dconv, *cols[k],
                         s_->value(l.conv_w));
     dx = dprev;
   }
-  // dx is now d(stem) [N,W,7,7].
+  // dx is now d(stem) [N,7,7,W].
   if (cfg_.input == VisionInput::kSymbolic) {
-    TensorView dE = s_->grad(bow_);
-    if (dE.empty()) return;
-    for (int64_t n = 0; n < N; ++n)
-      for (int64_t s = 0; s < kCells; ++s) {
-        const int32_t* id = p.idx.data() + (n * kCells + s) * 3;
-        const float* g = dx.data + n * W * kCells + s;
-        for (int ch = 0; ch < 3; ++ch) {
-          float* e = dE.data + static_cast<int64_t>(id[ch]) * W;
-          for (int64_t c = 0; c < W; ++c) e[c] += g[c * kCells];
-        }
-      }
+    bow_embedding_backward(s_->grad(bow_), dx, p.symbols, cfg_.bow_max_value);
   } else {
-    TensorView dlin = arena.alloc({N * kCells, W});
-    to_tokens(dlin.data, dx.data, N, W);
-    linear_backward({}, s_->grad(patch_w_), s_->grad(patch_b_), dlin, p.patches,
-                    s_->value(patch_w_));
+    linear_backward({}, s_->grad(patch_w_), s_->grad(patch_b_),
+                    TensorView(dx.data, {N * kCells, W}), p.patches, s_->value(patch_w_));
   }
 }
 

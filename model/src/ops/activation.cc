@@ -1,10 +1,11 @@
-// Elementwise activations: gelu (erf and tanh forms), relu, tanh, sigmoid (docs/design/backward.md
+// Elementwise activations: gelu (erf and tanh forms), relu, tanh (docs/design/backward.md
 // §5.3, §5.14).
 #include "vlmhrl/model/ops/activation.h"
 
 #include <cmath>
 #include <type_traits>
 
+#include "map_parallel.h"
 #include "vlmhrl/model/ops/transcendental.h"
 #include "vlmhrl/model/threads.h"
 
@@ -20,13 +21,6 @@ constexpr float kInvSqrt2Pi = 0.3989422804014327f;
 void check_unary(const char* op, TensorView a, const char* an, TensorView b, const char* bn) {
   check_present(op, an, a);
   check_numel(op, bn, b, a.numel());
-}
-
-template <class F>
-void map_parallel(int64_t n, F f) {
-  parallel_for(n, 4096, [&](int64_t b, int64_t e) {
-    for (int64_t i = b; i < e; ++i) f(i);
-  });
 }
 
 // The term under the GELU's 0.5 (1 + .): tanh(k (x + c x^3)) or erf(x / sqrt 2), by the
@@ -46,7 +40,7 @@ void gelu_forward(TensorView out, TensorView inp, GeluKind kind, TensorView t) {
   float* tt = t.data;
   // The kind and whether t is kept are compile-time, so each loop is branch-free and vectorizes.
   auto run = [&](auto k, auto keep_t) {
-    map_parallel(inp.numel(), [&](int64_t i) {
+    detail::map_parallel(inp.numel(), 4096, [&](int64_t i) {
       const float v = x[i];
       const float e = gelu_term(v, decltype(k)::value);
       if constexpr (decltype(keep_t)::value) tt[i] = e;
@@ -95,13 +89,13 @@ void gelu_backward_impl(const char* op, TensorView dinp, TensorView dout, Tensor
   using Erf = std::integral_constant<GeluKind, GeluKind::kErf>;
   auto run = [&](auto has_t) {
     if (kind == GeluKind::kTanh) {
-      map_parallel(inp.numel(), [&](int64_t i) {
+      detail::map_parallel(inp.numel(), 4096, [&](int64_t i) {
         const float v = x[i], e = term(has_t, i, Tanh{});
         put(i, 0.5f * (1.0f + e) +
                    0.5f * v * (1.0f - e * e) * kSqrt2OverPi * (1.0f + 3.0f * kGeluC * v * v));
       });
     } else {
-      map_parallel(inp.numel(), [&](int64_t i) {
+      detail::map_parallel(inp.numel(), 4096, [&](int64_t i) {
         const float v = x[i], e = term(has_t, i, Erf{});
         put(i, 0.5f * (1.0f + e) + v * kInvSqrt2Pi * fastmath::exp(-0.5f * v * v));
       });
@@ -121,8 +115,12 @@ void gelu_backward_set(TensorView dinp, TensorView dout, TensorView inp, GeluKin
 
 void relu_forward(TensorView out, TensorView inp) {
   check_unary("relu_forward", inp, "inp", out, "out");
-  map_parallel(inp.numel(),
-               [&](int64_t i) { out.data[i] = inp.data[i] > 0.0f ? inp.data[i] : 0.0f; });
+  float* y = out.data;
+  const float* x = inp.data;
+  detail::map_parallel(inp.numel(), 4096, [=](int64_t i) {
+    const float v = x[i];
+    y[i] = v > 0.0f ? v : 0.0f;
+  });
 }
 
 // dx = dy [y > 0] (y > 0 exactly where x > 0).
@@ -130,14 +128,28 @@ void relu_backward(TensorView dinp, TensorView dout, TensorView out) {
   if (dinp.empty()) return;
   check_unary("relu_backward", out, "out", dout, "dout");
   check_numel("relu_backward", "dinp", dinp, out.numel());
-  map_parallel(out.numel(), [&](int64_t i) {
-    if (out.data[i] > 0.0f) dinp.data[i] += dout.data[i];
+  float* dx = dinp.data;
+  const float *dy = dout.data, *y = out.data;
+  detail::map_parallel(out.numel(), 4096, [=](int64_t i) {
+    const float g = dy[i];  // loaded unconditionally, so the select vectorizes
+    dx[i] += y[i] > 0.0f ? g : 0.0f;
+  });
+}
+
+void relu_backward_set(TensorView dinp, TensorView dout, TensorView out) {
+  check_unary("relu_backward_set", out, "out", dout, "dout");
+  check_numel("relu_backward_set", "dinp", dinp, out.numel());
+  float* dx = dinp.data;
+  const float *dy = dout.data, *y = out.data;
+  detail::map_parallel(out.numel(), 4096, [=](int64_t i) {
+    const float g = dy[i];
+    dx[i] = y[i] > 0.0f ? g : 0.0f;
   });
 }
 
 void tanh_forward(TensorView out, TensorView inp) {
   check_unary("tanh_forward", inp, "inp", out, "out");
-  map_parallel(inp.numel(), [&](int64_t i) { out.data[i] = std::tanh(inp.data[i]); });
+  detail::map_parallel(inp.numel(), 4096, [&](int64_t i) { out.data[i] = std::tanh(inp.data[i]); });
 }
 
 // dx = dy (1 - y^2).
@@ -145,26 +157,9 @@ void tanh_backward(TensorView dinp, TensorView dout, TensorView out) {
   if (dinp.empty()) return;
   check_unary("tanh_backward", out, "out", dout, "dout");
   check_numel("tanh_backward", "dinp", dinp, out.numel());
-  map_parallel(out.numel(), [&](int64_t i) {
+  detail::map_parallel(out.numel(), 4096, [&](int64_t i) {
     const float y = out.data[i];
     dinp.data[i] += dout.data[i] * (1.0f - y * y);
-  });
-}
-
-void sigmoid_forward(TensorView out, TensorView inp) {
-  check_unary("sigmoid_forward", inp, "inp", out, "out");
-  map_parallel(inp.numel(),
-               [&](int64_t i) { out.data[i] = 1.0f / (1.0f + std::exp(-inp.data[i])); });
-}
-
-// dx = dy y (1 - y).
-void sigmoid_backward(TensorView dinp, TensorView dout, TensorView out) {
-  if (dinp.empty()) return;
-  check_unary("sigmoid_backward", out, "out", dout, "dout");
-  check_numel("sigmoid_backward", "dinp", dinp, out.numel());
-  map_parallel(out.numel(), [&](int64_t i) {
-    const float y = out.data[i];
-    dinp.data[i] += dout.data[i] * y * (1.0f - y);
   });
 }
 

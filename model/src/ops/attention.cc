@@ -273,31 +273,4 @@ void cross_attention_backward(TensorView dq, TensorView dkv, TensorView dout, Te
                 {dkv_p, kbs, 2 * d.C}, {dkv_p ? dkv_p + d.C : nullptr, kbs, 2 * d.C});
 }
 
-void media_key_ranges(std::span<const uint8_t> media_locations, int64_t batch, int64_t tokens,
-                      int64_t num_media, int64_t tokens_per_media, bool only_immediate,
-                      std::span<int32_t> key_begin, std::span<int32_t> key_end) {
-  const char* op = "media_key_ranges";
-  const auto n = static_cast<size_t>(batch * tokens);
-  if (!(media_locations.size() == n && key_begin.size() == n && key_end.size() == n))
-    fail_arg(op, "media_locations, key_begin and key_end must hold batch*tokens = " +
-                     std::to_string(n) + " entries");
-  for (int64_t b = 0; b < batch; ++b) {
-    int64_t tau = 0;
-    for (int64_t t = 0; t < tokens; ++t) {
-      const size_t i = static_cast<size_t>(b * tokens + t);
-      if (media_locations[i]) ++tau;
-      if (!(tau <= num_media))
-        fail_arg(op, "token " + std::to_string(t) + " of row " + std::to_string(b) + " has seen " +
-                         std::to_string(tau) + " media but only " + std::to_string(num_media) +
-                         " were given");
-      if (tau == 0) {
-        key_begin[i] = key_end[i] = 0;
-      } else {
-        key_begin[i] = static_cast<int32_t>(only_immediate ? (tau - 1) * tokens_per_media : 0);
-        key_end[i] = static_cast<int32_t>(tau * tokens_per_media);
-      }
-    }
-  }
-}
-
 }  // namespace vlmhrl::model

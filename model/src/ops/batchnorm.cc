@@ -1,7 +1,10 @@
-// BatchNorm2d over [N,C,S] (S = H*W), train and eval (docs/design/backward.md §5.10).
+// BatchNorm over channel-last [M, C] rows, train and eval (docs/design/backward.md §5.10).
+// Statistics run row by row (each row a contiguous vector of C channels); applying the affine
+// map splits the rows across threads.
 #include "vlmhrl/model/ops/batchnorm.h"
 
 #include <cmath>
+#include <vector>
 
 #include "vlmhrl/model/threads.h"
 
@@ -10,27 +13,75 @@ namespace vlmhrl::model {
 namespace {
 
 struct BnDims {
-  int64_t N, C, S;
+  int64_t M, C;
 };
 
 BnDims check_bn(const char* op, TensorView x, TensorView y, TensorView weight, TensorView bias) {
   check_present(op, "inp", x);
-  if (!(x.ndim >= 3)) fail_arg(op, "inp must be [N,C,H,W] or [N,C,S], got " + x.str());
   check_same_shape(op, "out/dout", y, "inp", x);
-  const int64_t N = x.shape[0], C = x.shape[1];
+  const int64_t C = x.cols();
   if (!weight.empty()) check_numel(op, "weight", weight, C);
   if (!bias.empty()) check_numel(op, "bias/dbias", bias, C);
-  return {N, C, x.numel() / (N * C)};
+  return {x.rows(), C};
 }
 
-// Accumulates dweight/dbias and, through dx_of, dinp, for one channel.
-// Channels are independent: the loops split channels across threads.
+// out[r, c] = inp[r, c] scale[c] + shift[c].
+void apply_affine(TensorView out, TensorView inp, const float* scale, const float* shift,
+                  BnDims d) {
+  parallel_for(d.M, 256, [&](int64_t r0, int64_t r1) {
+    for (int64_t r = r0; r < r1; ++r) {
+      const float* x = inp.data + r * d.C;
+      float* o = out.data + r * d.C;
+      for (int64_t c = 0; c < d.C; ++c) o[c] = x[c] * scale[c] + shift[c];
+    }
+  });
+}
+
+// dweight += sum(dy xhat), dbias += sum(dy); then, when dinp is given,
+// dinp += a (dy - mdy - xhat mdyx) with a = weight rstd and the means mdy, mdyx of dy and
+// dy xhat in train mode (0 in eval mode, where the statistics are constants).
+void backward_rows(TensorView dinp, TensorView dweight, TensorView dbias, TensorView dout,
+                   TensorView inp, TensorView weight, const float* mean, const float* rstd,
+                   bool batch_stats, BnDims d) {
+  std::vector<double> sdy(static_cast<size_t>(d.C), 0.0), sdyx(static_cast<size_t>(d.C), 0.0);
+  for (int64_t r = 0; r < d.M; ++r) {
+    const float* x = inp.data + r * d.C;
+    const float* g = dout.data + r * d.C;
+    for (int64_t c = 0; c < d.C; ++c) {
+      sdy[c] += g[c];
+      sdyx[c] += g[c] * (x[c] - mean[c]) * rstd[c];
+    }
+  }
+  for (int64_t c = 0; c < d.C; ++c) {
+    if (!dweight.empty()) dweight.data[c] += static_cast<float>(sdyx[c]);
+    if (!dbias.empty()) dbias.data[c] += static_cast<float>(sdy[c]);
+  }
+  if (dinp.empty()) return;
+  std::vector<float> a(static_cast<size_t>(d.C)), mdy(a.size()), mdyx(a.size());
+  for (int64_t c = 0; c < d.C; ++c) {
+    a[c] = (weight.empty() ? 1.0f : weight.data[c]) * rstd[c];
+    mdy[c] = batch_stats ? static_cast<float>(sdy[c] / d.M) : 0.0f;
+    mdyx[c] = batch_stats ? static_cast<float>(sdyx[c] / d.M) : 0.0f;
+  }
+  parallel_for(d.M, 256, [&](int64_t r0, int64_t r1) {
+    for (int64_t r = r0; r < r1; ++r) {
+      const float* x = inp.data + r * d.C;
+      const float* g = dout.data + r * d.C;
+      float* dx = dinp.data + r * d.C;
+      for (int64_t c = 0; c < d.C; ++c) {
+        const float xhat = (x[c] - mean[c]) * rstd[c];
+        dx[c] += a[c] * (g[c] - mdy[c] - xhat * mdyx[c]);
+      }
+    }
+  });
+}
+
 }  // namespace
 
-void batchnorm2d_forward_train(TensorView out, TensorView mean, TensorView rstd,
-                               TensorView running_mean, TensorView running_var, TensorView inp,
-                               TensorView weight, TensorView bias, float momentum, float eps) {
-  const char* op = "batchnorm2d_forward_train";
+void batchnorm_forward_train(TensorView out, TensorView mean, TensorView rstd,
+                             TensorView running_mean, TensorView running_var, TensorView inp,
+                             TensorView weight, TensorView bias, float momentum, float eps) {
+  const char* op = "batchnorm_forward_train";
   const auto d = check_bn(op, inp, out, weight, bias);
   check_numel(op, "mean", mean, d.C);
   check_numel(op, "rstd", rstd, d.C);
@@ -39,134 +90,80 @@ void batchnorm2d_forward_train(TensorView out, TensorView mean, TensorView rstd,
     check_numel(op, "running_mean", running_mean, d.C);
     check_numel(op, "running_var", running_var, d.C);
   }
-  const int64_t m = d.N * d.S;
-  if (!(m > 1 || !running)) fail_arg(op, "needs more than one value per channel, got " + inp.str());
-  parallel_for(d.C, 1, [&](int64_t c0, int64_t c1) {
-    for (int64_t c = c0; c < c1; ++c) {
-      double sum = 0.0;
-      for (int64_t n = 0; n < d.N; ++n) {
-        const float* x = inp.data + (n * d.C + c) * d.S;
-        for (int64_t s = 0; s < d.S; ++s) sum += x[s];
-      }
-      const double mu = sum / static_cast<double>(m);
-      double sq = 0.0;
-      for (int64_t n = 0; n < d.N; ++n) {
-        const float* x = inp.data + (n * d.C + c) * d.S;
-        for (int64_t s = 0; s < d.S; ++s) sq += (x[s] - mu) * (x[s] - mu);
-      }
-      const double var = sq / static_cast<double>(m);
-      const float r = static_cast<float>(1.0 / std::sqrt(var + eps));
-      const float muf = static_cast<float>(mu);
-      const float g = weight.empty() ? 1.0f : weight.data[c];
-      const float b = bias.empty() ? 0.0f : bias.data[c];
-      for (int64_t n = 0; n < d.N; ++n) {
-        const float* x = inp.data + (n * d.C + c) * d.S;
-        float* y = out.data + (n * d.C + c) * d.S;
-        for (int64_t s = 0; s < d.S; ++s) y[s] = (x[s] - muf) * r * g + b;
-      }
-      mean.data[c] = muf;
-      rstd.data[c] = r;
-      if (running) {
-        const double unbiased = var * static_cast<double>(m) / static_cast<double>(m - 1);
-        running_mean.data[c] =
-            static_cast<float>((1.0 - momentum) * running_mean.data[c] + momentum * mu);
-        running_var.data[c] =
-            static_cast<float>((1.0 - momentum) * running_var.data[c] + momentum * unbiased);
-      }
+  if (!(d.M > 1 || !running))
+    fail_arg(op, "needs more than one value per channel, got " + inp.str());
+  const size_t C = static_cast<size_t>(d.C);
+  std::vector<double> sum(C, 0.0), sq(C, 0.0), mu(C);
+  for (int64_t r = 0; r < d.M; ++r) {
+    const float* x = inp.data + r * d.C;
+    for (size_t c = 0; c < C; ++c) sum[c] += x[c];
+  }
+  for (size_t c = 0; c < C; ++c) mu[c] = sum[c] / static_cast<double>(d.M);
+  for (int64_t r = 0; r < d.M; ++r) {
+    const float* x = inp.data + r * d.C;
+    for (size_t c = 0; c < C; ++c) {
+      const double dv = x[c] - mu[c];
+      sq[c] += dv * dv;
     }
-  });
+  }
+  std::vector<float> scale(C), shift(C);
+  for (size_t c = 0; c < C; ++c) {
+    const double var = sq[c] / static_cast<double>(d.M);
+    const float r = static_cast<float>(1.0 / std::sqrt(var + eps));
+    const float muf = static_cast<float>(mu[c]);
+    mean.data[c] = muf;
+    rstd.data[c] = r;
+    scale[c] = (weight.empty() ? 1.0f : weight.data[c]) * r;
+    shift[c] = (bias.empty() ? 0.0f : bias.data[c]) - muf * scale[c];
+    if (running) {
+      const double unbiased = var * static_cast<double>(d.M) / static_cast<double>(d.M - 1);
+      running_mean.data[c] = (1.0f - momentum) * running_mean.data[c] + momentum * muf;
+      running_var.data[c] =
+          (1.0f - momentum) * running_var.data[c] + momentum * static_cast<float>(unbiased);
+    }
+  }
+  apply_affine(out, inp, scale.data(), shift.data(), d);
 }
 
-// dinp += (g r / m) (m dy - sum dy - xhat sum(dy xhat)).
-void batchnorm2d_backward_train(TensorView dinp, TensorView dweight, TensorView dbias,
-                                TensorView dout, TensorView inp, TensorView weight, TensorView mean,
-                                TensorView rstd) {
-  const char* op = "batchnorm2d_backward_train";
+void batchnorm_backward_train(TensorView dinp, TensorView dweight, TensorView dbias,
+                              TensorView dout, TensorView inp, TensorView weight, TensorView mean,
+                              TensorView rstd) {
+  const char* op = "batchnorm_backward_train";
   const auto d = check_bn(op, inp, dout, weight, dbias);
   check_numel(op, "mean", mean, d.C);
   check_numel(op, "rstd", rstd, d.C);
   if (!dweight.empty()) check_numel(op, "dweight", dweight, d.C);
   if (!dinp.empty()) check_same_shape(op, "dinp", dinp, "inp", inp);
-  const double m = static_cast<double>(d.N * d.S);
-  parallel_for(d.C, 1, [&](int64_t c0, int64_t c1) {
-    for (int64_t c = c0; c < c1; ++c) {
-      const float mu = mean.data[c], r = rstd.data[c];
-      double sg = 0.0, sgx = 0.0;
-      for (int64_t n = 0; n < d.N; ++n) {
-        const float* x = inp.data + (n * d.C + c) * d.S;
-        const float* g = dout.data + (n * d.C + c) * d.S;
-        for (int64_t s = 0; s < d.S; ++s) {
-          sg += g[s];
-          sgx += g[s] * ((x[s] - mu) * r);
-        }
-      }
-      if (!dweight.empty()) dweight.data[c] += static_cast<float>(sgx);
-      if (!dbias.empty()) dbias.data[c] += static_cast<float>(sg);
-      if (dinp.empty()) continue;
-      const float gamma = weight.empty() ? 1.0f : weight.data[c];
-      const float k = static_cast<float>(gamma * r / m);
-      const float msg = static_cast<float>(sg), msgx = static_cast<float>(sgx);
-      const float mf = static_cast<float>(m);
-      for (int64_t n = 0; n < d.N; ++n) {
-        const float* x = inp.data + (n * d.C + c) * d.S;
-        const float* g = dout.data + (n * d.C + c) * d.S;
-        float* dx = dinp.data + (n * d.C + c) * d.S;
-        for (int64_t s = 0; s < d.S; ++s) {
-          dx[s] += k * (mf * g[s] - msg - (x[s] - mu) * r * msgx);
-        }
-      }
-    }
-  });
+  backward_rows(dinp, dweight, dbias, dout, inp, weight, mean.data, rstd.data, true, d);
 }
 
-void batchnorm2d_forward_eval(TensorView out, TensorView inp, TensorView weight, TensorView bias,
-                              TensorView running_mean, TensorView running_var, float eps) {
-  const char* op = "batchnorm2d_forward_eval";
+void batchnorm_forward_eval(TensorView out, TensorView inp, TensorView weight, TensorView bias,
+                            TensorView running_mean, TensorView running_var, float eps) {
+  const char* op = "batchnorm_forward_eval";
   const auto d = check_bn(op, inp, out, weight, bias);
   check_numel(op, "running_mean", running_mean, d.C);
   check_numel(op, "running_var", running_var, d.C);
-  parallel_for(d.N * d.C, 16, [&](int64_t a, int64_t b) {
-    for (int64_t nc = a; nc < b; ++nc) {
-      const int64_t c = nc % d.C;
-      const float r = 1.0f / std::sqrt(running_var.data[c] + eps);
-      const float g = (weight.empty() ? 1.0f : weight.data[c]) * r;
-      const float sh = (bias.empty() ? 0.0f : bias.data[c]) - running_mean.data[c] * g;
-      const float* x = inp.data + nc * d.S;
-      float* y = out.data + nc * d.S;
-      for (int64_t s = 0; s < d.S; ++s) y[s] = x[s] * g + sh;
-    }
-  });
+  std::vector<float> scale(static_cast<size_t>(d.C)), shift(scale.size());
+  for (int64_t c = 0; c < d.C; ++c) {
+    const float r = 1.0f / std::sqrt(running_var.data[c] + eps);
+    scale[c] = (weight.empty() ? 1.0f : weight.data[c]) * r;
+    shift[c] = (bias.empty() ? 0.0f : bias.data[c]) - running_mean.data[c] * scale[c];
+  }
+  apply_affine(out, inp, scale.data(), shift.data(), d);
 }
 
-// dinp += dy g / sqrt(rv + eps); dweight += sum dy xhat (xhat from running stats).
-void batchnorm2d_backward_eval(TensorView dinp, TensorView dweight, TensorView dbias,
-                               TensorView dout, TensorView inp, TensorView weight,
-                               TensorView running_mean, TensorView running_var, float eps) {
-  const char* op = "batchnorm2d_backward_eval";
+void batchnorm_backward_eval(TensorView dinp, TensorView dweight, TensorView dbias, TensorView dout,
+                             TensorView inp, TensorView weight, TensorView running_mean,
+                             TensorView running_var, float eps) {
+  const char* op = "batchnorm_backward_eval";
   const auto d = check_bn(op, inp, dout, weight, dbias);
   check_numel(op, "running_mean", running_mean, d.C);
   check_numel(op, "running_var", running_var, d.C);
   if (!dweight.empty()) check_numel(op, "dweight", dweight, d.C);
   if (!dinp.empty()) check_same_shape(op, "dinp", dinp, "inp", inp);
-  parallel_for(d.C, 1, [&](int64_t c0, int64_t c1) {
-    for (int64_t c = c0; c < c1; ++c) {
-      const float r = 1.0f / std::sqrt(running_var.data[c] + eps);
-      const float mu = running_mean.data[c];
-      const float g = (weight.empty() ? 1.0f : weight.data[c]) * r;
-      double sg = 0.0, sgx = 0.0;
-      for (int64_t n = 0; n < d.N; ++n) {
-        const float* x = inp.data + (n * d.C + c) * d.S;
-        const float* dy = dout.data + (n * d.C + c) * d.S;
-        for (int64_t s = 0; s < d.S; ++s) {
-          sg += dy[s];
-          sgx += dy[s] * (x[s] - mu) * r;
-          if (!dinp.empty()) dinp.data[(n * d.C + c) * d.S + s] += dy[s] * g;
-        }
-      }
-      if (!dweight.empty()) dweight.data[c] += static_cast<float>(sgx);
-      if (!dbias.empty()) dbias.data[c] += static_cast<float>(sg);
-    }
-  });
+  std::vector<float> rstd(static_cast<size_t>(d.C));
+  for (int64_t c = 0; c < d.C; ++c) rstd[c] = 1.0f / std::sqrt(running_var.data[c] + eps);
+  backward_rows(dinp, dweight, dbias, dout, inp, weight, running_mean.data, rstd.data(), false, d);
 }
 
 }  // namespace vlmhrl::model

@@ -2,10 +2,9 @@
 // §5.16), and sampling.
 #include "vlmhrl/model/ops/categorical.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
-
-#include "vlmhrl/model/ops/softmax.h"
 
 namespace vlmhrl::model {
 
@@ -28,22 +27,27 @@ void categorical_forward(TensorView logp, TensorView logp_action, TensorView ent
   check_shape(op, "logits", logits, {-1, -1});
   const int64_t B = logits.shape[0], A = logits.shape[1];
   check_same_shape(op, "logp", logp, "logits", logits);
-  log_softmax_forward(logp, logits);
   if (!logp_action.empty()) {
     check_numel(op, "logp_action", logp_action, B);
     check_actions(op, actions, B, A);
-    for (int64_t b = 0; b < B; ++b) logp_action.data[b] = logp.data[b * A + actions[b]];
   }
-  if (!entropy.empty()) {
-    check_numel(op, "entropy", entropy, B);
-    for (int64_t b = 0; b < B; ++b) {
-      float h = 0.0f;
-      for (int64_t k = 0; k < A; ++k) {
-        const float l = logp.data[b * A + k];
-        h -= std::exp(l) * l;
-      }
-      entropy.data[b] = h;
+  if (!entropy.empty()) check_numel(op, "entropy", entropy, B);
+  for (int64_t b = 0; b < B; ++b) {
+    const float* z = logits.data + b * A;
+    float* l = logp.data + b * A;
+    float mx = z[0];
+    for (int64_t k = 1; k < A; ++k) mx = std::max(mx, z[k]);
+    double s = 0.0;
+    for (int64_t k = 0; k < A; ++k) s += std::exp(static_cast<double>(z[k] - mx));
+    const double lse = mx + std::log(s);
+    double h = 0.0;
+    for (int64_t k = 0; k < A; ++k) {
+      l[k] = static_cast<float>(z[k] - lse);
+      const double p = std::exp(static_cast<double>(l[k]));
+      if (p > 0.0) h -= p * l[k];
     }
+    if (!logp_action.empty()) logp_action.data[b] = l[actions[b]];
+    if (!entropy.empty()) entropy.data[b] = static_cast<float>(h);
   }
 }
 
@@ -63,39 +67,49 @@ void categorical_backward(TensorView dlogits, TensorView dlogp_action, TensorVie
   for (int64_t b = 0; b < B; ++b) {
     const float* l = logp.data + b * A;
     float* dz = dlogits.data + b * A;
-    if (!dlogp_action.empty()) {
-      const float c = dlogp_action.data[b];
-      for (int64_t k = 0; k < A; ++k) dz[k] -= c * std::exp(l[k]);
-      dz[actions[b]] += c;
+    const double c_lp = dlogp_action.empty() ? 0.0 : dlogp_action.data[b];
+    const double c_h = dentropy.empty() ? 0.0 : dentropy.data[b];
+    double h = 0.0;
+    if (c_h != 0.0) {
+      for (int64_t k = 0; k < A; ++k) {
+        const double p = std::exp(static_cast<double>(l[k]));
+        if (p > 0.0) h -= p * l[k];
+      }
     }
-    if (!dentropy.empty()) {
-      float h = 0.0f;
-      for (int64_t k = 0; k < A; ++k) h -= std::exp(l[k]) * l[k];
-      const float c = dentropy.data[b];
-      for (int64_t k = 0; k < A; ++k) dz[k] -= c * std::exp(l[k]) * (l[k] + h);
+    for (int64_t k = 0; k < A; ++k) {
+      const double p = std::exp(static_cast<double>(l[k]));
+      double d = 0.0;
+      if (c_lp != 0.0) d += c_lp * ((k == actions[b] ? 1.0 : 0.0) - p);
+      if (c_h != 0.0 && p > 0.0) d -= c_h * p * (l[k] + h);
+      dz[k] += static_cast<float>(d);
     }
   }
 }
 
-int32_t categorical_sample(const float* logp, int64_t num_actions, Rng& rng) {
-  const double u = rng.uniform_double();
+int32_t categorical_sample(const float* logp, int64_t num_actions, double u) {
   double total = 0.0;
   for (int64_t k = 0; k < num_actions; ++k) total += std::exp(static_cast<double>(logp[k]));
+  u *= total;  // the row's probabilities need not sum to 1 exactly
   double acc = 0.0;
   int32_t last_positive = 0;
   for (int64_t k = 0; k < num_actions; ++k) {
-    const double p = std::exp(static_cast<double>(logp[k])) / total;
-    if (p > 0.0) last_positive = static_cast<int32_t>(k);
+    const double p = std::exp(static_cast<double>(logp[k]));
+    if (!(p > 0.0)) continue;
+    last_positive = static_cast<int32_t>(k);
     acc += p;
-    if (u < acc) return static_cast<int32_t>(k);
+    if (u < acc) return last_positive;
   }
-  return last_positive;  // u within rounding of 1
+  return last_positive;  // u within rounding of the total
 }
 
-int32_t categorical_argmax(const float* logp, int64_t num_actions) {
+int32_t categorical_sample(const float* logp, int64_t num_actions, Rng& rng) {
+  return categorical_sample(logp, num_actions, rng.uniform_double());
+}
+
+int32_t categorical_argmax(const float* values, int64_t num_actions) {
   int64_t best = 0;
   for (int64_t k = 1; k < num_actions; ++k) {
-    if (logp[k] > logp[best]) best = k;
+    if (values[k] > values[best]) best = k;
   }
   return static_cast<int32_t>(best);
 }

@@ -1,13 +1,13 @@
-// Conv2d 3x3, stride 1, padding 1, as im2col + one GEMM over the whole batch
+// Conv2d 3x3, stride 1, padding 1, channel-last, as im2col + one GEMM over the whole batch
 // (docs/design/backward.md §5.12).
-//   cols [N*H*W, C*9];  Y_nhwc [N*H*W, O] = cols W^T (+ b);  out = Y_nhwc transposed to NCHW.
-//   Backward: dY_nhwc = dout transposed; dW += dY^T cols; dcols = dY W; dinp += col2im(dcols).
+//   cols [N*H*W, 9C];  out [N*H*W, O] = cols W^T + b   (W the weight as an [O, 9C] matrix).
+//   Backward: dW += dout^T cols; dcols = dout W; dinp += col2im(dcols).
 #include "vlmhrl/model/ops/conv.h"
 
 #include <cstring>
 
 #include "../scratch.h"
-#include "vlmhrl/model/gemm.h"
+#include "vlmhrl/model/ops/linear.h"
 #include "vlmhrl/model/threads.h"
 
 namespace vlmhrl::model {
@@ -15,122 +15,157 @@ namespace vlmhrl::model {
 namespace {
 
 struct ConvDims {
-  int64_t N, C, H, W, O;
+  int64_t N, H, W, C, O;
+  int64_t rows() const { return N * H * W; }
+  int64_t k() const { return 9 * C; }
 };
 
-ConvDims check_conv(const char* op, TensorView inp_like, TensorView y, TensorView cols,
-                    TensorView weight, TensorView bias, bool inp_is_cols) {
-  check_shape(op, "weight", weight, {-1, -1, 3, 3});
-  const int64_t O = weight.shape[0], C = weight.shape[1];
-  check_shape(op, "out/dout", y, {-1, O, -1, -1});
-  const int64_t N = y.shape[0], H = y.shape[2], W = y.shape[3];
-  if (!inp_is_cols) check_shape(op, "inp", inp_like, {N, C, H, W});
-  check_shape(op, "cols", cols, {N * H * W, C * 9});
+// The weight's shape for the layout: [O,C,3,3] or [O,3,3,C].
+ConvDims check_conv(const char* op, TensorView y, TensorView cols, TensorView weight,
+                    TensorView bias, ConvLayout layout) {
+  int64_t O = 0, C = 0;
+  if (layout == ConvLayout::kOIHW) {
+    check_shape(op, "weight", weight, {-1, -1, 3, 3});
+    O = weight.shape[0], C = weight.shape[1];
+  } else {
+    check_shape(op, "weight", weight, {-1, 3, 3, -1});
+    O = weight.shape[0], C = weight.shape[3];
+  }
+  check_shape(op, "out/dout", y, {-1, -1, -1, O});
+  const ConvDims d{y.shape[0], y.shape[1], y.shape[2], C, O};
+  check_shape(op, "cols", cols, {d.rows(), 9 * C});
   if (!bias.empty()) check_numel(op, "bias", bias, O);
-  return {N, C, H, W, O};
+  return d;
+}
+
+TensorView as_matrix(TensorView weight, const ConvDims& d) {
+  return TensorView(weight.data, {d.O, d.k()});
+}
+
+// Calls move(uv, cell) for the 9 neighbours uv = u*3+v of output row r; cell is the input
+// cell's row in [N*H*W, C], or -1 outside the image (the zero padding).
+template <class Move>
+void for_each_neighbour(const ConvDims& d, int64_t r, Move move) {
+  const int64_t p = r % (d.H * d.W), n = r / (d.H * d.W), i = p / d.W, j = p % d.W;
+  for (int64_t u = 0; u < 3; ++u) {
+    for (int64_t v = 0; v < 3; ++v) {
+      const int64_t ii = i + u - 1, jj = j + v - 1;
+      const bool inside = ii >= 0 && ii < d.H && jj >= 0 && jj < d.W;
+      move(u * 3 + v, inside ? (n * d.H + ii) * d.W + jj : -1);
+    }
+  }
+}
+
+// One cell's C channels into a cols row (zeros for padding). The models' widths are
+// compile-time sizes here, so the copy is a few inlined vector moves instead of a library call
+// per neighbour (9 per output cell).
+template <int64_t Width>
+inline void copy_cell_fixed(float* dst, const float* src) {
+  if (src) {
+    std::memcpy(dst, src, Width * sizeof(float));
+  } else {
+    std::memset(dst, 0, Width * sizeof(float));
+  }
+}
+inline void copy_cell(float* dst, const float* src, int64_t C) {
+  switch (C) {
+    case 64:
+      return copy_cell_fixed<64>(dst, src);
+    case 128:
+      return copy_cell_fixed<128>(dst, src);
+    case 256:
+      return copy_cell_fixed<256>(dst, src);
+    default:
+      if (src) {
+        std::memcpy(dst, src, static_cast<size_t>(C) * sizeof(float));
+      } else {
+        std::memset(dst, 0, static_cast<size_t>(C) * sizeof(float));
+      }
+  }
 }
 
 }  // namespace
 
-void im2col_3x3(TensorView cols, TensorView inp) {
+void im2col_3x3(TensorView cols, TensorView inp, ConvLayout layout) {
   check_shape("im2col_3x3", "inp", inp, {-1, -1, -1, -1});
-  const int64_t N = inp.shape[0], C = inp.shape[1], H = inp.shape[2], W = inp.shape[3];
-  check_shape("im2col_3x3", "cols", cols, {N * H * W, C * 9});
-  parallel_for(N * H, 8, [&](int64_t r0, int64_t r1) {
+  const ConvDims d{inp.shape[0], inp.shape[1], inp.shape[2], inp.shape[3], 0};
+  check_shape("im2col_3x3", "cols", cols, {d.rows(), d.k()});
+  const int64_t C = d.C;
+  parallel_for(d.rows(), 64, [&](int64_t r0, int64_t r1) {
     for (int64_t r = r0; r < r1; ++r) {
-      const int64_t n = r / H, i = r % H;
-      for (int64_t j = 0; j < W; ++j) {
-        float* row = cols.data + ((n * H + i) * W + j) * C * 9;
-        for (int64_t c = 0; c < C; ++c) {
-          const float* img = inp.data + (n * C + c) * H * W;
-          for (int64_t u = 0; u < 3; ++u) {
-            const int64_t ii = i + u - 1;
-            for (int64_t v = 0; v < 3; ++v) {
-              const int64_t jj = j + v - 1;
-              row[c * 9 + u * 3 + v] =
-                  (ii >= 0 && ii < H && jj >= 0 && jj < W) ? img[ii * W + jj] : 0.0f;
-            }
-          }
+      float* row = cols.data + r * d.k();
+      for_each_neighbour(d, r, [&](int64_t uv, int64_t cell) {
+        const float* src = cell < 0 ? nullptr : inp.data + cell * C;
+        if (layout == ConvLayout::kOHWI) {
+          copy_cell(row + uv * C, src, C);
+        } else {
+          for (int64_t c = 0; c < C; ++c) row[c * 9 + uv] = src ? src[c] : 0.0f;
         }
-      }
+      });
     }
   });
 }
 
 void conv2d_3x3_forward(TensorView out, TensorView cols, TensorView inp, TensorView weight,
-                        TensorView bias) {
-  const auto d = check_conv("conv2d_3x3_forward", inp, out, cols, weight, bias, false);
-  const int64_t HW = d.H * d.W, K = d.C * 9;
-  im2col_3x3(cols, inp);
-  float* y = detail::scratch_floats(0, static_cast<size_t>(d.N * HW * d.O));  // [N*HW, O]
-  gemm(false, true, d.N * HW, d.O, K, 1.0f, cols.data, K, weight.data, K, 0.0f, y, d.O);
-  parallel_for(d.N * d.O, 16, [&](int64_t a, int64_t b) {
-    for (int64_t no = a; no < b; ++no) {
-      const int64_t n = no / d.O, o = no % d.O;
-      const float bo = bias.empty() ? 0.0f : bias.data[o];
-      float* dst = out.data + no * HW;
-      const float* src = y + n * HW * d.O + o;
-      for (int64_t s = 0; s < HW; ++s) dst[s] = src[s * d.O] + bo;
+                        TensorView bias, ConvLayout layout) {
+  const auto d = check_conv("conv2d_3x3_forward", out, cols, weight, bias, layout);
+  check_shape("conv2d_3x3_forward", "inp", inp, {d.N, d.H, d.W, d.C});
+  im2col_3x3(cols, inp, layout);
+  linear_forward(TensorView(out.data, {d.rows(), d.O}), cols, as_matrix(weight, d), bias);
+}
+
+void conv2d_3x3_backward(TensorView dinp, TensorView dweight, TensorView dbias, TensorView dout,
+                         TensorView cols, TensorView weight, ConvLayout layout) {
+  const char* op = "conv2d_3x3_backward";
+  const auto d = check_conv(op, dout, cols, weight, dbias, layout);
+  if (!dinp.empty()) check_shape(op, "dinp", dinp, {d.N, d.H, d.W, d.C});
+  if (!dweight.empty()) check_same_shape(op, "dweight", dweight, "weight", weight);
+  const int64_t M = d.rows(), K = d.k(), C = d.C;
+  const TensorView dy(dout.data, {M, d.O});
+  const TensorView W = as_matrix(weight, d);
+  linear_backward({}, dweight.empty() ? TensorView() : as_matrix(dweight, d), dbias, dy, cols, W);
+  if (dinp.empty()) return;
+  float* dcols = detail::scratch_floats(0, static_cast<size_t>(M * K));
+  linear_backward_input_set(TensorView(dcols, {M, K}), dy, W);
+  // col2im: each image's cells gather from the (up to 9) output cells that read them; images
+  // are independent, so the batch splits across threads without races.
+  const int64_t HW = d.H * d.W;
+  parallel_for(d.N, 1, [&](int64_t n0, int64_t n1) {
+    for (int64_t r = n0 * HW; r < n1 * HW; ++r) {
+      const float* row = dcols + r * K;
+      for_each_neighbour(d, r, [&](int64_t uv, int64_t cell) {
+        if (cell < 0) return;
+        float* dst = dinp.data + cell * C;
+        if (layout == ConvLayout::kOHWI) {
+          const float* src = row + uv * C;
+          for (int64_t c = 0; c < C; ++c) dst[c] += src[c];
+        } else {
+          for (int64_t c = 0; c < C; ++c) dst[c] += row[c * 9 + uv];
+        }
+      });
     }
   });
 }
 
-void conv2d_3x3_backward(TensorView dinp, TensorView dweight, TensorView dbias, TensorView dout,
-                         TensorView cols, TensorView weight) {
-  const auto d = check_conv("conv2d_3x3_backward", TensorView(), dout, cols, weight, dbias, true);
-  if (!dinp.empty()) check_shape("conv2d_3x3_backward", "dinp", dinp, {d.N, d.C, d.H, d.W});
-  if (!dweight.empty()) {
-    check_same_shape("conv2d_3x3_backward", "dweight", dweight, "weight", weight);
-  }
-  const int64_t HW = d.H * d.W, K = d.C * 9;
-  if (!dbias.empty()) {
-    parallel_for(d.O, 16, [&](int64_t o0, int64_t o1) {
-      for (int64_t o = o0; o < o1; ++o) {
-        float s = 0.0f;
-        for (int64_t n = 0; n < d.N; ++n) {
-          const float* g = dout.data + (n * d.O + o) * HW;
-          for (int64_t k = 0; k < HW; ++k) s += g[k];
-        }
-        dbias.data[o] += s;
-      }
-    });
-  }
-  if (dweight.empty() && dinp.empty()) return;
-  float* dy = detail::scratch_floats(0, static_cast<size_t>(d.N * HW * d.O));  // [N*HW, O]
-  parallel_for(d.N * HW, 16, [&](int64_t r0, int64_t r1) {
-    for (int64_t r = r0; r < r1; ++r) {
-      const int64_t n = r / HW, s = r % HW;
-      for (int64_t o = 0; o < d.O; ++o) dy[r * d.O + o] = dout.data[(n * d.O + o) * HW + s];
-    }
-  });
-  if (!dweight.empty()) {  // [O, K] += dY^T [O, N*HW] cols [N*HW, K]
-    gemm(true, false, d.O, K, d.N * HW, 1.0f, dy, d.O, cols.data, K, 1.0f, dweight.data, K);
-  }
-  if (dinp.empty()) return;
-  float* dcols = detail::scratch_floats(1, static_cast<size_t>(d.N * HW * K));
-  gemm(false, false, d.N * HW, K, d.O, 1.0f, dy, d.O, weight.data, K, 0.0f, dcols, K);
-  // col2im: each image's input pixels gather from the (up to 9) output positions that read
-  // them; images are independent, so the batch splits across threads without races.
-  parallel_for(d.N, 1, [&](int64_t n0, int64_t n1) {
-    for (int64_t n = n0; n < n1; ++n) {
-      for (int64_t i = 0; i < d.H; ++i) {
-        for (int64_t j = 0; j < d.W; ++j) {
-          const float* row = dcols + ((n * d.H + i) * d.W + j) * K;
-          for (int64_t c = 0; c < d.C; ++c) {
-            float* img = dinp.data + (n * d.C + c) * HW;
-            for (int64_t u = 0; u < 3; ++u) {
-              const int64_t ii = i + u - 1;
-              if (ii < 0 || ii >= d.H) continue;
-              for (int64_t v = 0; v < 3; ++v) {
-                const int64_t jj = j + v - 1;
-                if (jj >= 0 && jj < d.W) img[ii * d.W + jj] += row[c * 9 + u * 3 + v];
-              }
-            }
-          }
-        }
-      }
-    }
-  });
+void conv3x3_repack_ohwi(TensorView ohwi, TensorView weight) {
+  check_shape("conv3x3_repack_ohwi", "weight", weight, {-1, -1, 3, 3});
+  const int64_t O = weight.shape[0], C = weight.shape[1];
+  check_shape("conv3x3_repack_ohwi", "ohwi", ohwi, {O, 3, 3, C});
+  for (int64_t o = 0; o < O; ++o)
+    for (int64_t c = 0; c < C; ++c)
+      for (int64_t uv = 0; uv < 9; ++uv)
+        ohwi.data[(o * 9 + uv) * C + c] = weight.data[(o * C + c) * 9 + uv];
+}
+
+void conv3x3_add_ohwi_grad(TensorView dweight, TensorView dohwi) {
+  if (dweight.empty()) return;
+  check_shape("conv3x3_add_ohwi_grad", "dweight", dweight, {-1, -1, 3, 3});
+  const int64_t O = dweight.shape[0], C = dweight.shape[1];
+  check_shape("conv3x3_add_ohwi_grad", "dohwi", dohwi, {O, 3, 3, C});
+  for (int64_t o = 0; o < O; ++o)
+    for (int64_t c = 0; c < C; ++c)
+      for (int64_t uv = 0; uv < 9; ++uv)
+        dweight.data[(o * C + c) * 9 + uv] += dohwi.data[(o * 9 + uv) * C + c];
 }
 
 }  // namespace vlmhrl::model

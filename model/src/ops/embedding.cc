@@ -51,16 +51,18 @@ void embedding_backward(TensorView dtable, TensorView dout, std::span<const int3
 }
 
 namespace {
-// Returns K (channels per cell) after checking out/dout [N,C,H,W] against image and table.
+// Returns K (bytes per cell) after checking out/dout [R, C] against image and table.
 int64_t check_bow(const char* op, TensorView y, std::span<const uint8_t> image, TensorView table,
                   int64_t max_value) {
   check_shape(op, "table", table, {-1, -1});
-  check_shape(op, "out/dout", y, {-1, table.shape[1], -1, -1});
-  const int64_t cells = y.shape[0] * y.shape[2] * y.shape[3];
+  check_present(op, "out/dout", y);
+  if (!(y.cols() == table.shape[1]))
+    fail_arg(op, "out " + y.str() + " must have the table's " + std::to_string(table.shape[1]) +
+                     " channels last");
+  const int64_t cells = y.rows();
   if (!(cells > 0 && static_cast<int64_t>(image.size()) % cells == 0))
-    fail_arg(op, "image holds " + std::to_string(image.size()) +
-                     " bytes, not a multiple of N*H*W = " + std::to_string(cells) + " for out " +
-                     y.str());
+    fail_arg(op, "image holds " + std::to_string(image.size()) + " bytes, not a multiple of the " +
+                     std::to_string(cells) + " cells of out " + y.str());
   const int64_t K = static_cast<int64_t>(image.size()) / cells;
   for (size_t i = 0; i < image.size(); ++i) {
     const int64_t idx = image[i] + static_cast<int64_t>(i % static_cast<size_t>(K)) * max_value;
@@ -75,16 +77,15 @@ int64_t check_bow(const char* op, TensorView y, std::span<const uint8_t> image, 
 void bow_embedding_forward(TensorView out, std::span<const uint8_t> image, TensorView table,
                            int64_t max_value) {
   const int64_t K = check_bow("bow_embedding_forward", out, image, table, max_value);
-  const int64_t N = out.shape[0], C = out.shape[1], HW = out.shape[2] * out.shape[3];
-  for (int64_t n = 0; n < N; ++n) {
-    for (int64_t s = 0; s < HW; ++s) {
-      const uint8_t* cell = image.data() + (n * HW + s) * K;
-      float* o = out.data + n * C * HW + s;
-      for (int64_t c = 0; c < C; ++c) o[c * HW] = 0.0f;
-      for (int64_t k = 0; k < K; ++k) {
-        const float* row = table.data + (cell[k] + k * max_value) * C;
-        for (int64_t c = 0; c < C; ++c) o[c * HW] += row[c];
-      }
+  const int64_t R = out.rows(), C = out.cols();
+  for (int64_t r = 0; r < R; ++r) {
+    const uint8_t* cell = image.data() + r * K;
+    float* o = out.data + r * C;
+    const float* first = table.data + static_cast<int64_t>(cell[0]) * C;
+    for (int64_t c = 0; c < C; ++c) o[c] = first[c];
+    for (int64_t k = 1; k < K; ++k) {
+      const float* row = table.data + (cell[k] + k * max_value) * C;
+      for (int64_t c = 0; c < C; ++c) o[c] += row[c];
     }
   }
 }
@@ -93,15 +94,13 @@ void bow_embedding_backward(TensorView dtable, TensorView dout, std::span<const 
                             int64_t max_value) {
   if (dtable.empty()) return;
   const int64_t K = check_bow("bow_embedding_backward", dout, image, dtable, max_value);
-  const int64_t N = dout.shape[0], C = dout.shape[1], HW = dout.shape[2] * dout.shape[3];
-  for (int64_t n = 0; n < N; ++n) {
-    for (int64_t s = 0; s < HW; ++s) {
-      const uint8_t* cell = image.data() + (n * HW + s) * K;
-      const float* g = dout.data + n * C * HW + s;
-      for (int64_t k = 0; k < K; ++k) {
-        float* row = dtable.data + (cell[k] + k * max_value) * C;
-        for (int64_t c = 0; c < C; ++c) row[c] += g[c * HW];
-      }
+  const int64_t R = dout.rows(), C = dout.cols();
+  for (int64_t r = 0; r < R; ++r) {
+    const uint8_t* cell = image.data() + r * K;
+    const float* g = dout.data + r * C;
+    for (int64_t k = 0; k < K; ++k) {
+      float* row = dtable.data + (cell[k] + k * max_value) * C;
+      for (int64_t c = 0; c < C; ++c) row[c] += g[c];
     }
   }
 }

@@ -96,7 +96,8 @@ void gru_forward(TensorView out, TensorView cache, TensorView x, TensorView h0, 
 
 // Per step, from the top: dn = dh (1-z); dz = dh (h-n); da_n = dn (1-n^2); da_r = da_n hn r(1-r);
 // da_z = dz z(1-z); input side [da_r, da_z, da_n], hidden side [da_r, da_z, da_n r];
-// dh_prev = dh z + W_hh^T (hidden side).
+// dh_prev = dh z + (hidden side) W_hh. Only dh_prev runs step by step: the weight and bias
+// gradients of both sides are one product each over all B*L rows at the end.
 void gru_backward(TensorView dx, TensorView dh0, TensorView dw_ih, TensorView dw_hh,
                   TensorView db_ih, TensorView db_hh, TensorView dout, TensorView cache,
                   TensorView x, TensorView h0, TensorView out, TensorView w_ih, TensorView w_hh) {
@@ -110,8 +111,8 @@ void gru_backward(TensorView dx, TensorView dh0, TensorView dw_ih, TensorView dw
   if (!db_ih.empty()) check_numel(op, "db_ih", db_ih, 3 * d.H);
   if (!db_hh.empty()) check_numel(op, "db_hh", db_hh, 3 * d.H);
   const int64_t B = d.B, L = d.L, H = d.H, G = 3 * H;
-  float* dgi = detail::scratch_floats(0, static_cast<size_t>(B * L * G));
-  float* dgh = detail::scratch_floats(1, static_cast<size_t>(B * G));
+  float* dgi = detail::scratch_floats(0, static_cast<size_t>(B * L * G));  // [B*L, 3H]
+  float* dgh = detail::scratch_floats(1, static_cast<size_t>(B * L * G));  // [B*L, 3H]
   float* dh = detail::scratch_floats(2, static_cast<size_t>(2 * B * H));
   float* dh_next = dh + B * H;
   std::memset(dh_next, 0, sizeof(float) * static_cast<size_t>(B * H));
@@ -122,7 +123,7 @@ void gru_backward(TensorView dx, TensorView dh0, TensorView dw_ih, TensorView dw
       const float* cch = cache.data + (b * L + t) * 4 * H;
       const float* g = dout.data + (b * L + t) * H;
       float* gi = dgi + (b * L + t) * G;
-      float* gh = dgh + b * G;
+      float* gh = dgh + (b * L + t) * G;
       for (int64_t j = 0; j < H; ++j) {
         const float r = cch[j], z = cch[H + j], n = cch[2 * H + j], hn = cch[3 * H + j];
         const float hprev = hp ? hp[b * ldh + j] : 0.0f;
@@ -139,24 +140,39 @@ void gru_backward(TensorView dx, TensorView dh0, TensorView dw_ih, TensorView dw
         dh[b * H + j] = dhj * z;
       }
     }
-    // dh_prev = dh z + gh W_hh  [B,3H] x [3H,H]
-    gemm(false, false, B, H, G, 1.0f, dgh, G, w_hh.data, H, 1.0f, dh, H);
+    if (t == 0 && dh0.empty()) break;  // nothing reads h0's gradient
+    // dh_prev = dh z + gh W_hh  [B,3H] x [3H,H]; the step's rows of dgh have stride L*3H.
+    gemm(false, false, B, H, G, 1.0f, dgh + t * G, L * G, w_hh.data, H, 1.0f, dh, H);
     std::memcpy(dh_next, dh, sizeof(float) * static_cast<size_t>(B * H));
-    if (!dw_hh.empty() && hp) {
-      gemm(true, false, G, H, B, 1.0f, dgh, G, hp, ldh, 1.0f, dw_hh.data, H);
-    }
-    add_col_sums(db_hh, dgh, B, G, G);
   }
   if (!dh0.empty()) {
     for (int64_t i = 0; i < B * H; ++i) dh0.data[i] += dh_next[i];
   }
+  const int64_t R = B * L;
   if (!dx.empty()) {
-    gemm(false, false, B * L, d.I, G, 1.0f, dgi, G, w_ih.data, d.I, 1.0f, dx.data, d.I);
+    gemm(false, false, R, d.I, G, 1.0f, dgi, G, w_ih.data, d.I, 1.0f, dx.data, d.I);
   }
   if (!dw_ih.empty()) {
-    gemm(true, false, G, d.I, B * L, 1.0f, dgi, G, x.data, d.I, 1.0f, dw_ih.data, d.I);
+    gemm(true, false, G, d.I, R, 1.0f, dgi, G, x.data, d.I, 1.0f, dw_ih.data, d.I);
   }
-  add_col_sums(db_ih, dgi, B * L, G, G);
+  add_col_sums(db_ih, dgi, R, G, G);
+  if (!dw_hh.empty()) {  // rows of h_prev: h0 (or zeros) at t = 0, else out[:, t-1]
+    float* hprev = detail::scratch_floats(3, static_cast<size_t>(R * H));
+    for (int64_t b = 0; b < B; ++b) {
+      for (int64_t t = 0; t < L; ++t) {
+        float* dst = hprev + (b * L + t) * H;
+        const float* src =
+            t > 0 ? out.data + (b * L + t - 1) * H : (h0.empty() ? nullptr : h0.data + b * H);
+        if (src) {
+          std::memcpy(dst, src, sizeof(float) * static_cast<size_t>(H));
+        } else {
+          std::memset(dst, 0, sizeof(float) * static_cast<size_t>(H));
+        }
+      }
+    }
+    gemm(true, false, G, H, R, 1.0f, dgh, G, hprev, H, 1.0f, dw_hh.data, H);
+  }
+  add_col_sums(db_hh, dgh, R, G, G);
 }
 
 void sequence_last_forward(TensorView out, TensorView seq, std::span<const int32_t> lengths) {
@@ -218,12 +234,12 @@ void lstm_cell_forward(TensorView h_out, TensorView c_out, TensorView gates, Ten
   const int64_t B = d.B, H = d.H, G = 4 * H;
   float* a = gates.data;
   fill_bias(a, B, G, b_ih);
+  gemm(false, true, B, G, d.I, 1.0f, x.data, d.I, w_ih.data, d.I, 1.0f, a, G);
   if (!b_hh.empty()) {
     for (int64_t r = 0; r < B; ++r) {
       for (int64_t k = 0; k < G; ++k) a[r * G + k] += b_hh.data[k];
     }
   }
-  gemm(false, true, B, G, d.I, 1.0f, x.data, d.I, w_ih.data, d.I, 1.0f, a, G);
   gemm(false, true, B, G, H, 1.0f, h.data, H, w_hh.data, H, 1.0f, a, G);
   for (int64_t b = 0; b < B; ++b) {
     float* g = a + b * G;

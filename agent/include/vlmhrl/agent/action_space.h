@@ -25,6 +25,13 @@ class ActionSpace {
   // Actor output of task subgoal i.
   int action(int subgoal) const { return actions_.at(static_cast<size_t>(subgoal)); }
   const std::vector<int32_t>& actions() const { return actions_; }
+  // Task subgoal of actor output a; throws std::out_of_range for a masked output.
+  int subgoal(int action) const;
+  // The task subgoal drawn from one row of actor log-probabilities with the uniform u in
+  // [0, 1) (the engine's categorical sampler: masked outputs have probability 0), or the most
+  // likely one.
+  int sample_subgoal(const float* logp_row, double u) const;
+  int greedy_subgoal(const float* logp_row) const;
   // One byte per actor output (nonzero = allowed), or empty when everything is allowed.
   std::span<const uint8_t> mask() const { return mask_; }
   // Probabilities of the task's subgoals from one row of actor log-probabilities.

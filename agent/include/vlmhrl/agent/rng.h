@@ -1,11 +1,11 @@
 // The agent's seeded generator (the engine's xoshiro256**, model::Rng) with a state that can
-// be saved in checkpoints, and the sampling helpers built on it. The same seed gives the same
+// be saved in checkpoints. Draws from the policy go through ActionSpace (action_space.h) to the
+// engine's categorical sampler. The same seed gives the same
 // draws on any machine and standard library.
 #pragma once
 
 #include <array>
 #include <cstdint>
-#include <span>
 
 #include "vlmhrl/model/rng.h"
 
@@ -29,11 +29,5 @@ class AgentRng {
 
 // A 64-bit mix of two values (splitmix64 finaliser), for deriving seeds.
 uint64_t mix_seed(uint64_t a, uint64_t b);
-
-// Index drawn from probabilities p (inverse CDF with one uniform; entries <= 0 are never
-// drawn; p need not be normalised exactly).
-int sample_index(std::span<const float> p, AgentRng& rng);
-// First index of the largest value.
-int argmax_index(std::span<const float> p);
 
 }  // namespace vlmhrl::agent

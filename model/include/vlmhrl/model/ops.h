@@ -27,4 +27,3 @@
 #include "vlmhrl/model/ops/pool.h"
 #include "vlmhrl/model/ops/ppo.h"
 #include "vlmhrl/model/ops/rnn.h"
-#include "vlmhrl/model/ops/softmax.h"

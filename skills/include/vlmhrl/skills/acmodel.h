@@ -2,10 +2,11 @@
 // "bow_endpool_res", GRU instruction encoder (128), two FiLM blocks with residuals, global
 // max-pool, LSTMCell memory (128), actor and critic heads. 1,270,536 trainable parameters.
 //
-// Activations are kept channel-last ([B, 49 cells, 128 channels], cell = view_x * 7 + view_y)
-// so that the 3x3 convolutions are one im2col + matrix product with no transposes. The
-// parameters keep the PyTorch shapes of the reference (conv weights [O, C, 3, 3]); a permuted
-// copy of each conv weight is refreshed by params_changed().
+// Every layer is an engine op (model/ops: bag-of-words embedding, conv 3x3, batchnorm, FiLM,
+// global max-pool, GRU, LSTM cell, linear, activations); this class only wires them. Images
+// are channel-last ([B, 49 cells, 128 channels], cell = view_x * 7 + view_y), as the ops take
+// them. The parameters keep the PyTorch shapes of the reference (conv weights [O, C, 3, 3]);
+// the packed copy of each conv weight the product reads is refreshed by params_changed().
 //
 // One forward call is one time step for B samples. Training unrolls R steps (BPTT) by keeping
 // one StepCache per step and calling backward() from the last step to the first, passing the
@@ -52,7 +53,7 @@ struct StepInput {
 struct StepCache {
   int B = 0, L = 0;
   bool train = true;
-  std::vector<int32_t> bow_idx;           // [B*49*3] rows of the BOW table
+  std::vector<uint8_t> obs;               // [B*147] (the embedding's backward reads them)
   std::vector<int32_t> words;             // [B*L]
   std::vector<int32_t> lens;              // [B]
   std::vector<float> mask;                // [B]
@@ -68,7 +69,7 @@ struct StepCache {
   std::vector<float> wemb, gru_h, gru_gates;           // [B*L*128], [B*L*128], [B*L*512]
   std::vector<float> instr_emb;                        // [B*128]
   std::vector<float> h_in, c_in;                       // [B*128] memory * mask
-  std::vector<float> lstm_gates, tanh_c;               // [B*512] i,f,g,o activated; [B*128]
+  std::vector<float> lstm_gates, h_out, c_out;         // [B*512] i,f,g,o activated; [B*128]
   std::vector<float> actor_h, critic_h;                // [B*64] after tanh
   // Outputs.
   std::vector<float> logits;      // [B*7] raw actor output (log_softmax gives log pi)
@@ -122,14 +123,21 @@ class ACModel {
     model::ParamStore::Id w, b;
   };
 
-  float* P(model::ParamStore::Id id) { return params_.value(id).data; }
-  float* G(model::ParamStore::Id id) { return params_.grad(id).data; }
-  float* Buf(model::ParamStore::Id id) { return buffers_.value(id).data; }
+  model::TensorView P(model::ParamStore::Id id) { return params_.value(id); }
+  model::TensorView G(model::ParamStore::Id id) { return params_.grad(id); }
+  model::TensorView Buf(model::ParamStore::Id id) { return buffers_.value(id); }
 
+  model::TensorView packed(int k);  // conv k's weight as the product reads it, [O,3,3,C]
   void conv_forward(int k, const float* x, float* out, int B);
   void conv_backward(int k, const float* x, const float* dy, float* dx, int B);
   void bn_forward(int k, const float* x, float* out, int B, bool train, StepCache& c);
   void bn_backward(int k, const float* x, const float* dy, float* dx, int B, StepCache& c);
+  // A linear layer l on rows [rows, in_dim] -> [rows, out_dim], and its backward (din may be
+  // null).
+  void linear(const LinIds& l, const float* in, float* out, int64_t rows, int64_t out_dim,
+              int64_t in_dim);
+  void linear_back(const LinIds& l, float* din, const float* dout, const float* in, int64_t rows,
+                   int64_t out_dim, int64_t in_dim);
 
   model::ParamStore params_, buffers_;
   model::ParamStore::Id bow_, word_;
@@ -141,12 +149,12 @@ class ACModel {
   LinIds actor0_, actor2_, critic0_, critic2_;
 
   bool critic_trunk_gradient_ = true;
-  std::array<std::vector<float>, 6> wperm_;  // [128, 9*128] conv weights, column (u*3+v)*C+c
+  std::array<std::vector<float>, 6> packed_;  // [128,3,3,128] conv weights as the product reads
   // Scratch (grow-only).
-  std::vector<float> cols_, dcols_, dwperm_;
+  std::vector<float> cols_, dpacked_;
   std::vector<float> dx_, dt1_, dt2_, dt3_, dt4_;
-  std::vector<float> gi_, gh_, dgi_, dgh_, hprev_, dh_, dh2_;
-  std::vector<float> dlstm_, dpooled_, dh1_, dc1_, dmh_, dmc_, dhead_, dhead2_, de_, dinemb_;
+  std::vector<float> dgru_, dc_;
+  std::vector<float> dpooled_, dh1_, dc1_, dmh_, dhead_, dhead2_, de_, dinemb_;
 };
 
 }  // namespace vlmhrl::skills

@@ -185,13 +185,12 @@ class VisionEncoder {
   struct Pass {
     int64_t N = 0;
     bool batch_stats = false;
-    std::vector<int32_t> idx;                      // symbolic: BOW rows [N*49*3]
+    std::vector<uint8_t> symbols;                  // symbolic: the images' bytes [N*147]
     TensorView patches;                            // RGB: [N*49, P*P*3]
-    TensorView stem;                               // [N,W,7,7] (trunk input)
+    TensorView stem;                               // [N,7,7,W] (trunk input, channel-last)
     TensorView cols1, c1, bn1_mean, bn1_rstd, r1;  // conv1 im2col, conv out, BN cache, ReLU out
-    TensorView cols2, c2, bn2_mean, bn2_rstd, r2;
-    TensorView tok_w;  // [N,49,W]
-    TensorView out;    // [N,49,d]
+    TensorView cols2, c2, bn2_mean, bn2_rstd, r2;  // r2 [N,7,7,W] is the W-wide tokens
+    TensorView out;                                // [N,49,d]
   };
   // images: N * image_bytes. batch_stats: normalise with the batch statistics (else the
   // running statistics). update_running_stats: after the forward, move the running statistics
@@ -248,8 +247,5 @@ class ActorCriticHeads {
 // all) get the logit kMaskedLogit, so their probability is exactly 0 and they get no gradient.
 inline constexpr float kMaskedLogit = -1e9f;
 void apply_action_mask(TensorView logits, std::span<const uint8_t> mask);
-// logp [K,A] = log_softmax(logits); entropy [K] = -sum p logp (both written). Its backward is
-// the engine's categorical_backward (ops/categorical.h), which the PPO update uses.
-void categorical_logp_entropy(TensorView logp, TensorView entropy, TensorView logits);
 
 }  // namespace vlmhrl::model::flamingo

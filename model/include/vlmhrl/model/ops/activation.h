@@ -22,12 +22,13 @@ void gelu_backward(TensorView dinp, TensorView dout, TensorView inp, GeluKind ki
 void gelu_backward_set(TensorView dinp, TensorView dout, TensorView inp, GeluKind kind,
                        TensorView t = {});
 
-// relu/tanh/sigmoid backward read the forward OUTPUT (so the forward may run in place).
+// relu/tanh backward read the forward OUTPUT (so the forward may run in place).
 void relu_forward(TensorView out, TensorView inp);
 void relu_backward(TensorView dinp, TensorView dout, TensorView out);
+// dinp = dout [out > 0], overwriting dinp, which may alias dout (the += convention's exception:
+// the values of relu_backward into a zeroed dinp, computed in place with no memset).
+void relu_backward_set(TensorView dinp, TensorView dout, TensorView out);
 void tanh_forward(TensorView out, TensorView inp);
 void tanh_backward(TensorView dinp, TensorView dout, TensorView out);
-void sigmoid_forward(TensorView out, TensorView inp);
-void sigmoid_backward(TensorView dinp, TensorView dout, TensorView out);
 
 }  // namespace vlmhrl::model

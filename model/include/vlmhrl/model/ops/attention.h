@@ -35,13 +35,4 @@ void cross_attention_backward(TensorView dq, TensorView dkv, TensorView dout, Te
                               std::span<const int32_t> key_begin = {},
                               std::span<const int32_t> key_end = {});
 
-// Key ranges of Flamingo's media mask (docs/design/flamingo.md §3.3). media_locations: B*T flags
-// (row-major [B,T], nonzero = a media starts at this token). tau_t = inclusive count of flags up to
-// t within its row; media m (1-based) owns keys [(m-1)*tokens_per_media, m*tokens_per_media).
-// only_immediate: keys of media tau_t only; otherwise media 1..tau_t. tau_t = 0 gives an
-// empty range. Throws if some tau_t exceeds num_media.
-void media_key_ranges(std::span<const uint8_t> media_locations, int64_t batch, int64_t tokens,
-                      int64_t num_media, int64_t tokens_per_media, bool only_immediate,
-                      std::span<int32_t> key_begin, std::span<int32_t> key_end);
-
 }  // namespace vlmhrl::model

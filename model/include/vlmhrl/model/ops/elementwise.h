@@ -1,4 +1,4 @@
-// Residual add, elementwise multiply, FiLM modulation and the gated residual
+// Residual add, FiLM modulation and the gated residual
 // (docs/design/skill-network.md §1.3, docs/design/flamingo.md §3.4, docs/design/backward.md §5.11,
 // §5.13). See ops.h for the conventions.
 #pragma once
@@ -12,13 +12,8 @@ void residual_forward(TensorView out, TensorView a, TensorView b);
 // da += dout; db += dout.
 void residual_backward(TensorView da, TensorView db, TensorView dout);
 
-// out = a * b elementwise (same number of elements).
-void mul_forward(TensorView out, TensorView a, TensorView b);
-// da += dout * b; db += dout * a.
-void mul_backward(TensorView da, TensorView db, TensorView dout, TensorView a, TensorView b);
-
-// FiLM: out[n,c,s] = v[n,c,s] * gamma[n,c] + beta[n,c], v [N,C,H,W] (or [N,C,S]),
-// gamma, beta [N,C] broadcast over the spatial positions.
+// FiLM on channel-last images: out[n,s,c] = v[n,s,c] * gamma[n,c] + beta[n,c], v [N,S,C]
+// (or [N,H,W,C]), gamma, beta [N,C] broadcast over the positions.
 void film_forward(TensorView out, TensorView v, TensorView gamma, TensorView beta);
 // dv += dout*gamma; dgamma[n,c] += sum_s dout*v; dbeta[n,c] += sum_s dout.
 void film_backward(TensorView dv, TensorView dgamma, TensorView dbeta, TensorView dout,

@@ -16,12 +16,13 @@ void embedding_forward(TensorView out, std::span<const int32_t> ids, TensorView 
 void embedding_backward(TensorView dtable, TensorView dout, std::span<const int32_t> ids);
 
 // BabyAI's bag-of-words image embedding (docs/design/skill-network.md §1.2 step 1,
-// docs/design/flamingo.md §3.6 step 2). image: N*H*W*K bytes, row-major [N,H,W,K] (the 7x7x3
-// symbolic view, K = 3 channels). out [N,C,H,W]: out[n,:,i,j] = sum_k table[image[n,i,j,k] +
-// k*max_value, :], table [V,C] with every index below V.
+// docs/design/flamingo.md §3.6 step 2), channel-last. image: R*K bytes, one cell per row of
+// out (K bytes per cell: the 7x7x3 symbolic view has K = 3). out [..., C] with R rows:
+// out[r, :] = sum_k table[image[r*K + k] + k*max_value, :], table [V,C] with every index
+// below V.
 void bow_embedding_forward(TensorView out, std::span<const uint8_t> image, TensorView table,
                            int64_t max_value = 147);
-// dtable[image[n,i,j,k] + k*max_value, :] += dout[n,:,i,j] for every k.
+// dtable[image[r*K + k] + k*max_value, :] += dout[r, :] for every k.
 void bow_embedding_backward(TensorView dtable, TensorView dout, std::span<const uint8_t> image,
                             int64_t max_value = 147);
 

@@ -9,10 +9,10 @@
 
 namespace vlmhrl::model {
 
-// out [N,C] = max over the H*W positions of inp [N,C,H,W]; argmax [N*C] (cache) holds the
-// winning position, the first one on ties.
+// out [N,C] = max over the S positions of channel-last inp [N,S,C] (or [N,H,W,C]); argmax
+// [N*C] (cache) holds the winning position, the first one on ties.
 void maxpool_global_forward(TensorView out, std::span<int32_t> argmax, TensorView inp);
-// dinp[n,c,argmax] += dout[n,c].
+// dinp[n,argmax,c] += dout[n,c].
 void maxpool_global_backward(TensorView dinp, TensorView dout, std::span<const int32_t> argmax);
 
 }  // namespace vlmhrl::model
