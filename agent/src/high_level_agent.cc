@@ -10,16 +10,6 @@
 
 namespace vlmhrl::agent {
 
-model::TensorView encode_images_shared(const model::FlamingoPolicy& policy,
-                                       model::FlamingoEncodePass& pass,
-                                       std::span<const uint8_t> images,
-                                       std::span<const int32_t> media_index, model::Arena& arena) {
-  // encode_images only reads the parameters when it does not update the BatchNorm statistics;
-  // it is non-const because the parameter store's accessors are.
-  return const_cast<model::FlamingoPolicy&>(policy).encode_images(pass, images, media_index, arena,
-                                                                  false);
-}
-
 namespace {
 
 void validate(const EpisodeView& h, int64_t image_bytes) {
@@ -38,10 +28,6 @@ void validate(const EpisodeView& h, int64_t image_bytes) {
                                   std::to_string(n) +
                                   " observation bytes, expected a positive multiple of 147");
   }
-}
-
-int steps_of(const FinishedSubgoal& s) {
-  return static_cast<int>(s.observations.size() / kObservationBytes);
 }
 
 }  // namespace
@@ -103,7 +89,7 @@ model::FlamingoOutputs HighLevelAgent::forward(const EpisodeView& view, HistoryM
   std::vector<int32_t> index(h.media.size());
   for (size_t m = 0; m < index.size(); ++m) index[m] = static_cast<int32_t>(m);
   model::FlamingoEncodePass enc;
-  const model::TensorView latents = encode_images_shared(*policy_, enc, images, index, arena);
+  const model::TensorView latents = policy_->encode_images(enc, images, index, arena, false);
   const int32_t decision = h.decision_positions.back();
   model::FlamingoEpisode fe;
   fe.ids = h.ids;
@@ -115,69 +101,25 @@ model::FlamingoOutputs HighLevelAgent::forward(const EpisodeView& view, HistoryM
 }
 
 EpisodeCache::EpisodeCache(const HighLevelAgent& agent, HistoryMode mode)
-    : agent_(agent), mode_(mode), builder_(agent.tokenizer(), mode, agent.style()) {
-  const model::FlamingoConfig& mc = agent_.policy().config();
-  state_ = agent_.policy().make_state(mc.lm.n_positions, mc.resampler.num_media_embeds);
-}
-
-void EpisodeCache::reset(const EpisodeView& view) {
-  state_.reset();
-  builder_.start(view.goal);
-  goal_ = view.goal;
-  initial_ = view.initial_observation;
-  records_.clear();
-  tokens_done_ = media_done_ = 0;
-  started_ = true;
-  last_logp_.clear();
-}
-
-size_t EpisodeCache::bytes() const {
-  size_t n = state_.bytes() + goal_.size() + initial_.size() + last_logp_.size() * sizeof(float);
-  for (const FinishedSubgoal& s : records_) n += s.text.size() + s.observations.size();
-  const TokenizedHistory& h = builder_.history();
-  n += h.ids.size() * sizeof(int32_t) + h.media_locations.size() +
-       h.media.size() * sizeof(h.media[0]);
-  return n;
-}
+    : agent_(agent), episode_(agent.policy(), agent.tokenizer(), mode, agent.style()) {}
 
 ProposalResult EpisodeCache::propose(const EpisodeView& view, bool greedy, uint64_t seed,
                                      model::Arena& scratch) {
-  const model::FlamingoPolicy& policy = agent_.policy();
-  const model::FlamingoConfig& mc = policy.config();
-  validate(view, mc.image_bytes());
-  bool hit = started_ && view.goal == goal_ && view.initial_observation == initial_ &&
-             view.subgoals.size() >= records_.size();
-  for (size_t i = 0; hit && i < records_.size(); ++i) hit = view.subgoals[i] == records_[i];
-  if (!hit) reset(view);
-  for (size_t i = records_.size(); i < view.subgoals.size(); ++i) {
-    const FinishedSubgoal& s = view.subgoals[i];
-    builder_.add_subgoal(s.text, steps_of(s), s.outcome);
-    records_.push_back(s);
+  validate(view, agent_.policy().config().image_bytes());
+  const std::vector<FinishedSubgoal>& done = episode_.subgoals();
+  bool hit = started_ && view.goal == episode_.goal() &&
+             view.initial_observation == episode_.initial_observation() &&
+             view.subgoals.size() >= done.size();
+  for (size_t i = 0; hit && i < done.size(); ++i) hit = view.subgoals[i] == done[i];
+  if (!hit) {
+    episode_.start(view.goal, view.initial_observation);
+    started_ = true;
   }
-  const TokenizedHistory& h = builder_.history();
-  if (h.ids.size() > tokens_done_) {
-    check_capacity(mc, h);
-    std::vector<const uint8_t*> ptrs;
-    for (const FinishedSubgoal& s : records_) ptrs.push_back(s.observations.data());
-    std::vector<uint8_t> images;
-    gather_images(h.media, media_done_, h.media.size(), initial_.data(), ptrs, images);
-    const size_t m = h.media.size() - media_done_;
-    std::vector<int32_t> index(m);
-    for (size_t k = 0; k < m; ++k) index[k] = static_cast<int32_t>(media_done_ + k);
+  for (size_t i = done.size(); i < view.subgoals.size(); ++i) episode_.add(view.subgoals[i]);
+  if (episode_.pending()) {
     scratch.reset();
-    model::TensorView latents;
-    if (m > 0) {
-      model::FlamingoEncodePass enc;
-      latents = encode_images_shared(policy, enc, images, index, scratch);
-    }
-    const model::FlamingoOutputs out = policy.extend_latents(
-        state_, latents, std::span<const int32_t>(h.ids).subspan(tokens_done_),
-        std::span<const uint8_t>(h.media_locations).subspan(tokens_done_), agent_.actions().mask(),
-        scratch);
-    tokens_done_ = h.ids.size();
-    media_done_ = h.media.size();
-    const int64_t A = mc.heads.num_actions;
-    last_logp_.assign(out.logp.data, out.logp.data + A);
+    const model::FlamingoOutputs out = episode_.decide(agent_.actions().mask(), scratch);
+    last_logp_.assign(out.logp.data, out.logp.data + out.logp.numel());
     last_value_ = out.value.data[0];
   }
   ProposalResult r = agent_.choose(last_logp_.data(), last_value_, greedy, seed);

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "tiny_model.h"
+#include "vlmhrl/agent/capacity.h"
 #include "vlmhrl/agent/rollout.h"
 #include "vlmhrl/env/levels.h"
 
@@ -124,6 +125,46 @@ TEST(HighLevelAgent, ServedProposalsEqualTheTrainingRollout) {
     }
     EXPECT_EQ(next * kObservationBytes, ep.images.size());
   }
+}
+
+// The incremental episode counts what the model can still take, and a history beyond it is
+// refused with the typed answer every time it is asked, not once: the refused subgoals stay
+// due, they are not taken as decided.
+TEST(IncrementalEpisode, CountsTheRoomLeftAndRefusesABeyondCapacityHistoryEveryTime) {
+  Fixture f;
+  model::FlamingoConfig c = testing::tiny_config();
+  // A history of three one-step subgoals that failed (the view of the first observation each).
+  EpisodeView full = play(*f.level, 9, {});
+  for (int k = 0; k < 3; ++k)
+    full.subgoals.push_back(
+        {texts(*f.level)[0], full.initial_observation, SubgoalOutcome::kFailure});
+  c.resampler.num_media_embeds = 5;  // the prefix's image and two abstract subgoals' pairs
+  const auto small = std::make_shared<const model::FlamingoPolicy>(c, 5);
+  IncrementalEpisode ep(*small, *tokenizer(), HistoryMode::kAbstract, HistoryStyle::kAuthor);
+  ep.start(full.goal, full.initial_observation);
+  EXPECT_EQ(ep.room().images, 4);
+  EXPECT_EQ(ep.room().tokens, c.lm.n_positions - static_cast<int64_t>(ep.history().ids.size()));
+  model::Arena arena;
+  EXPECT_TRUE(ep.pending());
+  ep.decide({}, arena);
+  EXPECT_FALSE(ep.pending());
+  ep.add(full.subgoals[0]);
+  ep.add(full.subgoals[1]);
+  EXPECT_EQ(ep.room().images, 0);
+  ep.decide({}, arena);
+  ep.add(full.subgoals[2]);
+  EXPECT_EQ(ep.room().images, -2);
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    EXPECT_THROW(ep.decide({}, arena), CapacityExceeded);
+    EXPECT_TRUE(ep.pending());
+  }
+  HighLevelAgent agent(small, tokenizer(), texts(*f.level));
+  EpisodeCache cache(agent, HistoryMode::kAbstract);
+  EpisodeView two = full;
+  two.subgoals.resize(2);
+  cache.propose(two, true, 1, arena);  // fits: the cache holds a decision
+  for (int attempt = 0; attempt < 2; ++attempt)
+    EXPECT_THROW(cache.propose(full, true, 1, arena), CapacityExceeded) << "attempt " << attempt;
 }
 
 TEST(HighLevelAgent, CacheRebuildsWhenTheHistoryDoesNotExtendIt) {

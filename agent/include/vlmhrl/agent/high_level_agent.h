@@ -23,24 +23,12 @@
 
 #include "vlmhrl/agent/action_space.h"
 #include "vlmhrl/agent/history.h"
+#include "vlmhrl/agent/incremental_episode.h"
 #include "vlmhrl/model/arena.h"
 #include "vlmhrl/model/bpe_tokenizer.h"
 #include "vlmhrl/model/flamingo/policy.h"
 
 namespace vlmhrl::agent {
-
-struct FinishedSubgoal {
-  std::string text;                   // as executed (DropNextTo names the carried object)
-  std::vector<uint8_t> observations;  // steps * 147 bytes, the post-action observations
-  SubgoalOutcome outcome = SubgoalOutcome::kInProgress;
-  bool operator==(const FinishedSubgoal&) const = default;
-};
-
-struct EpisodeView {
-  std::string goal;
-  std::vector<uint8_t> initial_observation;  // 147 bytes
-  std::vector<FinishedSubgoal> subgoals;
-};
 
 struct ProposalResult {
   int subgoal_id = 0;        // index into the task's subgoal set
@@ -95,32 +83,17 @@ class EpisodeCache {
   // episode, so a cache of many episodes keeps only their model state.
   ProposalResult propose(const EpisodeView& history, bool greedy, uint64_t seed,
                          model::Arena& scratch);
-  int cached_subgoals() const { return static_cast<int>(records_.size()); }
+  int cached_subgoals() const { return static_cast<int>(episode_.subgoals().size()); }
   // Bytes the cached state holds: the LM's and the images' keys/values and the history kept
   // to check that the next request extends it.
-  size_t bytes() const;
+  size_t bytes() const { return episode_.bytes() + last_logp_.size() * sizeof(float); }
 
  private:
-  void reset(const EpisodeView& history);
-
   const HighLevelAgent& agent_;
-  HistoryMode mode_;
-  HistoryBuilder builder_;
-  model::FlamingoEpisodeState state_;
-  std::string goal_;
-  std::vector<uint8_t> initial_;
-  std::vector<FinishedSubgoal> records_;
-  size_t tokens_done_ = 0, media_done_ = 0;
+  IncrementalEpisode episode_;
   bool started_ = false;
   std::vector<float> last_logp_;  // the actor row at the last decision
   float last_value_ = 0.0f;
 };
-
-// Encodes images with a shared (const) policy: BatchNorm as configured, running statistics
-// never updated, so concurrent calls are safe.
-model::TensorView encode_images_shared(const model::FlamingoPolicy& policy,
-                                       model::FlamingoEncodePass& pass,
-                                       std::span<const uint8_t> images,
-                                       std::span<const int32_t> media_index, model::Arena& arena);
 
 }  // namespace vlmhrl::agent

@@ -21,6 +21,8 @@ class BpeTokenizer;
 
 namespace vlmhrl::agent {
 
+inline constexpr int kObservationBytes = 147;  // BabyAI 7x7x3 symbolic view
+
 enum class HistoryMode { kFull, kAbstract };
 enum class HistoryStyle { kAuthor, kPaper };
 enum class SubgoalOutcome { kInProgress, kSuccess, kFailure };

@@ -13,6 +13,7 @@
 
 #include "vlmhrl/agent/action_space.h"
 #include "vlmhrl/agent/history.h"
+#include "vlmhrl/agent/incremental_episode.h"
 #include "vlmhrl/agent/rng.h"
 #include "vlmhrl/agent/skill_executor.h"
 #include "vlmhrl/env/levels.h"
@@ -56,12 +57,5 @@ HrlEpisode collect_episode(model::FlamingoPolicy& policy, const model::BpeTokeni
                            const env::Level& level, uint64_t env_seed, const ActionSpace& actions,
                            SkillExecutor& executor, const RolloutConfig& config, AgentRng* rng,
                            model::Arena& arena);
-
-// The images of a history in attachment order: o_0, then each subgoal's selected
-// post-action observations (MediaRef).
-void gather_images(const std::vector<MediaRef>& media, size_t begin, size_t end,
-                   const uint8_t* initial_observation,
-                   const std::vector<const uint8_t*>& subgoal_observations,
-                   std::vector<uint8_t>& out);
 
 }  // namespace vlmhrl::agent

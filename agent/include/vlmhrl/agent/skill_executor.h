@@ -26,8 +26,6 @@
 
 namespace vlmhrl::agent {
 
-inline constexpr int kObservationBytes = 147;  // BabyAI 7x7x3 symbolic view
-
 class SkillExecutor {
  public:
   virtual ~SkillExecutor() = default;

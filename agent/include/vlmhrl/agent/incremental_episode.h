@@ -1,0 +1,92 @@
+// One episode's history as the model reads it, grown subgoal by subgoal: the history's
+// records, its tokens and images, and the policy's per-episode state over them (LM keys and
+// values, encoded images). Serving (EpisodeCache) and training (collect_episode) both make
+// their proposals through it: one incremental loop, one capacity account, buffers kept from
+// one decision to the next.
+#pragma once
+
+#include <cstdint>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "vlmhrl/agent/history.h"
+#include "vlmhrl/model/arena.h"
+#include "vlmhrl/model/bpe_tokenizer.h"
+#include "vlmhrl/model/flamingo/policy.h"
+
+namespace vlmhrl::agent {
+
+struct FinishedSubgoal {
+  std::string text;                   // as executed (DropNextTo names the carried object)
+  std::vector<uint8_t> observations;  // steps * 147 bytes, the post-action observations
+  SubgoalOutcome outcome = SubgoalOutcome::kInProgress;
+  bool operator==(const FinishedSubgoal&) const = default;
+};
+
+struct EpisodeView {
+  std::string goal;
+  std::vector<uint8_t> initial_observation;  // 147 bytes
+  std::vector<FinishedSubgoal> subgoals;
+};
+
+// Primitive steps of a finished subgoal: one post-action observation each.
+int steps_of(const FinishedSubgoal& s);
+
+// The images of a history in attachment order: o_0, then each subgoal's selected
+// post-action observations (MediaRef).
+void gather_images(const std::vector<MediaRef>& media, size_t begin, size_t end,
+                   const uint8_t* initial_observation,
+                   const std::vector<const uint8_t*>& subgoal_observations,
+                   std::vector<uint8_t>& out);
+
+// What the model can still take after a history: its token and image capacity minus what the
+// history holds (negative when the history is beyond it).
+struct Room {
+  int64_t tokens = 0, images = 0;
+};
+
+class IncrementalEpisode {
+ public:
+  // The policy and tokenizer must outlive the episode.
+  IncrementalEpisode(const model::FlamingoPolicy& policy, const model::BpeTokenizer& tokenizer,
+                     HistoryMode mode, HistoryStyle style);
+
+  // Forgets everything and starts the history with the goal and the first observation.
+  void start(std::string goal, std::vector<uint8_t> initial_observation);
+  // Appends a finished subgoal to the history (the model reads it at the next decision).
+  void add(FinishedSubgoal subgoal);
+  // The decision after everything added so far: runs only the tokens and images added since
+  // the previous decision through the model. The outputs (the actor row with `action_mask`
+  // applied, and the value) live in `arena`. Throws CapacityExceeded (capacity.h) when the
+  // history holds more than the model reads.
+  model::FlamingoOutputs decide(std::span<const uint8_t> action_mask, model::Arena& arena);
+
+  // Whether tokens were added since the last decision (a decision is due).
+  bool pending() const { return history().ids.size() > tokens_done_; }
+  Room room() const;
+  const TokenizedHistory& history() const { return builder_.history(); }
+  const std::string& goal() const { return goal_; }
+  const std::vector<uint8_t>& initial_observation() const { return initial_; }
+  const std::vector<FinishedSubgoal>& subgoals() const { return records_; }
+  // Every image of the history in attachment order (what a training update reads).
+  void all_images(std::vector<uint8_t>& out) const;
+  // Bytes held: the model state, the records and the tokenized history.
+  size_t bytes() const;
+
+ private:
+  void observation_pointers();
+
+  const model::FlamingoPolicy& policy_;
+  HistoryBuilder builder_;
+  model::FlamingoEpisodeState state_;
+  std::string goal_;
+  std::vector<uint8_t> initial_;
+  std::vector<FinishedSubgoal> records_;
+  size_t tokens_done_ = 0, media_done_ = 0;
+  // Reused across decisions.
+  std::vector<const uint8_t*> observations_;
+  std::vector<uint8_t> new_images_;
+};
+
+}  // namespace vlmhrl::agent
