@@ -73,10 +73,10 @@ Timing time_it(double min_time, F&& fn) {
   return t;
 }
 
-agent::EpisodeView play(const env::Level& level, uint64_t seed, int subgoals) {
+agent::EpisodeRecord play(const env::Level& level, uint64_t seed, int subgoals) {
   env::Env e;
   level.reset(e, seed);
-  agent::EpisodeView v;
+  agent::EpisodeRecord v;
   v.goal = e.mission();
   v.initial_observation.resize(agent::kObservationBytes);
   e.observe(v.initial_observation.data());
@@ -341,13 +341,13 @@ int main(int argc, char** argv) {
     auto policy = std::make_shared<model::FlamingoPolicy>(mc, 1);
     agent::HighLevelAgent hla(policy, tokenizer, texts);
     // The first seed whose episode lasts 8 subgoals (else the longest of 64 seeds).
-    agent::EpisodeView v = play(*level, 5, 8);
+    agent::EpisodeRecord v = play(*level, 5, 8);
     for (uint64_t seed = 100; seed < 164 && v.subgoals.size() < 8; ++seed) {
-      agent::EpisodeView w = play(*level, seed, 8);
+      agent::EpisodeRecord w = play(*level, seed, 8);
       if (w.subgoals.size() > v.subgoals.size()) v = std::move(w);
     }
     // The 9 proposals of the episode (before subgoal 1, ..., after subgoal 8).
-    std::vector<agent::EpisodeView> prefixes;
+    std::vector<agent::EpisodeRecord> prefixes;
     for (size_t n = 0; n <= v.subgoals.size(); ++n) {
       prefixes.push_back(v);
       prefixes.back().subgoals.resize(n);

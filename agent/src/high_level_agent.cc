@@ -1,5 +1,6 @@
 #include "vlmhrl/agent/high_level_agent.h"
 
+#include <cstring>
 #include <stdexcept>
 #include <string>
 
@@ -17,16 +18,12 @@ void validate(const EpisodeView& h, int64_t image_bytes) {
     throw std::invalid_argument("high-level agent: the policy reads " +
                                 std::to_string(image_bytes) +
                                 "-byte images; histories carry 147-byte symbolic views");
-  if (h.initial_observation.size() != kObservationBytes)
-    throw std::invalid_argument("high-level agent: initial observation has " +
-                                std::to_string(h.initial_observation.size()) +
-                                " bytes, expected 147");
+  if (!h.initial_observation)
+    throw std::invalid_argument("high-level agent: the history has no initial observation");
   for (size_t i = 0; i < h.subgoals.size(); ++i) {
-    const size_t n = h.subgoals[i].observations.size();
-    if (n == 0 || n % kObservationBytes != 0)
-      throw std::invalid_argument("high-level agent: subgoal " + std::to_string(i) + " has " +
-                                  std::to_string(n) +
-                                  " observation bytes, expected a positive multiple of 147");
+    if (h.subgoals[i].observations.empty())
+      throw std::invalid_argument("high-level agent: subgoal " + std::to_string(i) +
+                                  " has no observations");
   }
 }
 
@@ -76,16 +73,13 @@ model::FlamingoOutputs HighLevelAgent::forward(const EpisodeView& view, HistoryM
   validate(view, mc.image_bytes());
   HistoryBuilder b(*tokenizer_, mode, style_);
   b.start(view.goal);
-  std::vector<const uint8_t*> ptrs;
-  for (const FinishedSubgoal& s : view.subgoals) {
-    b.add_subgoal(s.text, steps_of(s), s.outcome);
-    ptrs.push_back(s.observations.data());
-  }
+  for (const SubgoalView& s : view.subgoals)
+    b.add_subgoal(s.text, static_cast<int>(s.observations.size()), s.outcome);
   const TokenizedHistory& h = b.history();
   if (tokenized) *tokenized = h;
   check_capacity(mc, h);
   std::vector<uint8_t> images;
-  gather_images(h.media, 0, h.media.size(), view.initial_observation.data(), ptrs, images);
+  gather_images(h.media, 0, h.media.size(), view.initial_observation, view.subgoals, images);
   std::vector<int32_t> index(h.media.size());
   for (size_t m = 0; m < index.size(); ++m) index[m] = static_cast<int32_t>(m);
   model::FlamingoEncodePass enc;
@@ -108,11 +102,12 @@ ProposalResult EpisodeCache::propose(const EpisodeView& view, bool greedy, uint6
   validate(view, agent_.policy().config().image_bytes());
   const std::vector<FinishedSubgoal>& done = episode_.subgoals();
   bool hit = started_ && view.goal == episode_.goal() &&
-             view.initial_observation == episode_.initial_observation() &&
+             std::memcmp(view.initial_observation, episode_.initial_observation().data(),
+                         kObservationBytes) == 0 &&
              view.subgoals.size() >= done.size();
-  for (size_t i = 0; hit && i < done.size(); ++i) hit = view.subgoals[i] == done[i];
+  for (size_t i = 0; hit && i < done.size(); ++i) hit = done[i].same_as(view.subgoals[i]);
   if (!hit) {
-    episode_.start(view.goal, view.initial_observation);
+    episode_.start(std::string(view.goal), view.initial_observation);
     started_ = true;
   }
   for (size_t i = done.size(); i < view.subgoals.size(); ++i) episode_.add(view.subgoals[i]);

@@ -94,10 +94,10 @@ JsonHistory history_from_json(const json& input) {
   }
   const json* goal = field(h, "goal", "goal");
   if (!goal || !goal->is_string()) bad("history.goal", "missing");
-  out.view.goal = goal->get<std::string>();
+  out.episode.goal = goal->get<std::string>();
   const json* initial = field(h, "initialObservation", "initial_observation");
   if (!initial) bad("history.initial_observation", "missing");
-  out.view.initial_observation = observation(*initial, "history.initial_observation");
+  out.episode.initial_observation = observation(*initial, "history.initial_observation");
   if (const json* subgoals = field(h, "subgoals", "subgoals")) {
     if (!subgoals->is_array()) bad("history.subgoals", "expected a list");
     for (std::size_t i = 0; i < subgoals->size(); ++i) {
@@ -123,7 +123,7 @@ JsonHistory history_from_json(const json& input) {
             observation((*obs)[k], where + ".observations[" + std::to_string(k) + "]");
         s.observations.insert(s.observations.end(), bytes.begin(), bytes.end());
       }
-      out.view.subgoals.push_back(std::move(s));
+      out.episode.subgoals.push_back(std::move(s));
     }
   }
   return out;

@@ -1,5 +1,6 @@
 #include "vlmhrl/agent/incremental_episode.h"
 
+#include <cstring>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -13,24 +14,65 @@ int steps_of(const FinishedSubgoal& s) {
 }
 
 void gather_images(const std::vector<MediaRef>& media, size_t begin, size_t end,
-                   const uint8_t* initial_observation,
-                   const std::vector<const uint8_t*>& subgoal_observations,
+                   const uint8_t* initial_observation, std::span<const SubgoalView> subgoals,
                    std::vector<uint8_t>& out) {
   for (size_t m = begin; m < end; ++m) {
     const MediaRef& ref = media[m];
-    const uint8_t* src = nullptr;
-    if (ref.subgoal < 0) {
-      src = initial_observation;
-    } else {
-      if (static_cast<size_t>(ref.subgoal) >= subgoal_observations.size())
-        throw std::invalid_argument(
-            "gather_images: image of subgoal " + std::to_string(ref.subgoal) + " but only " +
-            std::to_string(subgoal_observations.size()) + " subgoals have observations");
-      src = subgoal_observations[static_cast<size_t>(ref.subgoal)] +
-            static_cast<size_t>(ref.step) * kObservationBytes;
+    const uint8_t* src = initial_observation;
+    if (ref.subgoal >= 0) {
+      const size_t k = static_cast<size_t>(ref.subgoal), step = static_cast<size_t>(ref.step);
+      if (k >= subgoals.size() || step >= subgoals[k].observations.size())
+        throw std::invalid_argument("gather_images: image " + std::to_string(ref.step) +
+                                    " of subgoal " + std::to_string(ref.subgoal) +
+                                    " is not among the history's observations");
+      src = subgoals[k].observations[step];
     }
     out.insert(out.end(), src, src + kObservationBytes);
   }
+}
+
+FinishedSubgoal FinishedSubgoal::of(const SubgoalView& v) {
+  FinishedSubgoal s;
+  s.text = v.text;
+  s.outcome = v.outcome;
+  s.observations.reserve(v.observations.size() * kObservationBytes);
+  for (const uint8_t* o : v.observations)
+    s.observations.insert(s.observations.end(), o, o + kObservationBytes);
+  return s;
+}
+
+bool FinishedSubgoal::same_as(const SubgoalView& v) const {
+  if (text != v.text || outcome != v.outcome ||
+      observations.size() != v.observations.size() * kObservationBytes)
+    return false;
+  for (size_t k = 0; k < v.observations.size(); ++k)
+    if (std::memcmp(observations.data() + k * kObservationBytes, v.observations[k],
+                    kObservationBytes) != 0)
+      return false;
+  return true;
+}
+
+SubgoalView FinishedSubgoal::view() const {
+  SubgoalView v{text, {}, outcome};
+  for (size_t k = 0; k + kObservationBytes <= observations.size(); k += kObservationBytes)
+    v.observations.push_back(observations.data() + k);
+  return v;
+}
+
+EpisodeView EpisodeRecord::view() const {
+  if (initial_observation.size() != kObservationBytes)
+    throw std::invalid_argument("episode: initial observation has " +
+                                std::to_string(initial_observation.size()) +
+                                " bytes, expected 147");
+  EpisodeView v{goal, initial_observation.data(), {}};
+  for (size_t i = 0; i < subgoals.size(); ++i) {
+    const size_t n = subgoals[i].observations.size();
+    if (n % kObservationBytes != 0)
+      throw std::invalid_argument("episode: subgoal " + std::to_string(i) + " has " +
+                                  std::to_string(n) + " observation bytes, not a multiple of 147");
+    v.subgoals.push_back(subgoals[i].view());
+  }
+  return v;
 }
 
 IncrementalEpisode::IncrementalEpisode(const model::FlamingoPolicy& policy,
@@ -41,11 +83,11 @@ IncrementalEpisode::IncrementalEpisode(const model::FlamingoPolicy& policy,
   state_ = policy_.make_state(mc.lm.n_positions, mc.resampler.num_media_embeds);
 }
 
-void IncrementalEpisode::start(std::string goal, std::vector<uint8_t> initial_observation) {
+void IncrementalEpisode::start(std::string goal, const uint8_t* initial_observation) {
   state_.reset();
   builder_.start(goal);
   goal_ = std::move(goal);
-  initial_ = std::move(initial_observation);
+  initial_.assign(initial_observation, initial_observation + kObservationBytes);
   records_.clear();
   tokens_done_ = media_done_ = 0;
 }
@@ -62,18 +104,18 @@ Room IncrementalEpisode::room() const {
           mc.resampler.num_media_embeds - static_cast<int64_t>(h.media.size())};
 }
 
-void IncrementalEpisode::observation_pointers() {
-  observations_.clear();
-  for (const FinishedSubgoal& s : records_) observations_.push_back(s.observations.data());
+void IncrementalEpisode::refresh_views() {
+  views_.clear();
+  for (const FinishedSubgoal& s : records_) views_.push_back(s.view());
 }
 
 model::FlamingoOutputs IncrementalEpisode::decide(std::span<const uint8_t> action_mask,
                                                   model::Arena& arena) {
   const TokenizedHistory& h = builder_.history();
   check_capacity(policy_.config(), h);
-  observation_pointers();
+  refresh_views();
   new_images_.clear();
-  gather_images(h.media, media_done_, h.media.size(), initial_.data(), observations_, new_images_);
+  gather_images(h.media, media_done_, h.media.size(), initial_.data(), views_, new_images_);
   const model::FlamingoOutputs out = policy_.extend(
       state_, new_images_, std::span<const int32_t>(h.ids).subspan(tokens_done_),
       std::span<const uint8_t>(h.media_locations).subspan(tokens_done_), action_mask, arena);
@@ -83,11 +125,11 @@ model::FlamingoOutputs IncrementalEpisode::decide(std::span<const uint8_t> actio
 }
 
 void IncrementalEpisode::all_images(std::vector<uint8_t>& out) const {
-  std::vector<const uint8_t*> ptrs;
-  for (const FinishedSubgoal& s : records_) ptrs.push_back(s.observations.data());
+  std::vector<SubgoalView> views;
+  for (const FinishedSubgoal& s : records_) views.push_back(s.view());
   out.clear();
   const TokenizedHistory& h = builder_.history();
-  gather_images(h.media, 0, h.media.size(), initial_.data(), ptrs, out);
+  gather_images(h.media, 0, h.media.size(), initial_.data(), views, out);
 }
 
 size_t IncrementalEpisode::bytes() const {

@@ -44,7 +44,7 @@ nlohmann::json flamingo_forward_json(std::shared_ptr<const model::FlamingoPolicy
   const HistoryMode mode = h.mode.value_or(default_mode);
   model::Arena arena;
   TokenizedHistory tokens;
-  const model::FlamingoOutputs out = agent.forward(h.view, mode, arena, &tokens);
+  const model::FlamingoOutputs out = agent.forward(h.episode.view(), mode, arena, &tokens);
   nlohmann::json j;
   j["history_mode"] = mode == HistoryMode::kFull ? "full" : "abstract";
   j["tokens"] = tokens.ids.size();

@@ -37,7 +37,7 @@ HrlEpisode collect_episode(model::FlamingoPolicy& policy, const model::BpeTokeni
   std::vector<uint8_t> obs0(kObservationBytes);
   env.observe(obs0.data());
   IncrementalEpisode episode(policy, tokenizer, config.history_mode, config.history_style);
-  episode.start(ep.goal, std::move(obs0));
+  episode.start(ep.goal, obs0.data());
   const bool abstract = config.history_mode == HistoryMode::kAbstract;
   int previous_id = -1;
   while (true) {

@@ -30,10 +30,10 @@ std::vector<std::string> texts(const env::Level& level) {
 }
 
 // An episode played with oracle skills and a fixed subgoal schedule, as a client would report.
-EpisodeView play(const env::Level& level, uint64_t seed, const std::vector<int>& schedule) {
+EpisodeRecord play(const env::Level& level, uint64_t seed, const std::vector<int>& schedule) {
   env::Env e;
   level.reset(e, seed);
-  EpisodeView v;
+  EpisodeRecord v;
   v.goal = e.mission();
   v.initial_observation.resize(kObservationBytes);
   e.observe(v.initial_observation.data());
@@ -58,12 +58,12 @@ struct Fixture {
 
 TEST(HighLevelAgent, StatelessAndCachedAnswersAgree) {
   Fixture f;
-  const EpisodeView full = play(*f.level, 9, {1, 2, 1, 0, 2, 1});
+  const EpisodeRecord full = play(*f.level, 9, {1, 2, 1, 0, 2, 1});
   for (HistoryMode mode : {HistoryMode::kAbstract, HistoryMode::kFull}) {
     EpisodeCache cache(f.agent, mode);
     model::Arena scratch;
     for (size_t n = 0; n <= full.subgoals.size(); ++n) {
-      EpisodeView v = full;
+      EpisodeRecord v = full;
       v.subgoals.resize(n);
       const ProposalResult a = f.agent.propose(v, mode, false, 1000 + n);
       const ProposalResult b = cache.propose(v, false, 1000 + n, scratch);
@@ -102,7 +102,7 @@ TEST(HighLevelAgent, ServedProposalsEqualTheTrainingRollout) {
           ep.images.begin() + static_cast<long>(i * kObservationBytes),
           ep.images.begin() + static_cast<long>((i + 1) * kObservationBytes));
     };
-    EpisodeView view;
+    EpisodeRecord view;
     view.goal = ep.goal;
     view.initial_observation = image(0);
     size_t next = 1;
@@ -134,14 +134,14 @@ TEST(IncrementalEpisode, CountsTheRoomLeftAndRefusesABeyondCapacityHistoryEveryT
   Fixture f;
   model::FlamingoConfig c = testing::tiny_config();
   // A history of three one-step subgoals that failed (the view of the first observation each).
-  EpisodeView full = play(*f.level, 9, {});
+  EpisodeRecord full = play(*f.level, 9, {});
   for (int k = 0; k < 3; ++k)
     full.subgoals.push_back(
         {texts(*f.level)[0], full.initial_observation, SubgoalOutcome::kFailure});
   c.resampler.num_media_embeds = 5;  // the prefix's image and two abstract subgoals' pairs
   const auto small = std::make_shared<const model::FlamingoPolicy>(c, 5);
   IncrementalEpisode ep(*small, *tokenizer(), HistoryMode::kAbstract, HistoryStyle::kAuthor);
-  ep.start(full.goal, full.initial_observation);
+  ep.start(full.goal, full.initial_observation.data());
   EXPECT_EQ(ep.room().images, 4);
   EXPECT_EQ(ep.room().tokens, c.lm.n_positions - static_cast<int64_t>(ep.history().ids.size()));
   model::Arena arena;
@@ -160,7 +160,7 @@ TEST(IncrementalEpisode, CountsTheRoomLeftAndRefusesABeyondCapacityHistoryEveryT
   }
   HighLevelAgent agent(small, tokenizer(), texts(*f.level));
   EpisodeCache cache(agent, HistoryMode::kAbstract);
-  EpisodeView two = full;
+  EpisodeRecord two = full;
   two.subgoals.resize(2);
   cache.propose(two, true, 1, arena);  // fits: the cache holds a decision
   for (int attempt = 0; attempt < 2; ++attempt)
@@ -171,8 +171,8 @@ TEST(HighLevelAgent, CacheRebuildsWhenTheHistoryDoesNotExtendIt) {
   Fixture f;
   EpisodeCache cache(f.agent, HistoryMode::kAbstract);
   model::Arena scratch;
-  const EpisodeView a = play(*f.level, 9, {1, 2});
-  const EpisodeView b = play(*f.level, 10, {0});
+  const EpisodeRecord a = play(*f.level, 9, {1, 2});
+  const EpisodeRecord b = play(*f.level, 10, {0});
   cache.propose(a, true, 1, scratch);
   const ProposalResult rb = cache.propose(b, true, 1, scratch);
   EXPECT_FALSE(rb.cache_hit);
@@ -180,14 +180,14 @@ TEST(HighLevelAgent, CacheRebuildsWhenTheHistoryDoesNotExtendIt) {
   EXPECT_EQ(rb.subgoal_id, sb.subgoal_id);
   EXPECT_NEAR(rb.value, sb.value, 1e-4);
   // A changed earlier record (another status) is not a continuation either.
-  EpisodeView b2 = b;
+  EpisodeRecord b2 = b;
   b2.subgoals[0].outcome = SubgoalOutcome::kFailure;
   EXPECT_FALSE(cache.propose(b2, true, 1, scratch).cache_hit);
 }
 
 TEST(HighLevelAgent, DeterministicForASeedAndThreadSafe) {
   Fixture f;
-  const EpisodeView v = play(*f.level, 12, {2, 0});
+  const EpisodeRecord v = play(*f.level, 12, {2, 0});
   std::vector<ProposalResult> ref;
   for (uint64_t s = 0; s < 16; ++s) ref.push_back(f.agent.propose(v, HistoryMode::kFull, false, s));
   int distinct = 0;
@@ -213,8 +213,8 @@ TEST(HighLevelAgent, DeterministicForASeedAndThreadSafe) {
 
 TEST(HighLevelAgent, RefusesMalformedHistories) {
   Fixture f;
-  EpisodeView v = play(*f.level, 3, {0});
-  EpisodeView bad = v;
+  EpisodeRecord v = play(*f.level, 3, {0});
+  EpisodeRecord bad = v;
   bad.initial_observation.resize(100);
   EXPECT_THROW(f.agent.propose(bad, HistoryMode::kFull, true, 1), std::invalid_argument);
   bad = v;

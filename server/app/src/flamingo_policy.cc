@@ -40,23 +40,23 @@ agent::SubgoalOutcome to_agent(server::SubgoalStatus s) {
   return agent::SubgoalOutcome::kInProgress;
 }
 
-void append_symbolic(const server::Observation& o, const std::string& where,
-                     std::vector<uint8_t>& out) {
+const uint8_t* symbolic(const server::Observation& o, const std::string& where) {
   if (o.kind != server::Observation::Kind::kSymbolic) {
     throw std::invalid_argument(where +
                                 ": this policy reads BabyAI symbolic observations, not images");
   }
-  out.insert(out.end(), o.grid.begin(), o.grid.end());
+  return o.grid.data();
 }
 
-// The model's view of a validated history; throws std::invalid_argument for what the model
-// cannot read (images, a subgoal without observations). An abstract history reads only each
-// subgoal's first and last observation, so only those are copied (the same view as a client
-// that sends only those two).
+// The model's view of a validated history, over the request's own bytes (nothing is copied);
+// throws std::invalid_argument for what the model cannot read (images, a subgoal without
+// observations). An abstract history reads only each subgoal's first and last observation,
+// so only those are viewed (the same view as a client that sends only those two). The view
+// lives as long as `h`.
 agent::EpisodeView to_view(const server::EpisodeHistory& h, agent::HistoryMode mode) {
   agent::EpisodeView v;
   v.goal = h.goal;
-  append_symbolic(h.initial_observation, "history.initial_observation", v.initial_observation);
+  v.initial_observation = symbolic(h.initial_observation, "history.initial_observation");
   v.subgoals.reserve(h.subgoals.size());
   for (std::size_t i = 0; i < h.subgoals.size(); ++i) {
     const server::SubgoalRecord& r = h.subgoals[i];
@@ -64,18 +64,15 @@ agent::EpisodeView to_view(const server::EpisodeHistory& h, agent::HistoryMode m
     if (r.observations.empty()) {
       throw std::invalid_argument(where + ".observations: the model needs at least one");
     }
-    agent::FinishedSubgoal s;
-    s.text = r.subgoal_text;
-    s.outcome = to_agent(r.status);
+    agent::SubgoalView s{r.subgoal_text, {}, to_agent(r.status)};
     if (mode == agent::HistoryMode::kAbstract) {
-      append_symbolic(r.observations.front(), where + ".observations", s.observations);
+      s.observations.push_back(symbolic(r.observations.front(), where + ".observations"));
       if (r.observations.size() > 1)
-        append_symbolic(r.observations.back(), where + ".observations", s.observations);
+        s.observations.push_back(symbolic(r.observations.back(), where + ".observations"));
     } else {
-      s.observations.reserve(r.observations.size() * agent::kObservationBytes);
-      for (const server::Observation& o : r.observations) {
-        append_symbolic(o, where + ".observations", s.observations);
-      }
+      s.observations.reserve(r.observations.size());
+      for (const server::Observation& o : r.observations)
+        s.observations.push_back(symbolic(o, where + ".observations"));
     }
     v.subgoals.push_back(std::move(s));
   }

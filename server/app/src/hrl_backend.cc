@@ -136,18 +136,14 @@ agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
                                                ? agent::HistoryMode::kAbstract
                                                : agent::HistoryMode::kFull);
   builder.start(ep.goal);
-  std::vector<std::vector<uint8_t>> obs;
-  std::vector<const uint8_t*> ptrs;
+  std::vector<agent::SubgoalView> views;  // over the report's bytes
   for (const server::SubgoalRecord& rec : r.history.subgoals) {
     if (rec.observations.empty()) throw std::invalid_argument("a subgoal without observations");
     if (rec.subgoal_id >= static_cast<std::uint32_t>(actions.num_subgoals())) {
       throw std::invalid_argument("subgoal id outside the task's set");
     }
-    std::vector<uint8_t> bytes;
-    for (const server::Observation& o : rec.observations) {
-      const uint8_t* g = symbolic(o);
-      bytes.insert(bytes.end(), g, g + agent::kObservationBytes);
-    }
+    agent::SubgoalView view;
+    for (const server::Observation& o : rec.observations) view.observations.push_back(symbolic(o));
     const int steps = static_cast<int>(rec.observations.size());
     const agent::SubgoalOutcome outcome =
         rec.status == server::SubgoalStatus::kSuccess   ? agent::SubgoalOutcome::kSuccess
@@ -164,15 +160,14 @@ agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
     ep.steps.push_back(steps);
     ep.outcomes.push_back(outcome);
     ep.frames += steps;
-    obs.push_back(std::move(bytes));
+    views.push_back(std::move(view));
   }
   if (ep.subgoals.empty()) throw std::invalid_argument("no subgoals");
-  for (const auto& o : obs) ptrs.push_back(o.data());
   ep.history = builder.history();
   const model::FlamingoConfig& mc = policy.config();
   agent::check_capacity(mc, ep.history);
   agent::gather_images(ep.history.media, 0, ep.history.media.size(),
-                       symbolic(r.history.initial_observation), ptrs, ep.images);
+                       symbolic(r.history.initial_observation), views, ep.images);
   ep.success = ep.raw_return > 0.0;
   return ep;
 }

@@ -52,6 +52,10 @@ class HighLevelAgent {
   // token or image capacity.
   ProposalResult propose(const EpisodeView& history, HistoryMode mode, bool greedy,
                          uint64_t seed) const;
+  ProposalResult propose(const EpisodeRecord& history, HistoryMode mode, bool greedy,
+                         uint64_t seed) const {
+    return propose(history.view(), mode, greedy, seed);
+  }
   // propose()'s forward without the choice: the actor row (logits and log-probabilities over
   // every actor output, the task's mask applied) and the value at the history's last decision,
   // in `arena`. `tokenized`, when given, receives the history as the model reads it.
@@ -83,6 +87,10 @@ class EpisodeCache {
   // episode, so a cache of many episodes keeps only their model state.
   ProposalResult propose(const EpisodeView& history, bool greedy, uint64_t seed,
                          model::Arena& scratch);
+  ProposalResult propose(const EpisodeRecord& history, bool greedy, uint64_t seed,
+                         model::Arena& scratch) {
+    return propose(history.view(), greedy, seed, scratch);
+  }
   int cached_subgoals() const { return static_cast<int>(episode_.subgoals().size()); }
   // Bytes the cached state holds: the LM's and the images' keys/values and the history kept
   // to check that the next request extends it.

@@ -15,7 +15,7 @@
 namespace vlmhrl::agent {
 
 struct JsonHistory {
-  EpisodeView view;
+  EpisodeRecord episode;
   std::optional<HistoryMode> mode;      // the request's history_mode, when set
   std::string task_name;                // the request's task.name, when set
   std::vector<std::string> custom_set;  // the request's task.custom subgoals, when set

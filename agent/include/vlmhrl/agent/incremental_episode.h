@@ -8,6 +8,7 @@
 #include <cstdint>
 #include <span>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "vlmhrl/agent/history.h"
@@ -17,27 +18,51 @@
 
 namespace vlmhrl::agent {
 
+// A finished subgoal as the model reads it, over bytes its caller owns (a served request's
+// observations are viewed, not copied): the executed text (DropNextTo names the carried
+// object), one pointer per post-action observation (147 bytes each; an abstract history
+// needs only the first and the last), the outcome.
+struct SubgoalView {
+  std::string_view text;
+  std::vector<const uint8_t*> observations;
+  SubgoalOutcome outcome = SubgoalOutcome::kInProgress;
+};
+
+// An episode's history as the model reads it: the goal, the first observation (147 bytes)
+// and the finished subgoals, all viewing the caller's bytes.
+struct EpisodeView {
+  std::string_view goal;
+  const uint8_t* initial_observation = nullptr;
+  std::vector<SubgoalView> subgoals;
+};
+
+// The same records owning their bytes: what a cache keeps and what tools and tests build.
 struct FinishedSubgoal {
-  std::string text;                   // as executed (DropNextTo names the carried object)
+  std::string text;
   std::vector<uint8_t> observations;  // steps * 147 bytes, the post-action observations
   SubgoalOutcome outcome = SubgoalOutcome::kInProgress;
   bool operator==(const FinishedSubgoal&) const = default;
+  // The bytes copied out of a view, and whether this record holds exactly the view's.
+  static FinishedSubgoal of(const SubgoalView& v);
+  bool same_as(const SubgoalView& v) const;
+  SubgoalView view() const;
 };
 
-struct EpisodeView {
+struct EpisodeRecord {
   std::string goal;
   std::vector<uint8_t> initial_observation;  // 147 bytes
   std::vector<FinishedSubgoal> subgoals;
+  // Throws std::invalid_argument for observations that are not 147 bytes each.
+  EpisodeView view() const;
 };
 
 // Primitive steps of a finished subgoal: one post-action observation each.
 int steps_of(const FinishedSubgoal& s);
 
 // The images of a history in attachment order: o_0, then each subgoal's selected
-// post-action observations (MediaRef).
+// post-action observations (MediaRef), appended to `out`.
 void gather_images(const std::vector<MediaRef>& media, size_t begin, size_t end,
-                   const uint8_t* initial_observation,
-                   const std::vector<const uint8_t*>& subgoal_observations,
+                   const uint8_t* initial_observation, std::span<const SubgoalView> subgoals,
                    std::vector<uint8_t>& out);
 
 // What the model can still take after a history: its token and image capacity minus what the
@@ -52,10 +77,12 @@ class IncrementalEpisode {
   IncrementalEpisode(const model::FlamingoPolicy& policy, const model::BpeTokenizer& tokenizer,
                      HistoryMode mode, HistoryStyle style);
 
-  // Forgets everything and starts the history with the goal and the first observation.
-  void start(std::string goal, std::vector<uint8_t> initial_observation);
+  // Forgets everything and starts the history with the goal and the first observation
+  // (147 bytes, copied).
+  void start(std::string goal, const uint8_t* initial_observation);
   // Appends a finished subgoal to the history (the model reads it at the next decision).
   void add(FinishedSubgoal subgoal);
+  void add(const SubgoalView& subgoal) { add(FinishedSubgoal::of(subgoal)); }
   // The decision after everything added so far: runs only the tokens and images added since
   // the previous decision through the model. The outputs (the actor row with `action_mask`
   // applied, and the value) live in `arena`. Throws CapacityExceeded (capacity.h) when the
@@ -75,7 +102,7 @@ class IncrementalEpisode {
   size_t bytes() const;
 
  private:
-  void observation_pointers();
+  void refresh_views();
 
   const model::FlamingoPolicy& policy_;
   HistoryBuilder builder_;
@@ -85,7 +112,7 @@ class IncrementalEpisode {
   std::vector<FinishedSubgoal> records_;
   size_t tokens_done_ = 0, media_done_ = 0;
   // Reused across decisions.
-  std::vector<const uint8_t*> observations_;
+  std::vector<SubgoalView> views_;  // of records_, for gathering images
   std::vector<uint8_t> new_images_;
 };
 
