@@ -147,25 +147,29 @@ void conv2d_3x3_backward(TensorView dinp, TensorView dweight, TensorView dbias, 
   });
 }
 
-void conv3x3_repack_ohwi(TensorView ohwi, TensorView weight) {
-  check_shape("conv3x3_repack_ohwi", "weight", weight, {-1, -1, 3, 3});
-  const int64_t O = weight.shape[0], C = weight.shape[1];
-  check_shape("conv3x3_repack_ohwi", "ohwi", ohwi, {O, 3, 3, C});
+namespace {
+// Calls f(i, j) for every weight element: i its index in [O,C,3,3], j in [O,3,3,C]. Checks
+// both shapes against the PyTorch-layout one.
+template <class F>
+void for_each_oihw_ohwi(const char* op, TensorView oihw, TensorView ohwi, F f) {
+  check_shape(op, "weight/dweight", oihw, {-1, -1, 3, 3});
+  const int64_t O = oihw.shape[0], C = oihw.shape[1];
+  check_shape(op, "ohwi", ohwi, {O, 3, 3, C});
   for (int64_t o = 0; o < O; ++o)
     for (int64_t c = 0; c < C; ++c)
-      for (int64_t uv = 0; uv < 9; ++uv)
-        ohwi.data[(o * 9 + uv) * C + c] = weight.data[(o * C + c) * 9 + uv];
+      for (int64_t uv = 0; uv < 9; ++uv) f((o * C + c) * 9 + uv, (o * 9 + uv) * C + c);
+}
+}  // namespace
+
+void conv3x3_repack_ohwi(TensorView ohwi, TensorView weight) {
+  for_each_oihw_ohwi("conv3x3_repack_ohwi", weight, ohwi,
+                     [&](int64_t i, int64_t j) { ohwi.data[j] = weight.data[i]; });
 }
 
 void conv3x3_add_ohwi_grad(TensorView dweight, TensorView dohwi) {
   if (dweight.empty()) return;
-  check_shape("conv3x3_add_ohwi_grad", "dweight", dweight, {-1, -1, 3, 3});
-  const int64_t O = dweight.shape[0], C = dweight.shape[1];
-  check_shape("conv3x3_add_ohwi_grad", "dohwi", dohwi, {O, 3, 3, C});
-  for (int64_t o = 0; o < O; ++o)
-    for (int64_t c = 0; c < C; ++c)
-      for (int64_t uv = 0; uv < 9; ++uv)
-        dweight.data[(o * C + c) * 9 + uv] += dohwi.data[(o * 9 + uv) * C + c];
+  for_each_oihw_ohwi("conv3x3_add_ohwi_grad", dweight, dohwi,
+                     [&](int64_t i, int64_t j) { dweight.data[i] += dohwi.data[j]; });
 }
 
 }  // namespace vlmhrl::model
