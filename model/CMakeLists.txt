@@ -14,8 +14,9 @@ if(model_tool_sources)
   vlmhrl_executable(NAME vlmhrl-model SOURCES ${model_tool_sources} DEPS vlmhrl_model CLI11::CLI11)
 endif()
 
-# GCC 12 reports -Wmaybe-uninitialized from inside its own avx512fintrin.h when Eigen's
-# AVX-512 GEMM kernels are inlined: a false positive in the system header, silenced for the
-# one file that instantiates Eigen's products.
-set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/gemm.cc PROPERTIES
+# GCC 12 reports -Wmaybe-uninitialized from inside its own avx512fintrin.h when AVX-512
+# shuffles are inlined (our GEMM's register transposes, Eigen's AVX-512 GEMM kernels): a false
+# positive in the system header, silenced for the two files that instantiate them.
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/gemm/avx512.cc
+  ${CMAKE_CURRENT_SOURCE_DIR}/src/gemm/portable.cc PROPERTIES
   COMPILE_OPTIONS -Wno-maybe-uninitialized)
