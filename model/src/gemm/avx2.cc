@@ -67,8 +67,7 @@ void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_
       for (int64_t k = 0; k < kc; ++k) {
         const float* s = A + (k0 + k) * lda + i0 + p;
         float* o = d + k * kMR;
-        for (int64_t r = 0; r < rows; ++r) o[r] = s[r];
-        for (int64_t r = rows; r < kMR; ++r) o[r] = 0.0f;
+        copy_padded(o, s, rows, kMR);
       }
     } else if (rows == kMR) {
       // A stored [M, K]: transpose 8 k of the 6 rows at a time (2 zero rows pad the tile).
@@ -119,8 +118,7 @@ void pack_b(bool tb, const float* B, int64_t ldb, int64_t k0, int64_t kc, int64_
         for (int64_t k = 0; k < kc; ++k) {
           const float* s = B + (k0 + k) * ldb + j0 + q;
           float* o = d + k * kNR;
-          for (int64_t c = 0; c < cols; ++c) o[c] = s[c];
-          for (int64_t c = cols; c < kNR; ++c) o[c] = 0.0f;
+          copy_padded(o, s, cols, kNR);
         }
       }
     } else if (cols == kNR) {

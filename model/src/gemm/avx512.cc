@@ -33,8 +33,7 @@ void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_
       for (int64_t k = 0; k < kc; ++k) {
         const float* s = A + (k0 + k) * lda + i0 + p;
         float* o = d + k * kMR;
-        for (int64_t r = 0; r < rows; ++r) o[r] = s[r];
-        for (int64_t r = rows; r < kMR; ++r) o[r] = 0.0f;
+        copy_padded(o, s, rows, kMR);
       }
     } else {
       for (int64_t r = 0; r < rows; ++r) {
@@ -93,8 +92,7 @@ void pack_b(bool tb, const float* B, int64_t ldb, int64_t k0, int64_t kc, int64_
         for (int64_t k = 0; k < kc; ++k) {
           const float* s = B + (k0 + k) * ldb + j0 + q;
           float* o = d + k * kNR;
-          for (int64_t c = 0; c < cols; ++c) o[c] = s[c];
-          for (int64_t c = cols; c < kNR; ++c) o[c] = 0.0f;
+          copy_padded(o, s, cols, kNR);
         }
       }
     } else if (cols == kNR) {
@@ -250,15 +248,6 @@ void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, 
 
 Split split_panels() {
   return {Isa::kMR, Isa::kNR};
-}
-
-bool takes_row_path(int64_t, int64_t) {
-  return false;
-}
-
-void gemm_row_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, const float* A,
-                    int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
-  gemm_block(ta, tb, m, n, K, alpha, A, lda, B, ldb, beta, C, ldc);
 }
 
 }  // namespace vlmhrl::model::gemm_detail

@@ -36,6 +36,12 @@ inline PackBuffers& pack_buffers() {
   return b;
 }
 
+// dst[0:width] = src[0:n], then zeros: one k of a partial panel.
+inline void copy_padded(float* dst, const float* src, int64_t n, int64_t width) {
+  for (int64_t i = 0; i < n; ++i) dst[i] = src[i];
+  for (int64_t i = n; i < width; ++i) dst[i] = 0.0f;
+}
+
 // C = beta C for a product with nothing to add (K == 0 or alpha == 0).
 inline void scale_c(int64_t m, int64_t n, float beta, float* C, int64_t ldc) {
   for (int64_t i = 0; i < m; ++i) {

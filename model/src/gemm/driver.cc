@@ -18,10 +18,8 @@
 namespace vlmhrl::model {
 
 using gemm_detail::gemm_block;
-using gemm_detail::gemm_row_block;
 using gemm_detail::Split;
 using gemm_detail::split_panels;
-using gemm_detail::takes_row_path;
 
 void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alpha, const float* A,
           int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
@@ -29,7 +27,9 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
   if (M == 0 || N == 0) return;
   const double flops = 2.0 * static_cast<double>(M) * N * K;
   const int threads = flops < 4e5 ? 1 : num_threads();
-  if (takes_row_path(M, N)) {  // see gemm_row; split N (M == 1) or M at multiples of 8
+#if defined(VLMHRL_GEMM_ROW_PATH)
+  using gemm_detail::gemm_row_block;
+  if (gemm_detail::takes_row_path(M, N)) {  // split N (M == 1) or M at multiples of 8
     if (threads <= 1) {
       gemm_row_block(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
     } else if (M == 1) {
@@ -48,6 +48,7 @@ void gemm(bool trans_a, bool trans_b, int64_t M, int64_t N, int64_t K, float alp
     }
     return;
   }
+#endif
   if (threads <= 1) {
     gemm_block(trans_a, trans_b, M, N, K, alpha, A, lda, B, ldb, beta, C, ldc);
     return;

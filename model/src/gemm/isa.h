@@ -12,12 +12,15 @@ namespace vlmhrl::model::gemm_detail {
 void gemm_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, const float* A,
                 int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc);
 
-// Products the kernel set runs unpacked (one row of C, or a few columns) from the whole
-// product's M and N, so every thread count takes the same path; gemm_row_block is their
-// share, split at multiples of 8 rows or columns.
+#if !defined(__AVX512F__) && defined(__AVX2__) && defined(__FMA__)
+// The AVX2 set (avx2.cc) runs some products unpacked (one row of C, or a few columns), chosen
+// from the whole product's M and N so that every thread count takes the same path;
+// gemm_row_block is their share, split at multiples of 8 rows or columns.
+#define VLMHRL_GEMM_ROW_PATH 1
 bool takes_row_path(int64_t M, int64_t N);
 void gemm_row_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, const float* A,
                     int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc);
+#endif
 
 // The panel sizes at which threads split M and N.
 struct Split {

@@ -40,15 +40,6 @@ Split split_panels() {
   return {8, 16};
 }
 
-bool takes_row_path(int64_t, int64_t) {
-  return false;
-}
-
-void gemm_row_block(bool ta, bool tb, int64_t m, int64_t n, int64_t K, float alpha, const float* A,
-                    int64_t lda, const float* B, int64_t ldb, float beta, float* C, int64_t ldc) {
-  gemm_block(ta, tb, m, n, K, alpha, A, lda, B, ldb, beta, C, ldc);
-}
-
 }  // namespace vlmhrl::model::gemm_detail
 
 #endif
