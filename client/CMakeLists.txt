@@ -19,8 +19,8 @@ protobuf_generate(TARGET vlmhrl_client LANGUAGE grpc
 
 vlmhrl_executable(NAME vlmhrl SOURCES tools/vlmhrl.cc DEPS vlmhrl_client)
 
-# vlmhrl-agent: simulated BabyAI agents against a server (needs env/ and agent/ for the
-# environment and the oracle skills; it uses no model internals).
+# vlmhrl-agent: simulated BabyAI agents against a server. It needs agent/ for the environment
+# and the oracle skills (env/ reached through agent/env_api.h); it uses no model internals.
 if(TARGET vlmhrl_agent)
   add_subdirectory(robot)
   vlmhrl_executable(NAME vlmhrl-agent SOURCES tools/agent/main.cc tools/agent/episode.cc

@@ -10,3 +10,9 @@ add_subdirectory(fuzz)
 add_test(NAME format.clang_format
          COMMAND ${CMAKE_SOURCE_DIR}/scripts/format.sh --check
          WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+
+# Fails when the server's adapter or the simulated robot reach past agent/ into model/, env/
+# or skills/, or the generic server names any of them.
+add_test(NAME layering.module_edges
+         COMMAND ${CMAKE_SOURCE_DIR}/scripts/check-layering.sh
+         WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})

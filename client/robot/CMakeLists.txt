@@ -3,4 +3,4 @@
 # through the server (RunSkill) or record it. Used by vlmhrl-agent and the serving benchmarks.
 file(GLOB robot_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*.cc)
 vlmhrl_library(NAME vlmhrl_robot SOURCES ${robot_sources}
-               DEPS vlmhrl_client vlmhrl_agent vlmhrl_env)
+               DEPS vlmhrl_client vlmhrl_agent)

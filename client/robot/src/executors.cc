@@ -3,6 +3,7 @@
 #include <chrono>
 #include <stdexcept>
 
+#include "vlmhrl/agent/env_api.h"
 #include "vlmhrl/robot/records.h"
 
 namespace vlmhrl::robot {
@@ -20,14 +21,14 @@ ServerSkillExecutor::~ServerSkillExecutor() {
   }
 }
 
-void ServerSkillExecutor::begin_subgoal(const env::Subgoal&, const std::string& mission,
+void ServerSkillExecutor::begin_subgoal(const agent::Subgoal&, const std::string& mission,
                                         bool reset) {
   text_ = mission;
   reset_ = reset;
 }
 
-env::Action ServerSkillExecutor::act(const env::Env& env, std::span<const uint8_t> obs,
-                                     const env::SubgoalOracle&) {
+agent::Action ServerSkillExecutor::act(const agent::Env& env, std::span<const uint8_t> obs,
+                                       const agent::SubgoalOracle&) {
   v1::RunSkillRequest req;
   req.set_episode_id(episode_id_);
   req.set_subgoal_text(text_);
@@ -42,28 +43,28 @@ env::Action ServerSkillExecutor::act(const env::Env& env, std::span<const uint8_
     throw std::runtime_error("RunSkill: " +
                              (st.ok() ? std::string("stream ended") : st.error_message()));
   }
-  return static_cast<env::Action>(resp.action());
+  return static_cast<agent::Action>(resp.action());
 }
 
-RecordingExecutor::RecordingExecutor(agent::SkillExecutor& inner, env::EpisodeVideo& video,
+RecordingExecutor::RecordingExecutor(agent::SkillExecutor& inner, agent::EpisodeVideo& video,
                                      std::string mission)
     : inner_(inner), video_(video), mission_(std::move(mission)) {}
 
-void RecordingExecutor::begin_subgoal(const env::Subgoal& subgoal, const std::string& text,
+void RecordingExecutor::begin_subgoal(const agent::Subgoal& subgoal, const std::string& text,
                                       bool reset) {
   subgoal_ = text;
   inner_.begin_subgoal(subgoal, text, reset);
 }
 
-env::Action RecordingExecutor::act(const env::Env& env, std::span<const uint8_t> obs,
-                                   const env::SubgoalOracle& oracle) {
+agent::Action RecordingExecutor::act(const agent::Env& env, std::span<const uint8_t> obs,
+                                     const agent::SubgoalOracle& oracle) {
   frame(env);
   return inner_.act(env, obs, oracle);
 }
 
-void RecordingExecutor::frame(const env::Env& env) {
-  video_.add(env::add_caption(
-      env::render_full(env, 24),
+void RecordingExecutor::frame(const agent::Env& env) {
+  video_.add(agent::add_caption(
+      agent::render_full(env, 24),
       {mission_, "subgoal: " + subgoal_ + " (" + std::string(inner_.name()) + " skill)"}));
 }
 

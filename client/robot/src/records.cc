@@ -1,4 +1,5 @@
 #include "vlmhrl/robot/records.h"
+#include "vlmhrl/agent/env_api.h"
 
 #include <string>
 
@@ -23,14 +24,14 @@ v1::SubgoalStatus subgoal_status(agent::SubgoalOutcome outcome) {
   return v1::SUBGOAL_STATUS_IN_PROGRESS;
 }
 
-v1::SubgoalRecord subgoal_record(std::uint32_t seq, const env::Subgoal& subgoal,
+v1::SubgoalRecord subgoal_record(std::uint32_t seq, const agent::Subgoal& subgoal,
                                  const agent::SubgoalRun& run, int start_step, int end_step,
                                  int direction) {
   v1::SubgoalRecord r;
   r.set_subgoal_seq(seq);
   r.set_subgoal_id(static_cast<std::uint32_t>(subgoal.id));
   r.set_subgoal_text(run.text);
-  r.set_skill(std::string(env::skill_name(subgoal.skill)));
+  r.set_skill(std::string(agent::skill_name(subgoal.skill)));
   r.set_start_step(static_cast<std::uint32_t>(start_step));
   r.set_end_step(static_cast<std::uint32_t>(end_step));
   for (int k = 0; k < run.steps; ++k) {

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <stdexcept>
 
+#include "vlmhrl/agent/env_api.h"
 #include "vlmhrl/agent/pretrained_skills.h"
 #include "vlmhrl/robot/executors.h"
 #include "vlmhrl/robot/records.h"
@@ -12,10 +13,10 @@ namespace vlmhrl::robot_tool {
 
 using Clock = std::chrono::steady_clock;
 
-EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
+EpisodeResult run_episode(Shared& s, int index, agent::EpisodeVideo* video) {
   const Options& o = s.o;
   EpisodeResult res;
-  env::Env e;
+  agent::Env e;
   s.level.reset(e, o.seed + static_cast<std::uint64_t>(index));
   const std::string episode_id = "ep-" + std::to_string(o.seed) + "-" + std::to_string(index);
   std::unique_ptr<agent::SkillExecutor> oracle;
@@ -93,7 +94,7 @@ EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video) {
                           " outside the level's set";
       return res;
     }
-    const env::Subgoal& sg = set[resp.subgoal_id()];
+    const agent::Subgoal& sg = set[resp.subgoal_id()];
     const int start_step = e.step_count();
     const agent::SubgoalRun run = agent::run_subgoal(e, sg, previous, executor, o.budget);
     previous = sg.id;

@@ -10,10 +10,10 @@
 #include <string>
 #include <vector>
 
+#include "vlmhrl/agent/env_api.h"
 #include "vlmhrl/agent/pretrained_skills.h"
+#include "vlmhrl/agent/skills_api.h"
 #include "vlmhrl/client/client.h"
-#include "vlmhrl/env/levels.h"
-#include "vlmhrl/env/render.h"
 
 namespace vlmhrl::robot_tool {
 
@@ -54,7 +54,7 @@ struct Shared {
   const Options& o;
   client::Client& client;
   v1::SubgoalService::Stub* stub;
-  const env::Level& level;
+  const agent::Level& level;
   std::string run_id;
   v1::Task task;
   v1::HistoryMode mode;
@@ -65,13 +65,13 @@ struct Shared {
   std::atomic<std::uint64_t> reports{0}, duplicates{0}, cache_hits{0}, proposals{0};
   std::atomic<std::uint64_t> max_version{0};
 #ifdef VLMHRL_HAVE_SKILLS
-  std::shared_ptr<const skills::SkillLibrary> library{};  // --skills pretrained
+  std::shared_ptr<const agent::SkillLibrary> library{};  // --skills pretrained
 #endif
 };
 
 // Plays episode `index` (env seed o.seed + index) to its end, recording it into `video` when
 // given. Errors of the server end the episode (EpisodeResult::error); capacity (OUT_OF_RANGE)
 // cuts it, as the trainer does.
-EpisodeResult run_episode(Shared& s, int index, env::EpisodeVideo* video);
+EpisodeResult run_episode(Shared& s, int index, agent::EpisodeVideo* video);
 
 }  // namespace vlmhrl::robot_tool

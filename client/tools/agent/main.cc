@@ -35,6 +35,7 @@
 #include <thread>
 
 #include "episode.h"
+#include "vlmhrl/agent/env_api.h"
 #include "vlmhrl/agent/pretrained_skills.h"
 #include "vlmhrl/robot/retry.h"
 #include "vlmhrl/robot/stats.h"
@@ -64,7 +65,7 @@ int run(const Options& o) {
   if (o.history != "abstract" && o.history != "full") {
     throw std::invalid_argument("--history: expected abstract or full");
   }
-  const auto level = env::make_level(o.level);
+  const auto level = agent::make_level(o.level);
   client::ClientOptions co;
   co.target = o.server;
   co.timeout = std::chrono::milliseconds(o.timeout_ms);
@@ -115,8 +116,8 @@ int run(const Options& o) {
                              "'s");
   }
   if (o.skills == "server") {  // refuse at once rather than fail every episode
-    for (const env::Subgoal& sg : set) {
-      const std::string_view need = env::skill_name(sg.skill);
+    for (const agent::Subgoal& sg : set) {
+      const std::string_view need = agent::skill_name(sg.skill);
       bool served = false;
       for (const auto& k : info.skills()) served = served || k.name() == need;
       if (!served) {
@@ -131,8 +132,8 @@ int run(const Options& o) {
                o.server.c_str(),
                info.model().preset().empty() ? "no model" : info.model().preset().c_str());
 
-  std::unique_ptr<env::EpisodeVideo> video;
-  if (!o.record.empty()) video = std::make_unique<env::EpisodeVideo>(o.record, 4.0);
+  std::unique_ptr<agent::EpisodeVideo> video;
+  if (!o.record.empty()) video = std::make_unique<agent::EpisodeVideo>(o.record, 4.0);
 
   std::vector<EpisodeResult> results(static_cast<size_t>(o.episodes));
   std::atomic<int> next{0};

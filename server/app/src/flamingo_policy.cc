@@ -4,9 +4,9 @@
 #include <stdexcept>
 
 #include "vlmhrl/agent/capacity.h"
+#include "vlmhrl/agent/model_api.h"
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/base/atomic_file.h"
-#include "vlmhrl/model/bpe_tokenizer.h"
 #include "vlmhrl/server_app/subgoal_text.h"
 
 namespace vlmhrl::server_app {
@@ -88,13 +88,13 @@ std::string task_key(const server::TaskSpec& task) {
   return key;
 }
 
-server::LmMode to_server(model::LmMode m) {
+server::LmMode to_server(agent::LmMode m) {
   switch (m) {
-    case model::LmMode::kTuneAll:
+    case agent::LmMode::kTuneAll:
       return server::LmMode::kTuneAll;
-    case model::LmMode::kFrozenAll:
+    case agent::LmMode::kFrozenAll:
       return server::LmMode::kFrozenAll;
-    case model::LmMode::kRandomInit:
+    case agent::LmMode::kRandomInit:
       break;
   }
   return server::LmMode::kRandomInit;
@@ -102,8 +102,8 @@ server::LmMode to_server(model::LmMode m) {
 
 }  // namespace
 
-FlamingoSubgoalPolicy::FlamingoSubgoalPolicy(std::shared_ptr<const model::FlamingoPolicy> policy,
-                                             std::shared_ptr<const model::BpeTokenizer> tokenizer,
+FlamingoSubgoalPolicy::FlamingoSubgoalPolicy(std::shared_ptr<const agent::FlamingoPolicy> policy,
+                                             std::shared_ptr<const agent::BpeTokenizer> tokenizer,
                                              std::uint64_t version, std::string preset,
                                              std::string origin, EpisodeCacheOptions cache)
     : policy_(std::move(policy)),
@@ -127,7 +127,7 @@ std::string FlamingoSubgoalPolicy::describe() const {
 }
 
 server::ModelSummary FlamingoSubgoalPolicy::model() const {
-  const model::FlamingoConfig& c = policy_->config();
+  const agent::FlamingoConfig& c = policy_->config();
   server::ModelSummary m;
   m.preset = preset_;
   m.parameters = static_cast<std::uint64_t>(policy_->num_parameters(""));
@@ -281,7 +281,7 @@ server::Proposal FlamingoSubgoalPolicy::propose_one(const server::ProposalQuery&
     if (entry) lock = std::unique_lock<std::mutex>(entry->mu, std::try_to_lock);
     if (entry && lock.owns_lock()) {
       // Temporaries belong to the serving thread: entries keep only their model state.
-      thread_local model::Arena scratch;
+      thread_local agent::Arena scratch;
       try {
         r = entry->cache.propose(view, q.greedy, q.seed, scratch);
       } catch (...) {
@@ -327,18 +327,18 @@ std::vector<server::Proposal> FlamingoSubgoalPolicy::propose_batch(
   return out;
 }
 
-std::shared_ptr<const model::FlamingoPolicy> make_untrained_flamingo(const std::string& preset,
+std::shared_ptr<const agent::FlamingoPolicy> make_untrained_flamingo(const std::string& preset,
                                                                      std::uint64_t seed) {
   agent::HrlTrainConfig c;
   c.lm_preset = preset;
-  return std::shared_ptr<const model::FlamingoPolicy>(
-      model::FlamingoPolicy::create(agent::hrl_model_config(c), "", seed));
+  return std::shared_ptr<const agent::FlamingoPolicy>(
+      agent::FlamingoPolicy::create(agent::hrl_model_config(c), "", seed));
 }
 
-std::shared_ptr<const model::BpeTokenizer> load_tokenizer(const std::string& assets_dir) {
-  return std::make_shared<const model::BpeTokenizer>(
-      assets_dir.empty() ? model::BpeTokenizer::from_default_dir()
-                         : model::BpeTokenizer::from_dir(assets_dir));
+std::shared_ptr<const agent::BpeTokenizer> load_tokenizer(const std::string& assets_dir) {
+  return std::make_shared<const agent::BpeTokenizer>(
+      assets_dir.empty() ? agent::BpeTokenizer::from_default_dir()
+                         : agent::BpeTokenizer::from_dir(assets_dir));
 }
 
 }  // namespace vlmhrl::server_app

@@ -7,35 +7,35 @@
 #include <thread>
 
 #include "vlmhrl/agent/capacity.h"
+#include "vlmhrl/agent/env_api.h"
+#include "vlmhrl/agent/model_api.h"
 #include "vlmhrl/agent/ppo.h"
 #include "vlmhrl/agent/rollout.h"
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/base/atomic_file.h"
-#include "vlmhrl/env/levels.h"
-#include "vlmhrl/model/safetensors.h"
 
 namespace vlmhrl::server_app {
 namespace fs = std::filesystem;
 
 namespace {
 
-model::LmMode to_model(server::LmMode m) {
+agent::LmMode to_model(server::LmMode m) {
   switch (m) {
     case server::LmMode::kTuneAll:
-      return model::LmMode::kTuneAll;
+      return agent::LmMode::kTuneAll;
     case server::LmMode::kFrozenAll:
-      return model::LmMode::kFrozenAll;
+      return agent::LmMode::kFrozenAll;
     case server::LmMode::kRandomInit:
       break;
   }
-  return model::LmMode::kRandomInit;
+  return agent::LmMode::kRandomInit;
 }
 
 // Reports the trainer's progress to the job, publishing improved policies when asked to.
 class Listener final : public agent::HrlProgressListener {
  public:
   Listener(const server::TrainConfig& config, server::ProgressSink& sink,
-           agent::HrlTrainer& trainer, const std::shared_ptr<const model::BpeTokenizer>& tokenizer,
+           agent::HrlTrainer& trainer, const std::shared_ptr<const agent::BpeTokenizer>& tokenizer,
            const EpisodeCacheOptions& cache)
       : config_(config), sink_(sink), trainer_(trainer), tokenizer_(tokenizer), cache_(cache) {}
 
@@ -82,7 +82,7 @@ class Listener final : public agent::HrlProgressListener {
   // The best policy so far: written to best.safetensors (temp file, then rename) and published.
   void publish_snapshot() {
     const fs::path dir = config_.checkpoint_dir;
-    std::shared_ptr<const model::FlamingoPolicy> flamingo;
+    std::shared_ptr<const agent::FlamingoPolicy> flamingo;
     base::replace_file_atomically(dir / "best.safetensors", [&](const fs::path& tmp) {
       flamingo = trainer_.snapshot_policy(tmp);
     });
@@ -97,7 +97,7 @@ class Listener final : public agent::HrlProgressListener {
   const server::TrainConfig& config_;
   server::ProgressSink& sink_;
   agent::HrlTrainer& trainer_;
-  std::shared_ptr<const model::BpeTokenizer> tokenizer_;
+  std::shared_ptr<const agent::BpeTokenizer> tokenizer_;
   EpisodeCacheOptions cache_;
   agent::EvalStats last_eval_;
   bool has_eval_ = false;
@@ -120,8 +120,8 @@ std::int64_t now_ms() {
 // views, a subgoal without observations) and agent::CapacityExceeded for a history beyond
 // the model's capacity.
 agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
-                                 const model::FlamingoPolicy& policy,
-                                 const model::BpeTokenizer& tokenizer,
+                                 const agent::FlamingoPolicy& policy,
+                                 const agent::BpeTokenizer& tokenizer,
                                  const agent::ActionSpace& actions, float reward_scale) {
   const auto symbolic = [](const server::Observation& o) {
     if (o.kind != server::Observation::Kind::kSymbolic) {
@@ -164,7 +164,7 @@ agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
   }
   if (ep.subgoals.empty()) throw std::invalid_argument("no subgoals");
   ep.history = builder.history();
-  const model::FlamingoConfig& mc = policy.config();
+  const agent::FlamingoConfig& mc = policy.config();
   agent::check_capacity(mc, ep.history);
   agent::gather_images(ep.history.media, 0, ep.history.media.size(),
                        symbolic(r.history.initial_observation), views, ep.images);
@@ -172,7 +172,7 @@ agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
   return ep;
 }
 
-void save_atomically(model::FlamingoPolicy& policy, const fs::path& path,
+void save_atomically(agent::FlamingoPolicy& policy, const fs::path& path,
                      const std::map<std::string, std::string>& metadata) {
   base::replace_file_atomically(path, [&](const fs::path& tmp) { policy.save(tmp, metadata); });
 }
@@ -187,25 +187,25 @@ server::TrainResult HrlTrainingBackend::run_reported(const server::TrainConfig& 
   agent::HrlTrainConfig c;
   c.lm_preset = config.lm_preset;
   c.lm_mode = to_model(config.lm_mode);
-  std::shared_ptr<model::FlamingoPolicy> policy(
-      model::FlamingoPolicy::create(agent::hrl_model_config(c), "", config.seed));
+  std::shared_ptr<agent::FlamingoPolicy> policy(
+      agent::FlamingoPolicy::create(agent::hrl_model_config(c), "", config.seed));
   const fs::path dir = config.checkpoint_dir;
   fs::create_directories(dir);
   const fs::path latest = dir / "policy.safetensors";
   std::string start = "fresh weights (seed " + std::to_string(config.seed) + ")";
   if (fs::exists(latest)) {
-    policy->load(model::SafetensorsFile::open(latest));
+    policy->load(agent::SafetensorsFile::open(latest));
     start = "its own checkpoint " + latest.string() + " (optimizer state restarts)";
   } else if (!config.init_checkpoint.empty()) {
-    policy->load(model::SafetensorsFile::open(config.init_checkpoint));
+    policy->load(agent::SafetensorsFile::open(config.init_checkpoint));
     start = config.init_checkpoint;
   }
   std::vector<std::string> texts;
   for (const server::SubgoalSpec& sg : config.task->subgoals) texts.push_back(sg.text);
   const agent::ActionSpace actions(texts, policy->config().heads.num_actions);
-  model::AdamConfig ac;
+  agent::AdamConfig ac;
   ac.lr = config.lr;
-  model::Adam adam(policy->params(), ac);
+  agent::Adam adam(policy->params(), ac);
   agent::PpoConfig pc;
   pc.epochs = static_cast<int>(config.epochs);
   pc.minibatch_episodes = static_cast<int>(config.minibatch_episodes);
@@ -309,7 +309,7 @@ server::TrainResult HrlTrainingBackend::run_reported(const server::TrainConfig& 
   return result;
 }
 
-HrlTrainingBackend::HrlTrainingBackend(std::shared_ptr<const model::BpeTokenizer> tokenizer,
+HrlTrainingBackend::HrlTrainingBackend(std::shared_ptr<const agent::BpeTokenizer> tokenizer,
                                        HrlBackendOptions options)
     : tokenizer_(std::move(tokenizer)), options_(std::move(options)) {
   if (!tokenizer_) throw std::invalid_argument("hrl backend: a tokenizer is required");
@@ -334,7 +334,7 @@ server::TrainResult HrlTrainingBackend::run(const server::TrainConfig& config,
   if (config.source == server::ExperienceSource::kReported)
     return run_reported(config, sink, cancel);
   // The trainer learns the level's own subgoal set; the job's task must be that set.
-  const auto level = env::make_level(config.level);
+  const auto level = agent::make_level(config.level);
   if (!level->subgoals().empty() && config.task) {
     bool same = config.task->subgoals.size() == level->subgoals().size();
     for (std::size_t i = 0; same && i < level->subgoals().size(); ++i) {
@@ -372,7 +372,7 @@ server::TrainResult HrlTrainingBackend::run(const server::TrainConfig& config,
 
   agent::HrlTrainer trainer(c);
   if (!trainer.resume() && !config.init_checkpoint.empty()) {
-    trainer.policy().load(model::SafetensorsFile::open(config.init_checkpoint));
+    trainer.policy().load(agent::SafetensorsFile::open(config.init_checkpoint));
   }
   Listener listener(config, sink, trainer, tokenizer_, options_.cache);
   trainer.run(&cancel, &listener, /*print=*/false);
@@ -394,8 +394,8 @@ server::TrainResult HrlTrainingBackend::run(const server::TrainConfig& config,
 
 server::PolicyPtr HrlTrainingBackend::load_policy(const std::string& checkpoint,
                                                   std::uint64_t version) {
-  std::shared_ptr<const model::FlamingoPolicy> flamingo(
-      model::FlamingoPolicy::from_checkpoint(checkpoint));
+  std::shared_ptr<const agent::FlamingoPolicy> flamingo(
+      agent::FlamingoPolicy::from_checkpoint(checkpoint));
   const std::string preset = flamingo->config().lm.n_embd == 768 ? "distilgpt2" : "small";
   return std::make_shared<FlamingoSubgoalPolicy>(flamingo, tokenizer_, version, preset,
                                                  "trained, " + checkpoint, options_.cache);

@@ -2,7 +2,7 @@
 
 #include <string>
 
-#include "vlmhrl/env/levels.h"
+#include "vlmhrl/agent/env_api.h"
 
 namespace vlmhrl::server_app {
 
@@ -12,8 +12,8 @@ std::vector<server::TaskSpec> level_tasks() {
                            "MoveToNeighborClosedRoomR2"}) {
     server::TaskSpec t;
     t.name = name;
-    for (const env::Subgoal& sg : env::make_level(name)->subgoals())
-      t.subgoals.push_back({sg.text, std::string(env::skill_name(sg.skill))});
+    for (const agent::Subgoal& sg : agent::make_level(name)->subgoals())
+      t.subgoals.push_back({sg.text, std::string(agent::skill_name(sg.skill))});
     tasks.push_back(std::move(t));
   }
   return tasks;

@@ -8,8 +8,8 @@
 #include <filesystem>
 #include <stdexcept>
 
-#include "vlmhrl/skills/skill_levels.h"
-#include "vlmhrl/skills/train_loop.h"
+#include "vlmhrl/agent/env_api.h"
+#include "vlmhrl/agent/skills_api.h"
 
 namespace vlmhrl::server_app {
 
@@ -33,8 +33,8 @@ server::TrainResult SkillTrainingBackend::run(const server::TrainConfig& config,
     throw std::invalid_argument("skill backend: no checkpoint_dir");
   const bool skill = target_ == server::TrainTarget::kSkill;
 
-  skills::TrainJob job;
-  skills::TrainConfig& c = job.config;
+  agent::TrainJob job;
+  agent::TrainConfig& c = job.config;
   c.procs = options_.procs;
   c.frames_per_proc = options_.frames_per_proc;
   c.recurrence = options_.recurrence;
@@ -45,9 +45,9 @@ server::TrainResult SkillTrainingBackend::run(const server::TrainConfig& config,
   c.seed = config.seed;
   job.frames = static_cast<int64_t>(config.frames);
   if (skill) {
-    const env::Skill s = skills::parse_skill_or_throw(config.skill);
-    job.name = job.skill = std::string(env::skill_name(s));
-    c.level = std::string(skills::basic_level(s));
+    const agent::Skill s = agent::parse_skill_or_throw(config.skill);
+    job.name = job.skill = std::string(agent::skill_name(s));
+    c.level = std::string(agent::basic_level(s));
     job.init_weights = config.init_checkpoint;
     if (config.init_checkpoint.empty())
       c.bc_frames = static_cast<int64_t>(options_.bc_share * static_cast<double>(job.frames));
@@ -69,7 +69,7 @@ server::TrainResult SkillTrainingBackend::run(const server::TrainConfig& config,
   server::TrainProgressUpdate last;  // keeps the latest evaluation between evaluations
   const auto t0 = std::chrono::steady_clock::now();
   int64_t frames_at_start = -1;
-  job.on_progress = [&](const skills::TrainProgress& p) {
+  job.on_progress = [&](const agent::TrainProgress& p) {
     if (frames_at_start < 0) frames_at_start = p.frames - per_update;
     last.frames = static_cast<std::uint64_t>(p.frames);
     last.iteration = static_cast<std::uint64_t>(p.updates);
@@ -102,7 +102,7 @@ server::TrainResult SkillTrainingBackend::run(const server::TrainConfig& config,
     if (!p.checkpoint.empty()) sink.checkpoint(p.checkpoint.string());
   };
 
-  const int rc = skills::run_training(job);
+  const int rc = agent::run_training(job);
   server::TrainResult result;
   const std::filesystem::path final_path = job.out_dir / "final.safetensors";
   if (rc == 0 && std::filesystem::exists(final_path))

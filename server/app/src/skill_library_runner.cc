@@ -5,8 +5,9 @@
 #include <cstdio>
 #include <stdexcept>
 
+#include "vlmhrl/agent/env_api.h"
+#include "vlmhrl/agent/skills_api.h"
 #include "vlmhrl/base/atomic_file.h"
-#include "vlmhrl/env/subgoals.h"
 #include "vlmhrl/server/convert.h"
 
 namespace vlmhrl::server_app {
@@ -15,7 +16,7 @@ namespace {
 
 class Session final : public server::SkillSession {
  public:
-  Session(std::shared_ptr<const skills::SkillLibrary> library, env::Skill skill)
+  Session(std::shared_ptr<const agent::SkillLibrary> library, agent::Skill skill)
       : runner_(std::move(library), 1), skill_(skill) {
     runner_.begin_episode(0);
   }
@@ -26,11 +27,11 @@ class Session final : public server::SkillSession {
       server::throw_invalid("observation: skills read BabyAI symbolic views, not images");
     }
     if (!started_ || subgoal_text != text_) {
-      const auto sg = env::subgoal_of_text(subgoal_text);
+      const auto sg = agent::subgoal_of_text(subgoal_text);
       if (!sg) server::throw_invalid("subgoal_text: \"" + subgoal_text + "\" is no subgoal");
       if (sg->skill != skill_) {
         server::throw_invalid("subgoal_text: \"" + subgoal_text + "\" is not a " +
-                              std::string(env::skill_name(skill_)) + " subgoal");
+                              std::string(agent::skill_name(skill_)) + " subgoal");
       }
       runner_.begin_subgoal(0, *sg, subgoal_text);
       text_ = subgoal_text;
@@ -51,37 +52,38 @@ class Session final : public server::SkillSession {
   }
 
  private:
-  skills::SkillRunner runner_;
-  env::Skill skill_;
+  agent::SkillRunner runner_;
+  agent::Skill skill_;
   std::string text_;
   bool started_ = false;
 };
 
 }  // namespace
 
-SkillLibraryRunner::SkillLibraryRunner(std::shared_ptr<const skills::SkillLibrary> library,
+SkillLibraryRunner::SkillLibraryRunner(std::shared_ptr<const agent::SkillLibrary> library,
                                        SkillInstallOptions install)
     : install_(std::move(install)), library_(std::move(library)) {
   if (!library_) throw std::invalid_argument("skill runner: no library");
   if (install_.install_dir.empty() || !std::filesystem::exists(install_.install_dir)) return;
   // Skills installed before a restart.
-  for (int k = 0; k < env::kNumSkills; ++k) {
-    const auto skill = static_cast<env::Skill>(k);
-    const auto path = install_.install_dir / (std::string(env::skill_name(skill)) + ".safetensors");
+  for (int k = 0; k < agent::kNumSkills; ++k) {
+    const auto skill = static_cast<agent::Skill>(k);
+    const auto path =
+        install_.install_dir / (std::string(agent::skill_name(skill)) + ".safetensors");
     if (!std::filesystem::exists(path)) continue;
     auto candidate = library_->with_file(skill, path);
     if (refusal(*library_, *candidate, skill).empty()) library_ = std::move(candidate);
   }
 }
 
-std::shared_ptr<const skills::SkillLibrary> SkillLibraryRunner::library() const {
+std::shared_ptr<const agent::SkillLibrary> SkillLibraryRunner::library() const {
   std::lock_guard lock(mu_);
   return library_;
 }
 
-std::string SkillLibraryRunner::refusal(const skills::SkillLibrary& current,
-                                        const skills::SkillLibrary& candidate,
-                                        env::Skill skill) const {
+std::string SkillLibraryRunner::refusal(const agent::SkillLibrary& current,
+                                        const agent::SkillLibrary& candidate,
+                                        agent::Skill skill) const {
   const double got = candidate.info(skill).eval_success;
   char buf[160];
   if (!current.has(skill)) {
@@ -99,7 +101,7 @@ std::string SkillLibraryRunner::refusal(const skills::SkillLibrary& current,
 
 std::string SkillLibraryRunner::install(const std::string& skill_name,
                                         const std::string& checkpoint) {
-  const auto skill = env::parse_skill(skill_name);
+  const auto skill = agent::parse_skill(skill_name);
   if (!skill) throw std::invalid_argument("install: unknown skill \"" + skill_name + "\"");
   // One install at a time; the file loads happen outside mu_, so RunSkill never waits on them.
   std::lock_guard installing(install_mu_);
@@ -119,7 +121,7 @@ std::string SkillLibraryRunner::install(const std::string& skill_name,
     library_ = candidate;
   }
   char buf[200];
-  const skills::SkillInfo& info = candidate->info(*skill);
+  const agent::SkillInfo& info = candidate->info(*skill);
   std::snprintf(buf, sizeof buf, "installed %s (recorded success %.3f over %d episodes)",
                 skill_name.c_str(), info.eval_success, info.eval_episodes);
   return buf;
@@ -128,22 +130,22 @@ std::string SkillLibraryRunner::install(const std::string& skill_name,
 std::vector<server::SkillDescription> SkillLibraryRunner::skills() const {
   const auto lib = library();
   std::vector<server::SkillDescription> out;
-  for (env::Skill s : lib->skills()) {
-    const skills::SkillInfo& info = lib->info(s);
-    out.push_back({std::string(env::skill_name(s)), info.level,
+  for (agent::Skill s : lib->skills()) {
+    const agent::SkillInfo& info = lib->info(s);
+    out.push_back({std::string(agent::skill_name(s)), info.level,
                    info.eval_success < 0 ? 0.0 : info.eval_success, info.path.string()});
   }
   return out;
 }
 
 std::string SkillLibraryRunner::skill_for(const std::string& subgoal_text) const {
-  const auto sg = env::subgoal_of_text(subgoal_text);
+  const auto sg = agent::subgoal_of_text(subgoal_text);
   if (!sg || !library()->has(sg->skill)) return "";
-  return std::string(env::skill_name(sg->skill));
+  return std::string(agent::skill_name(sg->skill));
 }
 
 std::unique_ptr<server::SkillSession> SkillLibraryRunner::open(const std::string& skill) const {
-  const auto s = env::parse_skill(skill);
+  const auto s = agent::parse_skill(skill);
   auto lib = library();
   if (!s || !lib->has(*s)) {
     throw std::invalid_argument("skill: \"" + skill + "\" is not loaded on this server");

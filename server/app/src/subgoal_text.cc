@@ -1,6 +1,6 @@
 #include "vlmhrl/server_app/subgoal_text.h"
 
-#include "vlmhrl/env/subgoals.h"
+#include "vlmhrl/agent/env_api.h"
 
 namespace vlmhrl::server_app {
 
@@ -13,9 +13,9 @@ std::string subgoal_text_in_episode(const server::SubgoalSpec& subgoal,
       break;
     }
   }
-  const auto sg = env::subgoal_of_text(subgoal.text);
+  const auto sg = agent::subgoal_of_text(subgoal.text);
   if (!sg || last->kind != server::Observation::Kind::kSymbolic) return subgoal.text;
-  return env::subgoal_text_in_view(*sg, last->grid.data());
+  return agent::subgoal_text_in_view(*sg, last->grid.data());
 }
 
 }  // namespace vlmhrl::server_app

@@ -6,8 +6,8 @@
 #include <memory>
 #include <string>
 
+#include "vlmhrl/agent/env_api.h"
 #include "vlmhrl/agent/skill_executor.h"
-#include "vlmhrl/env/render.h"
 #include "vlmhrl/v1/subgoal.grpc.pb.h"
 
 namespace vlmhrl::robot {
@@ -21,9 +21,10 @@ class ServerSkillExecutor final : public agent::SkillExecutor {
   ServerSkillExecutor(v1::SubgoalService::Stub& stub, std::string episode_id);
   ~ServerSkillExecutor() override;
   std::string_view name() const override { return "server"; }
-  void begin_subgoal(const env::Subgoal& subgoal, const std::string& mission, bool reset) override;
-  env::Action act(const env::Env& env, std::span<const uint8_t> obs,
-                  const env::SubgoalOracle& oracle) override;
+  void begin_subgoal(const agent::Subgoal& subgoal, const std::string& mission,
+                     bool reset) override;
+  agent::Action act(const agent::Env& env, std::span<const uint8_t> obs,
+                    const agent::SubgoalOracle& oracle) override;
 
  private:
   std::string episode_id_;
@@ -38,16 +39,16 @@ class ServerSkillExecutor final : public agent::SkillExecutor {
 // episode's last frame with frame()).
 class RecordingExecutor final : public agent::SkillExecutor {
  public:
-  RecordingExecutor(agent::SkillExecutor& inner, env::EpisodeVideo& video, std::string mission);
+  RecordingExecutor(agent::SkillExecutor& inner, agent::EpisodeVideo& video, std::string mission);
   std::string_view name() const override { return inner_.name(); }
-  void begin_subgoal(const env::Subgoal& subgoal, const std::string& text, bool reset) override;
-  env::Action act(const env::Env& env, std::span<const uint8_t> obs,
-                  const env::SubgoalOracle& oracle) override;
-  void frame(const env::Env& env);
+  void begin_subgoal(const agent::Subgoal& subgoal, const std::string& text, bool reset) override;
+  agent::Action act(const agent::Env& env, std::span<const uint8_t> obs,
+                    const agent::SubgoalOracle& oracle) override;
+  void frame(const agent::Env& env);
 
  private:
   agent::SkillExecutor& inner_;
-  env::EpisodeVideo& video_;
+  agent::EpisodeVideo& video_;
   std::string mission_, subgoal_;
 };
 

@@ -5,8 +5,8 @@
 
 #include <cstdint>
 
+#include "vlmhrl/agent/env_api.h"
 #include "vlmhrl/agent/skill_executor.h"
-#include "vlmhrl/env/subgoals.h"
 #include "vlmhrl/v1/subgoal.pb.h"
 
 namespace vlmhrl::robot {
@@ -20,7 +20,7 @@ v1::SubgoalStatus subgoal_status(agent::SubgoalOutcome outcome);
 // text as run, the skill, every post-action observation (with the heading `direction`), the
 // status and the last reward. The proposal's fields (version, log-probability, value) are
 // the caller's.
-v1::SubgoalRecord subgoal_record(std::uint32_t seq, const env::Subgoal& subgoal,
+v1::SubgoalRecord subgoal_record(std::uint32_t seq, const agent::Subgoal& subgoal,
                                  const agent::SubgoalRun& run, int start_step, int end_step,
                                  int direction);
 

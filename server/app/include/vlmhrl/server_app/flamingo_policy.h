@@ -23,6 +23,7 @@
 #include <vector>
 
 #include "vlmhrl/agent/high_level_agent.h"
+#include "vlmhrl/agent/model_api.h"
 #include "vlmhrl/server/policy.h"
 
 namespace vlmhrl::server_app {
@@ -41,8 +42,8 @@ using CacheStats = server::PolicyCacheStats;
 class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
  public:
   // preset: "small" or "distilgpt2" (for describe() and model()).
-  FlamingoSubgoalPolicy(std::shared_ptr<const model::FlamingoPolicy> policy,
-                        std::shared_ptr<const model::BpeTokenizer> tokenizer, std::uint64_t version,
+  FlamingoSubgoalPolicy(std::shared_ptr<const agent::FlamingoPolicy> policy,
+                        std::shared_ptr<const agent::BpeTokenizer> tokenizer, std::uint64_t version,
                         std::string preset, std::string origin, EpisodeCacheOptions cache = {});
 
   std::vector<server::Proposal> propose_batch(
@@ -54,7 +55,7 @@ class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
   CacheStats cache_stats() const override;
   void end_episode(const std::string& episode_key) const override;
   bool save_weights(const std::string& path) const override;
-  const model::FlamingoPolicy& flamingo() const { return *policy_; }
+  const agent::FlamingoPolicy& flamingo() const { return *policy_; }
 
  private:
   struct Entry;
@@ -70,8 +71,8 @@ class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
   void account(const std::string& key, const std::shared_ptr<Entry>& entry) const;
   void drop_tail(std::uint64_t& counter) const;  // caller holds cache_mu_
 
-  std::shared_ptr<const model::FlamingoPolicy> policy_;
-  std::shared_ptr<const model::BpeTokenizer> tokenizer_;
+  std::shared_ptr<const agent::FlamingoPolicy> policy_;
+  std::shared_ptr<const agent::BpeTokenizer> tokenizer_;
   std::uint64_t version_;
   std::string preset_, origin_;
   EpisodeCacheOptions cache_options_;
@@ -87,10 +88,10 @@ class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
 };
 
 // A fresh (untrained, seeded) model of a preset, as `vlmhrl-train hrl` starts it.
-std::shared_ptr<const model::FlamingoPolicy> make_untrained_flamingo(const std::string& preset,
+std::shared_ptr<const agent::FlamingoPolicy> make_untrained_flamingo(const std::string& preset,
                                                                      std::uint64_t seed);
 
 // The GPT-2 tokenizer from `assets_dir` (empty: the build's model/assets/gpt2).
-std::shared_ptr<const model::BpeTokenizer> load_tokenizer(const std::string& assets_dir);
+std::shared_ptr<const agent::BpeTokenizer> load_tokenizer(const std::string& assets_dir);
 
 }  // namespace vlmhrl::server_app

@@ -30,7 +30,7 @@
 #include <memory>
 #include <string>
 
-#include "vlmhrl/model/bpe_tokenizer.h"
+#include "vlmhrl/agent/model_api.h"
 #include "vlmhrl/server/training.h"
 #include "vlmhrl/server_app/flamingo_policy.h"
 
@@ -46,7 +46,7 @@ struct HrlBackendOptions {
 
 class HrlTrainingBackend final : public server::TrainingBackend {
  public:
-  HrlTrainingBackend(std::shared_ptr<const model::BpeTokenizer> tokenizer,
+  HrlTrainingBackend(std::shared_ptr<const agent::BpeTokenizer> tokenizer,
                      HrlBackendOptions options = {});
 
   server::TrainResult run(const server::TrainConfig& config, server::ProgressSink& sink,
@@ -57,7 +57,7 @@ class HrlTrainingBackend final : public server::TrainingBackend {
  private:
   server::TrainResult run_reported(const server::TrainConfig& config, server::ProgressSink& sink,
                                    const std::atomic<bool>& cancel);
-  std::shared_ptr<const model::BpeTokenizer> tokenizer_;
+  std::shared_ptr<const agent::BpeTokenizer> tokenizer_;
   HrlBackendOptions options_;
 };
 

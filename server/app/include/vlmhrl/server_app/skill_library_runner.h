@@ -1,5 +1,5 @@
 // The RunSkill seam over the skill library (skills/): server::SkillRunner backed by
-// skills::SkillLibrary, one skills::SkillRunner slot per RunSkill stream (its own LSTM
+// agent::SkillLibrary, one agent::SkillRunner slot per RunSkill stream (its own LSTM
 // memory), argmax actions from an eval-mode forward. Built only when skills/ is.
 #pragma once
 
@@ -10,8 +10,9 @@
 #include <mutex>
 #include <string>
 
+#include "vlmhrl/agent/env_api.h"
+#include "vlmhrl/agent/skills_api.h"
 #include "vlmhrl/server/skill_runner.h"
-#include "vlmhrl/skills/library.h"
 
 namespace vlmhrl::server_app {
 
@@ -27,7 +28,7 @@ struct SkillInstallOptions {
 
 class SkillLibraryRunner final : public server::SkillRunner {
  public:
-  explicit SkillLibraryRunner(std::shared_ptr<const skills::SkillLibrary> library,
+  explicit SkillLibraryRunner(std::shared_ptr<const agent::SkillLibrary> library,
                               SkillInstallOptions install = {});
 
   std::vector<server::SkillDescription> skills() const override;
@@ -37,15 +38,15 @@ class SkillLibraryRunner final : public server::SkillRunner {
   std::string install(const std::string& skill, const std::string& checkpoint) override;
 
  private:
-  std::shared_ptr<const skills::SkillLibrary> library() const;
+  std::shared_ptr<const agent::SkillLibrary> library() const;
   // The install rule; returns why not when the candidate is refused.
-  std::string refusal(const skills::SkillLibrary& current, const skills::SkillLibrary& candidate,
-                      env::Skill skill) const;
+  std::string refusal(const agent::SkillLibrary& current, const agent::SkillLibrary& candidate,
+                      agent::Skill skill) const;
 
   SkillInstallOptions install_;
   std::mutex install_mu_;  // serialises install()
   mutable std::mutex mu_;  // guards library_ (readers take a snapshot)
-  std::shared_ptr<const skills::SkillLibrary> library_;
+  std::shared_ptr<const agent::SkillLibrary> library_;
 };
 
 }  // namespace vlmhrl::server_app
