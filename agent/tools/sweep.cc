@@ -25,6 +25,7 @@
 #include "vlmhrl/agent/matrix.h"
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/base/atomic_file.h"
+#include "vlmhrl/base/build_revision.h"
 #include "vlmhrl/skills/trainer.h"
 
 namespace vlmhrl::agent {
@@ -298,9 +299,15 @@ class Sweep {
           " frames, not the matrix's " + std::to_string(c.frames));
     budgets_[i] = ran.frames;
     cfg["settings"] = describe_cell(ran, trainer_of(c));
-    // Every segment of the run: the code and host it ran on.
-    cfg["segments"].push_back(
-        {{"started", now_utc()}, {"revision", source_revision()}, {"cpu_model", cpu_model()}});
+    // Every segment of the run: the code and host it ran on. `revision` is the commit the
+    // sweep's binaries were built from (the trainers are its siblings in bin_dir_, built
+    // with it); `checkout` is what the working tree said when the segment started, which
+    // differs when the binaries were built earlier (segments before 2026-12-21 21:40 UTC
+    // recorded only the checkout, as their `revision`).
+    cfg["segments"].push_back({{"started", now_utc()},
+                               {"revision", base::build_revision()},
+                               {"checkout", source_revision()},
+                               {"cpu_model", cpu_model()}});
     cfg["revision"] = cfg["segments"].front()["revision"];
     cfg["cpu_model"] = cfg["segments"].front()["cpu_model"];
     configs_[i] = cfg;

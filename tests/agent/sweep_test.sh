@@ -34,6 +34,7 @@ grep -q '"status": "done"' "$res/config.json" || fail "status not done: $(cat "$
 grep -q '"command": "vlmhrl-train hrl' "$res/config.json" || fail "no command"
 grep -q '"cpu_model"' "$res/config.json" || fail "no CPU model"
 grep -q '"revision"' "$res/config.json" || fail "no revision"
+grep -q '"checkout"' "$res/config.json" || fail "no checkout revision"
 
 cp "$work/out/DiscoverHiddenBallBlueBoxR2/base/s1/state.safetensors" "$work/base-state.safetensors"
 
