@@ -5,7 +5,7 @@ if(NOT env_sources)
 endif()
 vlmhrl_library(NAME vlmhrl_env SOURCES ${env_sources}
                DEPS vlmhrl_base nlohmann_json::nlohmann_json
-               PRIVATE_DEPS OpenCV::core OpenCV::imgproc OpenCV::imgcodecs OpenCV::videoio GIF::GIF)
+               PRIVATE_DEPS OpenCV::core OpenCV::imgproc OpenCV::videoio GIF::GIF)
 
 # vlmhrl-env: one binary, one file per subcommand under tools/.
 file(GLOB env_tool_sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/tools/*.cc)

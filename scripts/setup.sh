@@ -13,7 +13,7 @@ PACKAGES=(
   libeigen3-dev libopenblas-dev
   # images and video
   libopencv-core-dev libopencv-imgproc-dev libopencv-imgcodecs-dev libopencv-videoio-dev
-  libgif-dev
+  libgif-dev libpng-dev libjpeg62-turbo-dev
   # tests, CLI, logs, JSON, storage
   libgtest-dev libgmock-dev nlohmann-json3-dev libcli11-dev libspdlog-dev libsqlite3-dev sqlite3
 )

@@ -5,8 +5,7 @@ vlmhrl_library(NAME vlmhrl_server SOURCES ${server_sources}
                DEPS vlmhrl_base vlmhrl_proto gRPC::grpc++ protobuf::libprotobuf Threads::Threads
                PRIVATE_DEPS gRPC::grpc++_reflection SQLite::SQLite3 spdlog::spdlog
                             nlohmann_json::nlohmann_json prometheus-cpp::pull
-                            prometheus-cpp::core OpenCV::core OpenCV::imgproc
-                            OpenCV::imgcodecs)
+                            prometheus-cpp::core)
 
 execute_process(COMMAND git rev-parse --short=12 HEAD
                 WORKING_DIRECTORY ${CMAKE_SOURCE_DIR}

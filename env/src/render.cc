@@ -7,19 +7,21 @@
 #include <filesystem>
 #include <fstream>
 #include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 #include <stdexcept>
 #include <unordered_map>
 
 #include "vlmhrl/base/atomic_file.h"
+#include "vlmhrl/base/image_codec.h"
 #include "vlmhrl/env/gif_writer.h"
 
 namespace vlmhrl::env {
 namespace {
 
 constexpr int kSubdivs = 3;
+// Frames read back are ours or small observations; anything larger is refused.
+constexpr std::size_t kMaxDecodedSide = 1 << 14;
 
 struct Rgb {
   int r, g, b;
@@ -206,13 +208,6 @@ cv::Mat to_bgr(const Image& img) {
   return bgr;
 }
 
-Image from_mat_rgb(const cv::Mat& rgb) {
-  Image img(rgb.rows, rgb.cols);
-  for (int y = 0; y < rgb.rows; ++y)
-    std::copy_n(rgb.ptr<std::uint8_t>(y), static_cast<std::size_t>(rgb.cols) * 3, img.at(y, 0));
-  return img;
-}
-
 }  // namespace
 
 struct TileRenderer::Cache {
@@ -317,30 +312,25 @@ Image add_caption(const Image& frame, const std::vector<std::string>& lines) {
 }
 
 std::vector<std::uint8_t> encode_png(const Image& image) {
-  if (image.width <= 0 || image.height <= 0 ||
-      image.rgb.size() != static_cast<std::size_t>(image.width) * image.height * 3)
-    throw std::invalid_argument("encode_png: image of " + std::to_string(image.width) + "x" +
-                                std::to_string(image.height) + " with " +
-                                std::to_string(image.rgb.size()) + " bytes");
-  std::vector<std::uint8_t> bytes;
-  if (!cv::imencode(".png", to_bgr(image), bytes))
-    throw std::runtime_error("encode_png: PNG encoding failed");
-  return bytes;
+  base::RgbPixels pixels;
+  pixels.width = image.width;
+  pixels.height = image.height;
+  pixels.rgb = image.rgb;
+  return base::encode_png(pixels);
 }
 
 Image decode_image(std::span<const std::uint8_t> bytes) {
-  cv::Mat bgr;
-  if (!bytes.empty()) {
-    const cv::Mat raw(1, static_cast<int>(bytes.size()), CV_8UC1,
-                      const_cast<std::uint8_t*>(bytes.data()));
-    bgr = cv::imdecode(raw, cv::IMREAD_COLOR);
-  }
-  if (bgr.empty())
+  const std::optional<base::ImageFormat> format = base::sniff_image_format(bytes);
+  if (!format) {
     throw std::invalid_argument("decode_image: " + std::to_string(bytes.size()) +
                                 " bytes are not a PNG or JPEG image");
-  cv::Mat rgb;
-  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
-  return from_mat_rgb(rgb);
+  }
+  base::RgbPixels pixels = base::decode_image(bytes, *format, kMaxDecodedSide);
+  Image out;
+  out.width = pixels.width;
+  out.height = pixels.height;
+  out.rgb = std::move(pixels.rgb);
+  return out;
 }
 
 void write_png(const std::string& path, const Image& image) {
@@ -352,11 +342,15 @@ void write_png(const std::string& path, const Image& image) {
 }
 
 Image read_png(const std::string& path) {
-  cv::Mat bgr = cv::imread(path, cv::IMREAD_COLOR);
-  if (bgr.empty()) throw std::runtime_error("read_png: cannot read '" + path + "'");
-  cv::Mat rgb;
-  cv::cvtColor(bgr, rgb, cv::COLOR_BGR2RGB);
-  return from_mat_rgb(rgb);
+  std::ifstream in(path, std::ios::binary);
+  const std::vector<std::uint8_t> bytes((std::istreambuf_iterator<char>(in)),
+                                        std::istreambuf_iterator<char>());
+  if (!in.good() && !in.eof()) throw std::runtime_error("read_png: cannot read '" + path + "'");
+  try {
+    return decode_image(bytes);
+  } catch (const std::invalid_argument& e) {
+    throw std::runtime_error("read_png: cannot read '" + path + "': " + e.what());
+  }
 }
 
 struct EpisodeVideo::Impl {

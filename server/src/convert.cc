@@ -5,13 +5,11 @@
 #include <cmath>
 #include <cstring>
 #include <filesystem>
-#include <opencv2/core.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/imgproc.hpp>
 #include <set>
 
 #include <google/protobuf/unknown_field_set.h>
 
+#include "vlmhrl/base/image_codec.h"
 #include "vlmhrl/server/rng.h"
 
 namespace vlmhrl::server {
@@ -82,32 +80,21 @@ RgbImage decode_image(const std::string& field, const v1::EncodedImage& img,
     throw_invalid(field + ".data: " + std::to_string(data.size()) + " bytes exceeds the limit of " +
                   std::to_string(l.max_image_bytes));
   }
-  cv::Mat decoded;
   try {
-    const cv::Mat raw(1, static_cast<int>(data.size()), CV_8UC1,
-                      const_cast<char*>(data.data()));  // imdecode only reads it
-    decoded = cv::imdecode(raw, cv::IMREAD_COLOR);
-  } catch (const cv::Exception& e) {
-    throw_invalid(field + ".data: not decodable: " + e.what());
+    const auto* bytes = reinterpret_cast<const std::uint8_t*>(data.data());
+    base::RgbPixels pixels =
+        base::decode_image({bytes, data.size()},
+                           img.encoding() == v1::IMAGE_ENCODING_PNG ? base::ImageFormat::kPng
+                                                                    : base::ImageFormat::kJpeg,
+                           l.max_image_side);
+    RgbImage out;
+    out.width = pixels.width;
+    out.height = pixels.height;
+    out.rgb = std::move(pixels.rgb);
+    return out;
+  } catch (const base::ImageDecodeError& e) {
+    throw_invalid(field + ".data: " + e.what());
   }
-  if (decoded.empty()) throw_invalid(field + ".data: not decodable");
-  if (decoded.cols > static_cast<int>(l.max_image_side) ||
-      decoded.rows > static_cast<int>(l.max_image_side)) {
-    throw_invalid(field + ".data: image " + std::to_string(decoded.cols) + "x" +
-                  std::to_string(decoded.rows) + " exceeds the side limit of " +
-                  std::to_string(l.max_image_side));
-  }
-  cv::Mat rgb;
-  cv::cvtColor(decoded, rgb, cv::COLOR_BGR2RGB);
-  RgbImage out;
-  out.width = rgb.cols;
-  out.height = rgb.rows;
-  out.rgb.resize(static_cast<std::size_t>(rgb.cols) * rgb.rows * 3);
-  for (int y = 0; y < rgb.rows; ++y) {
-    std::memcpy(out.rgb.data() + static_cast<std::size_t>(y) * rgb.cols * 3, rgb.ptr(y),
-                static_cast<std::size_t>(rgb.cols) * 3);
-  }
-  return out;
 }
 
 SubgoalStatus status_from_proto(const std::string& field, int status) {
