@@ -18,6 +18,11 @@ protobuf_generate(TARGET vlmhrl_client LANGUAGE grpc
                   IMPORT_DIRS ${CMAKE_CURRENT_SOURCE_DIR} PROTOC_OUT_DIR ${health_out})
 
 vlmhrl_executable(NAME vlmhrl SOURCES tools/vlmhrl.cc DEPS vlmhrl_client)
+# `propose --level` builds a level's first observation with the environment (through agent/).
+if(TARGET vlmhrl_agent)
+  target_link_libraries(vlmhrl PRIVATE vlmhrl_agent)
+  target_compile_definitions(vlmhrl PRIVATE VLMHRL_CLI_LEVELS=1)
+endif()
 
 # vlmhrl-agent: simulated BabyAI agents against a server. It needs agent/ for the environment
 # and the oracle skills (env/ reached through agent/env_api.h); it uses no model internals.

@@ -1,13 +1,18 @@
 # Writes OUT, a source file defining vlmhrl::base::build_revision(): the git commit the build's
 # sources are at, with "-dirty" when tracked files differ from it ("unknown" outside a git
-# checkout). Run at every build (base/CMakeLists.txt); the file is rewritten only when the
+# checkout; a build outside one, such as an image's, may name it in the environment variable
+# VLMHRL_REVISION). Run at every build (base/CMakeLists.txt); the file is rewritten only when the
 # revision changes, so an unchanged tree rebuilds nothing.
 #   cmake -DSRC=<source dir> -DOUT=<file> -P cmake/BuildRevision.cmake
 execute_process(COMMAND git rev-parse HEAD WORKING_DIRECTORY ${SRC}
                 OUTPUT_VARIABLE rev OUTPUT_STRIP_TRAILING_WHITESPACE
                 RESULT_VARIABLE rc ERROR_QUIET)
 if(NOT rc EQUAL 0 OR rev STREQUAL "")
-  set(rev "unknown")
+  if(DEFINED ENV{VLMHRL_REVISION} AND NOT "$ENV{VLMHRL_REVISION}" STREQUAL "")
+    set(rev "$ENV{VLMHRL_REVISION}")
+  else()
+    set(rev "unknown")
+  endif()
 else()
   execute_process(COMMAND git status --porcelain --untracked-files=no WORKING_DIRECTORY ${SRC}
                   OUTPUT_VARIABLE changes OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)

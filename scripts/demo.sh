@@ -142,6 +142,19 @@ echo "server exit code $CODE; log: $OUT/server.log"
 [ "$CODE" -eq 0 ] || { echo "demo: the server did not stop cleanly" >&2; exit 1; }
 
 field() { sed -n "s/.*$1 \([0-9.]*\).*/\1/p" "$2"; }
+# The two evaluations as an eval.csv (the trainers' layout) that `vlmhrl-train plot` draws.
+TRAINED=$(sed -n 's/.*\] *\([0-9]*\)\/[0-9]* frames.*/\1/p' "$OUT/train.txt" | tail -1)
+{
+  echo "frames,return_mean,return_std,success_rate"
+  echo "0,$(field mean_return "$OUT/before.txt"),$(field return_std "$OUT/before.txt"),$(field success_rate "$OUT/before.txt")"
+  echo "${TRAINED:-$FRAMES},$(field mean_return "$OUT/after.txt"),$(field return_std "$OUT/after.txt"),$(field success_rate "$OUT/after.txt")"
+} > "$OUT/eval.csv"
+PLOT_BIN=$BUILD/agent/vlmhrl-train
+if [ -x "$PLOT_BIN" ]; then
+  "$PLOT_BIN" plot --csv "$OUT/eval.csv" --label "VLM-HRL ($SKILLS skills)" \
+    --title "demo: $LEVEL, $EPISODES greedy episodes before and after training" \
+    --out "$OUT/eval.png" > /dev/null
+fi
 printf '\n== summary (%ds)\n' "$(( $(date +%s) - START ))"
 printf '  before (v1, untrained):  success %s  mean return %s\n' \
   "$(field success_rate "$OUT/before.txt")" "$(field mean_return "$OUT/before.txt")"
@@ -157,6 +170,7 @@ fi
 echo "  skills: $SKILLS_TEXT, the same in both; only the high-level policy learned."
 if [ "$SOURCE" = reported ]; then
   echo "  GIFs: $OUT/before.gif $OUT/after.gif; training lines: $OUT/train.txt"
+  echo "  evaluations: $OUT/eval.csv, drawn in $OUT/eval.png (vlmhrl-train plot --csv $OUT/eval.csv)"
 else
   echo "  GIFs: $OUT/before.gif $OUT/after.gif; training curve: $OUT/checkpoints/job-000001/eval.csv"
 fi

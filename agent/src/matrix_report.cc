@@ -234,6 +234,7 @@ MeanCurve average_on_grid(const std::vector<Polyline>& curves, double x_min, dou
     begin = std::max(begin, c.x.front()), end = std::min(end, c.x.back());
   MeanCurve m;
   m.seeds = static_cast<int>(curves.size());
+  m.longest_seed_end = longest_end_past(curves, end);
   const double step = (x_max - x_min) / (points - 1);
   for (int i = 0; i < points; ++i) {
     const double x = x_min + step * i;

@@ -87,6 +87,7 @@ MeanCurve average_of_polylines(const std::vector<Polyline>& curves, int points) 
   if (hi < lo) throw std::invalid_argument("average_of_polylines: the curves do not overlap");
   MeanCurve m;
   m.seeds = static_cast<int>(curves.size());
+  m.longest_seed_end = longest_end_past(curves, hi);
   const int n = hi > lo ? points : 1;
   for (int i = 0; i < n; ++i) {
     const double x = n == 1 ? lo : lo + (hi - lo) * i / (n - 1);
@@ -107,6 +108,13 @@ MeanCurve average_of_polylines(const std::vector<Polyline>& curves, int points) 
     m.stderr_of_mean.push_back(se);
   }
   return m;
+}
+
+double longest_end_past(const std::vector<Polyline>& curves, double end) {
+  double longest = 0.0;
+  for (const Polyline& c : curves)
+    if (!c.x.empty()) longest = std::max(longest, c.x.back());
+  return longest > end + 1e-9 * std::max(1.0, std::abs(end)) ? longest : 0.0;
 }
 
 namespace {
@@ -133,6 +141,19 @@ std::string tick_label(double v) {
   return buf;
 }
 
+// 25113 -> "25.1k", 1000320 -> "1M": three significant digits, for the legend.
+std::string short_count(double v) {
+  char buf[32];
+  if (std::abs(v) >= 1e6) {
+    std::snprintf(buf, sizeof buf, "%.3gM", v / 1e6);
+  } else if (std::abs(v) >= 1e3) {
+    std::snprintf(buf, sizeof buf, "%.3gk", v / 1e3);
+  } else {
+    std::snprintf(buf, sizeof buf, "%.3g", v);
+  }
+  return buf;
+}
+
 }  // namespace
 
 void plot_curves_png(const std::filesystem::path& out, const std::vector<PlotSeries>& series,
@@ -154,8 +175,11 @@ void plot_curves_png(const std::filesystem::path& out, const std::vector<PlotSer
   y0 = std::floor(y0 / ystep) * ystep;
   y1 = std::ceil(y1 / ystep) * ystep;
 
+  // Below the plot: the x label, the legend (one row per series) and the band's meaning.
+  const int legend_rows = static_cast<int>(series.size());
+  height += 22 * legend_rows + 24;
   cv::Mat img(height, width, CV_8UC3, cv::Scalar(255, 255, 255));
-  const int left = 90, right = 30, top = 50, bottom = 70;
+  const int left = 90, right = 30, top = 50, bottom = 70 + 22 * legend_rows + 24;
   const int pw = width - left - right, ph = height - top - bottom;
   const auto px = [&](double x) { return left + static_cast<int>((x - x0) / (x1 - x0) * pw); };
   const auto py = [&](double y) { return top + ph - static_cast<int>((y - y0) / (y1 - y0) * ph); };
@@ -184,7 +208,7 @@ void plot_curves_png(const std::filesystem::path& out, const std::vector<PlotSer
     const cv::Size sz = cv::getTextSize(title, font, 0.6, 1, &base);
     cv::putText(img, title, {(width - sz.width) / 2, 30}, font, 0.6, black, 1, cv::LINE_AA);
     const cv::Size xs = cv::getTextSize(x_label, font, 0.5, 1, &base);
-    cv::putText(img, x_label, {left + (pw - xs.width) / 2, height - 20}, font, 0.5, black, 1,
+    cv::putText(img, x_label, {left + (pw - xs.width) / 2, top + ph + 48}, font, 0.5, black, 1,
                 cv::LINE_AA);
     // The y label is drawn horizontally, then rotated into the left margin.
     const cv::Size ys = cv::getTextSize(y_label, font, 0.5, 1, &base);
@@ -214,37 +238,26 @@ void plot_curves_png(const std::filesystem::path& out, const std::vector<PlotSer
     std::vector<cv::Point> line;
     for (size_t i = 0; i < c.x.size(); ++i) line.emplace_back(px(c.x[i]), py(c.mean[i]));
     cv::polylines(img, line, false, col, 2, cv::LINE_AA);
+    if (!line.empty()) cv::circle(img, line.back(), 4, col, cv::FILLED, cv::LINE_AA);
   }
-  // The legend goes in the corner of the plot that the curves cross least, on white.
-  std::vector<std::string> labels;
-  int lw = 0;
-  for (const PlotSeries& ser : series) {
-    const int n = ser.curve.seeds;
-    labels.push_back(ser.label + " (" + std::to_string(n) + (n == 1 ? " seed)" : " seeds)"));
-    int base = 0;
-    lw = std::max(lw, 52 + cv::getTextSize(labels.back(), font, 0.5, 1, &base).width + 10);
+  // The legend, under the x label: outside the plot, so it covers no curve.
+  int ly = top + ph + 48 + 26;
+  for (size_t s = 0; s < series.size(); ++s, ly += 22) {
+    const MeanCurve& c = series[s].curve;
+    std::string label =
+        series[s].label + " (" + std::to_string(c.seeds) + (c.seeds == 1 ? " seed" : " seeds");
+    if (c.longest_seed_end > 0 && !c.x.empty()) {
+      label += "; stops at " + short_count(c.x.back()) + " with its shortest seed, the longest " +
+               "runs to " + short_count(c.longest_seed_end);
+    }
+    label += ")";
+    cv::line(img, {left + 10, ly - 4}, {left + 40, ly - 4}, palette[s % 6], 3);
+    cv::putText(img, label, {left + 47, ly}, font, 0.5, black, 1, cv::LINE_AA);
   }
-  const int lh = 12 + 22 * static_cast<int>(series.size());
-  const cv::Rect corners[] = {{left + 5, top + 5, lw, lh},
-                              {left + pw - lw - 5, top + 5, lw, lh},
-                              {left + pw - lw - 5, top + ph - lh - 5, lw, lh},
-                              {left + 5, top + ph - lh - 5, lw, lh}};
-  cv::Rect box = corners[0];
-  long best = -1;
-  for (const cv::Rect& r : corners) {
-    long hits = 0;
-    for (const PlotSeries& ser : series)
-      for (size_t i = 0; i < ser.curve.x.size(); ++i)
-        hits += r.contains({px(ser.curve.x[i]), py(ser.curve.mean[i])}) ? 1 : 0;
-    if (best < 0 || hits < best) best = hits, box = r;
-  }
-  cv::rectangle(img, box, cv::Scalar(255, 255, 255), cv::FILLED);
-  cv::rectangle(img, box, grid, 1);
-  for (size_t s = 0; s < series.size(); ++s) {
-    const int ly = box.y + 20 + 22 * static_cast<int>(s);
-    cv::line(img, {box.x + 10, ly - 4}, {box.x + 40, ly - 4}, palette[s % 6], 3);
-    cv::putText(img, labels[s], {box.x + 47, ly}, font, 0.5, black, 1, cv::LINE_AA);
-  }
+  cv::putText(img,
+              "line: mean over seeds (Average-of-Polylines); shaded band: +-1 standard error of "
+              "that mean (none for one seed)",
+              {left + 10, ly}, font, 0.42, cv::Scalar(90, 90, 90), 1, cv::LINE_AA);
   if (!cv::imwrite(out.string(), img))
     throw std::runtime_error("plot: cannot write " + out.string());
 }

@@ -132,12 +132,16 @@ IterationStats HrlTrainer::iterate() {
 }
 
 EvalStats HrlTrainer::evaluate(int episodes) {
+  return evaluate(*policy_, episodes);
+}
+
+EvalStats HrlTrainer::evaluate(model::FlamingoPolicy& policy, int episodes) {
   EvalStats r;
   r.episodes = episodes;
   double sum = 0.0, sum2 = 0.0;
   for (int i = 0; i < episodes; ++i) {
     const HrlEpisode ep =
-        collect_episode(*policy_, *tokenizer_, *level_, config_.eval_seed_base + i, actions_,
+        collect_episode(policy, *tokenizer_, *level_, config_.eval_seed_base + i, actions_,
                         *executor_, config_.rollout, nullptr, rollout_arena_);
     sum += ep.raw_return;
     sum2 += ep.raw_return * ep.raw_return;

@@ -9,6 +9,7 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -85,7 +86,17 @@ int run_plot(const std::vector<std::string>& csvs, const std::vector<std::string
   };
   add(csvs, label);
   add(baselines, baseline_label);
-  agent::plot_curves_png(out, series, title, "frames", column);
+  // The trainers' CSV columns in words.
+  const std::map<std::string, std::string> words = {
+      {"return_mean", "greedy evaluation return (mean over its episodes)"},
+      {"success_rate", "greedy evaluation success rate"},
+      {"train_return", "sampled training return"},
+      {"train_success", "sampled training success rate"},
+      {"entropy", "policy entropy"},
+      {"fps", "training frames per second"}};
+  const auto it = words.find(column);
+  agent::plot_curves_png(out, series, title, "frames (primitive steps)",
+                         it == words.end() ? column : it->second);
   std::printf("%s\n", out.c_str());
   return 0;
 }

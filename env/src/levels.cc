@@ -287,7 +287,12 @@ std::vector<std::string> level_names() {
 std::unique_ptr<Level> make_level(std::string_view name) {
   for (const LevelEntry& e : level_registry())
     if (e.name == name) return e.make();
-  throw std::invalid_argument("unknown level '" + std::string(name) + "'");
+  std::string known;
+  for (const LevelEntry& e : level_registry()) {
+    if (!known.empty()) known += ", ";
+    known += e.name;
+  }
+  throw std::invalid_argument("unknown level '" + std::string(name) + "' (levels: " + known + ")");
 }
 
 }  // namespace vlmhrl::env

@@ -54,11 +54,26 @@ void run(const Opts& o) {
     throw std::invalid_argument("--view must be full, agent or both, got '" + o.view + "'");
   if (o.policy != "none" && o.policy != "expert")
     throw std::invalid_argument("--policy must be none or expert, got '" + o.policy + "'");
+  const std::string ext = lower_ext(o.out);
+  const bool video_out = ext == ".gif" || ext == ".mp4" || ext == ".avi";
+  if (ext != ".png" && !video_out) {
+    throw std::invalid_argument("--out " + o.out + ": unsupported extension '" + ext +
+                                "' (.png for a level's start; .gif, .mp4 or .avi for an episode)");
+  }
+  if (ext == ".png" && o.policy == "expert") {
+    throw std::invalid_argument("--out " + o.out +
+                                ": a PNG holds one frame; an expert episode needs .gif, .mp4 or "
+                                ".avi (or leave out --policy for the start frame)");
+  }
+  if (video_out && o.policy != "expert") {
+    throw std::invalid_argument("--out " + o.out +
+                                ": a video shows an episode; add --policy expert (or write "
+                                ".png for the start frame)");
+  }
   const auto level = make_level(o.level);
   Env env;
   level->reset(env, o.seed);
   TileRenderer tiles(o.tile);
-  const std::string ext = lower_ext(o.out);
   auto frame = [&](const std::string& status) {
     const Image img = picture(env, o, tiles);
     if (!o.caption) return img;
@@ -73,8 +88,6 @@ void run(const Opts& o) {
     std::printf("%s\n", o.out.c_str());
     return;
   }
-  if (o.policy != "expert")
-    throw std::invalid_argument("a video output ('" + o.out + "') needs --policy expert");
   EpisodeVideo video(o.out, o.fps);
   video.add(frame("start"));
   Expert expert;

@@ -126,6 +126,17 @@ void validate_id(const std::string& field, const std::string& value) {
   }
 }
 
+namespace {
+
+// "A, B, C": the registered task names, for errors that name what a client may ask for.
+std::string task_names(const TaskRegistry& registry) {
+  std::string names;
+  for (const auto& t : registry.tasks()) names += (names.empty() ? "" : ", ") + t->name;
+  return names;
+}
+
+}  // namespace
+
 std::shared_ptr<const TaskSpec> resolve_task(const std::string& field, const v1::Task& task,
                                              const TaskRegistry& registry,
                                              const ValidationLimits& limits) {
@@ -133,7 +144,10 @@ std::shared_ptr<const TaskSpec> resolve_task(const std::string& field, const v1:
     case v1::Task::kName: {
       if (task.name().empty()) throw_invalid(field + ".name: must not be empty");
       auto found = registry.find(task.name());
-      if (!found) throw_not_found(field + ".name: unknown task \"" + task.name() + "\"");
+      if (!found) {
+        throw_not_found(field + ".name: unknown task \"" + task.name() +
+                        "\" (tasks: " + task_names(registry) + ")");
+      }
       return found;
     }
     case v1::Task::kCustom: {
@@ -402,12 +416,20 @@ TrainConfig train_config_from_proto(v1::TrainRequest& r, const TaskRegistry& reg
       throw_invalid("level: must be empty for SKILL (its basic level is used)");
     if (r.skill().empty()) throw_invalid("skill: required for SKILL");
     if (!registry.has_skill(r.skill())) {
-      throw_not_found("skill: unknown skill \"" + r.skill() + "\"");
+      std::set<std::string> skills;
+      for (const auto& t : registry.tasks())
+        for (const auto& sg : t->subgoals) skills.insert(sg.skill);
+      std::string names;
+      for (const std::string& k : skills) names += (names.empty() ? "" : ", ") + k;
+      throw_not_found("skill: unknown skill \"" + r.skill() + "\" (skills: " + names + ")");
     }
   } else {
     if (r.level().empty()) throw_invalid("level: required for HIGH_LEVEL and BASELINE");
     c.task = registry.find(r.level());
-    if (!c.task) throw_not_found("level: unknown level \"" + r.level() + "\"");
+    if (!c.task) {
+      throw_not_found("level: unknown level \"" + r.level() +
+                      "\" (levels: " + task_names(registry) + ")");
+    }
     if (!r.skill().empty()) throw_invalid("skill: only for SKILL");
   }
   switch (r.source()) {
@@ -494,6 +516,22 @@ TrainConfig train_config_from_proto(v1::TrainRequest& r, const TaskRegistry& reg
   c.eval_episodes = r.eval_episodes();
   c.init_checkpoint = r.init_checkpoint();
   c.publish_during_training = r.publish_during_training();
+  switch (r.publish()) {
+    case v1::PUBLISH_MODE_UNSPECIFIED:
+    case v1::PUBLISH_MODE_IF_BETTER:
+      r.set_publish(v1::PUBLISH_MODE_IF_BETTER);
+      c.publish = PublishMode::kIfBetter;
+      break;
+    case v1::PUBLISH_MODE_ALWAYS:
+      c.publish = PublishMode::kAlways;
+      break;
+    case v1::PUBLISH_MODE_NEVER:
+      c.publish = PublishMode::kNever;
+      break;
+    default:
+      throw_invalid("publish: unknown value " + std::to_string(r.publish()) +
+                    " (IF_BETTER, ALWAYS or NEVER)");
+  }
   return c;
 }
 

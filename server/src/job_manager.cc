@@ -390,6 +390,10 @@ void JobManager::run_job(const std::shared_ptr<Job>& job) {
         (std::filesystem::path(options_.checkpoint_dir) / job->proto.id()).string();
     config = job->config;
   }
+  if (config.target == TrainTarget::kHighLevel) {
+    const std::string task = config.task ? config.task->name : config.level;
+    config.served_policy = [this, task] { return policies_.get(task); };
+  }
   const std::string& id = job->proto.id();
   if (!backend) {
     finish(job, v1::JOB_STATE_FAILED,
@@ -432,6 +436,12 @@ void JobManager::run_job(const std::shared_ptr<Job>& job) {
       publish_from(job, result.policy);
     }
     std::string message = "succeeded";
+    if (!result.publish_decision.empty()) {
+      message += "; " + result.publish_decision;
+      std::lock_guard lock(mu_);
+      job->proto.set_publish_decision(result.publish_decision);
+      spdlog::info("job {}: {}", id, result.publish_decision);
+    }
     if (config.target == TrainTarget::kSkill && install_skill_ && !result.checkpoint.empty()) {
       // The job's weights stand whatever the library decides; a failed install is reported.
       try {

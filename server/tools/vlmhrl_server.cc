@@ -18,6 +18,7 @@
 
 #include "vlmhrl/server/config.h"
 #include "vlmhrl/server/server.h"
+#include "vlmhrl/server/startup.h"
 #ifdef VLMHRL_HAVE_SERVER_APP
 #include "vlmhrl/agent/digest.h"
 #include "vlmhrl/model/threads.h"
@@ -185,6 +186,10 @@ int main(int argc, char** argv) {
       "retry hint of RESOURCE_EXHAUSTED answers, milliseconds (default 1000)");
   add(app, "--shutdown-grace-ms", grace, "how long a shutdown drains in-flight calls");
   add(app, "--log-level", log_level, "trace, debug, info, warn, error, critical or off");
+  std::optional<std::string> address_file;
+  add(app, "--address-file", address_file,
+      "once listening, write the address a local client dials (host:port) to this file; "
+      "removed at exit (env VLMHRL_ADDRESS_FILE)");
   app.add_flag("--print-config", print_config, "print the resolved configuration and exit");
   CLI11_PARSE(app, argc, argv);
 
@@ -246,6 +251,9 @@ int main(int argc, char** argv) {
     if (grace) c.shutdown_grace_ms = *grace;
     if (log_level) c.log_level = *log_level;
     vlmhrl::server::validate_config(c);
+    if (!address_file) {
+      if (const char* env = std::getenv("VLMHRL_ADDRESS_FILE"); env && *env) address_file = env;
+    }
   } catch (const std::exception& e) {
     std::cerr << "vlmhrl-server: " << e.what() << "\n";
     return 2;
@@ -270,15 +278,25 @@ int main(int argc, char** argv) {
 #ifdef VLMHRL_HAVE_SERVER_APP
     vlmhrl::model::set_num_threads(static_cast<int>(c.model_threads));
 #endif
+    if (!c.db_path.empty() && c.db_path != ":memory:") {
+      const std::filesystem::path db_dir = std::filesystem::path(c.db_path).parent_path();
+      vlmhrl::server::check_writable_dir(db_dir.empty() ? "." : db_dir,
+                                         "the database folder (--db)");
+    }
+    vlmhrl::server::check_writable_dir(c.checkpoint_dir,
+                                       "the checkpoint folder (--checkpoint-dir)");
     vlmhrl::server::Server server(c, make_components(c, skills, skills_dir));
     server.start();
+    if (address_file) vlmhrl::server::write_address_file(*address_file, c.listen, server.port());
     int sig = 0;
     sigwait(&stop_signals, &sig);
     spdlog::info("received {}", sig == SIGTERM ? "SIGTERM" : "SIGINT");
     server.shutdown();
   } catch (const std::exception& e) {
     spdlog::critical("{}", e.what());
+    if (address_file) std::filesystem::remove(*address_file);
     return 1;
   }
+  if (address_file) std::filesystem::remove(*address_file);
   return 0;
 }

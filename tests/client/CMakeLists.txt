@@ -16,3 +16,11 @@ if(TARGET client_agent_restart_test AND TARGET vlmhrl-agent AND TARGET vlmhrl-se
     target_compile_definitions(client_agent_restart_test PRIVATE VLMHRL_HAVE_SKILLS=1)
   endif()
 endif()
+
+# The README's "By hand" section, run as written against the real binaries (port 50051).
+if(TARGET vlmhrl-server AND TARGET vlmhrl)
+  add_test(NAME client_readme_by_hand
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/readme_by_hand_test.sh ${CMAKE_SOURCE_DIR}
+                   ${CMAKE_BINARY_DIR})
+  set_tests_properties(client_readme_by_hand PROPERTIES TIMEOUT 240 RESOURCE_LOCK port_50051)
+endif()

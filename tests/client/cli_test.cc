@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
+#include <map>
 #include <sstream>
 #include <thread>
 
@@ -196,6 +197,114 @@ TEST_F(CliTest, InterruptDetachesAndTheJobGoesOn) {
   EXPECT_NE(again.err.find("already ended"), std::string::npos);
 }
 
+TEST_F(CliTest, ErrorsNameTheValidValues) {
+  start(vlmhrl::testing::test_config(dir));
+  Result r = cli({"bogus"});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("unknown command 'bogus' (commands: propose, report, train, jobs, watch, "
+                       "cancel, health, info"),
+            std::string::npos)
+      << r.err;
+  r = cli({"train", "--target", "highlevel", "--level", vlmhrl::testing::kTask});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(
+      r.err.find("--target: unknown value \"highlevel\" (valid: high-level, skill, baseline)"),
+      std::string::npos)
+      << r.err;
+  r = cli({"jobs", "--state", "done"});
+  EXPECT_NE(r.err.find("(valid: queued, running, succeeded, failed, cancelled)"), std::string::npos)
+      << r.err;
+  r = cli({"propose", "--task", "Nope", "--goal", "g", "--obs-hex",
+           hex(vlmhrl::testing::valid_grid())});
+  EXPECT_EQ(r.code, 1);
+  EXPECT_NE(r.err.find("unknown task \"Nope\" (tasks: "), std::string::npos) << r.err;
+  r = cli({"train", "--target", "high-level", "--level", "Nope"});
+  EXPECT_NE(r.err.find("unknown level \"Nope\" (levels: "), std::string::npos) << r.err;
+  // --level needs a binary built with the environment; this in-process CLI has none.
+  r = cli({"propose", "--level", vlmhrl::testing::kTask});
+  EXPECT_EQ(r.code, 2);
+  EXPECT_NE(r.err.find("this build has no environment"), std::string::npos) << r.err;
+}
+
+TEST_F(CliTest, HelpShowsTheProgramNameAndEveryDefault) {
+  start(vlmhrl::testing::test_config(dir));
+  Result r = cli({"--help"});
+  EXPECT_EQ(r.code, 0);
+  EXPECT_NE(r.out.find("Usage: vlmhrl "), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("10000"), std::string::npos) << "the --timeout-ms default: " << r.out;
+  r = cli({"propose", "--help"});
+  EXPECT_NE(r.out.find("--level-seed"), std::string::npos) << r.out;
+  EXPECT_NE(r.out.find("--level-seed UINT=1"), std::string::npos) << "its default: " << r.out;
+}
+
+TEST_F(CliTest, JsonIsOneDocumentPerLineForEveryCommand) {
+  start(vlmhrl::testing::test_config(dir));
+  auto lines_of = [](const std::string& out) {
+    std::vector<std::string> lines;
+    std::istringstream in(out);
+    for (std::string l; std::getline(in, l);) lines.push_back(l);
+    return lines;
+  };
+  Result r = cli({"--json", "health"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  ASSERT_EQ(lines_of(r.out).size(), 1U) << r.out;
+  EXPECT_EQ(r.out,
+            "{\"serving\":true,\"checks\":[{\"check\":\"liveness\",\"service\":\"\",\"status\":"
+            "\"SERVING\"},{\"check\":\"readiness\",\"service\":\"vlmhrl.v1.SubgoalService\","
+            "\"status\":\"SERVING\"}]}\n");
+  r = cli({"--json", "info"});
+  ASSERT_EQ(lines_of(r.out).size(), 1U) << r.out;
+  r = cli({"--json", "train", "--target", "high-level", "--level", vlmhrl::testing::kTask,
+           "--frames", "400"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  const auto lines = lines_of(r.out);
+  ASSERT_GE(lines.size(), 2U) << r.out;
+  v1::TrainJob job;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(lines[0], &job).ok()) << lines[0];
+  for (std::size_t i = 1; i < lines.size(); ++i) {
+    v1::TrainProgress p;
+    ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(lines[i], &p).ok()) << lines[i];
+    // Defaults included: a zero field is printed, not dropped.
+    EXPECT_NE(lines[i].find("\"eval_return_mean\""), std::string::npos) << lines[i];
+  }
+}
+
+TEST_F(CliTest, WithoutATerminalEachIterationIsOneLine) {
+  backend->iterations = 6;
+  start(vlmhrl::testing::test_config(dir));
+  const Result r = cli(
+      {"train", "--target", "high-level", "--level", vlmhrl::testing::kTask, "--frames", "600"});
+  ASSERT_EQ(r.code, 0) << r.err;
+  std::map<std::string, int> seen;  // "iter N STATE" -> lines
+  std::istringstream in(r.out);
+  for (std::string l; std::getline(in, l);) {
+    const auto at = l.find("  iter ");
+    if (at == std::string::npos) continue;
+    const std::string iter = l.substr(at, l.find(' ', at + 7) - at);
+    const std::string state = l.find("SUCCEEDED") != std::string::npos ? "done" : "running";
+    ++seen[iter + state];
+  }
+  for (const auto& [key, n] : seen)
+    EXPECT_EQ(n, 1) << key << " printed " << n << " times:\n" << r.out;
+  EXPECT_GE(seen.size(), 6U) << r.out;
+}
+
+TEST_F(CliTest, ProposeLevelBuildsTheObservationFromTheSource) {
+  start(vlmhrl::testing::test_config(dir));
+  std::ostringstream out, err;
+  std::string asked;
+  const LevelStartSource levels = [&](const std::string& level, std::uint64_t seed) {
+    asked = level + "/" + std::to_string(seed);
+    return LevelStart{"pick up the red ball", vlmhrl::testing::valid_grid()};
+  };
+  const int code = run_cli({"--server", running->address(), "propose", "--level",
+                            vlmhrl::testing::kTask, "--level-seed", "7"},
+                           {out, err, nullptr, false}, levels);
+  EXPECT_EQ(code, 0) << err.str();
+  EXPECT_EQ(asked, std::string(vlmhrl::testing::kTask) + "/7");
+  EXPECT_EQ(out.str().rfind("subgoal ", 0), 0U) << out.str();
+}
+
 TEST_F(CliTest, TokenIsSentForAdminCalls) {
   auto config = vlmhrl::testing::test_config(dir);
   config.admin_token = "abc";
@@ -217,12 +326,38 @@ TEST(ProgressLine, ShowsFractionFramesAndState) {
   p.set_iteration(3);
   p.set_state(v1::JOB_STATE_RUNNING);
   p.set_message("evaluating");
-  const std::string line = progress_line(p, 20);
+  ProgressStyle narrow;
+  narrow.bar_width = 20;
+  const std::string line = progress_line(p, narrow);
   EXPECT_EQ(line.rfind("[#####...............]  25.0%  250/1000 frames  iter 3", 0), 0U) << line;
   EXPECT_NE(line.find("RUNNING  evaluating"), std::string::npos) << line;
   EXPECT_EQ(line.find("published"), std::string::npos) << "nothing published yet: " << line;
   p.set_policy_version(4);
-  EXPECT_NE(progress_line(p, 20).find("published v4  RUNNING"), std::string::npos);
+  EXPECT_NE(progress_line(p, narrow).find("published v4  RUNNING"), std::string::npos);
+}
+
+TEST(ProgressLine, NeverPastTheTargetAndWithinTheTerminal) {
+  v1::TrainProgress p;
+  p.set_frames(6210);
+  p.set_target_frames(6000);
+  p.set_iteration(12);
+  p.set_state(v1::JOB_STATE_SUCCEEDED);
+  p.set_eval_return_mean(0.5);
+  p.set_message(std::string(300, 'x'));
+  ProgressStyle style;
+  const std::string full = progress_line(p, style);
+  EXPECT_NE(full.find("100.0%  6000/6000 frames (+210)  iter 12"), std::string::npos) << full;
+  EXPECT_NE(full.find("eval 0.500 (success 0.00)"), std::string::npos) << full;
+  style.max_columns = 79;
+  const std::string cut = progress_line(p, style);
+  EXPECT_EQ(cut.size(), 79U);
+  EXPECT_EQ(cut.substr(76), "...");
+  // A REPORTED job has no evaluations: its line shows the reported return instead.
+  style.evaluations = false;
+  p.set_train_return_mean(0.25);
+  const std::string reported = progress_line(p, ProgressStyle{30, 0, false});
+  EXPECT_EQ(reported.find("eval"), std::string::npos) << reported;
+  EXPECT_NE(reported.find("reported return 0.250"), std::string::npos) << reported;
 }
 
 TEST(ClientLibrary, UnreachableServerIsUnavailable) {

@@ -15,3 +15,11 @@ if(TARGET vlmhrl-server)
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/dockerfile_flags_test.sh
                    $<TARGET_FILE:vlmhrl-server> ${CMAKE_SOURCE_DIR}/docker/Dockerfile)
 endif()
+
+# vlmhrl-server's address file and its refusal of an unwritable data folder.
+if(TARGET vlmhrl-server AND TARGET vlmhrl)
+  add_test(NAME server_startup
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/startup_test.sh $<TARGET_FILE:vlmhrl-server>
+                   $<TARGET_FILE:vlmhrl>)
+  set_tests_properties(server_startup PROPERTIES TIMEOUT 60)
+endif()

@@ -7,9 +7,14 @@
 set -euo pipefail
 SERVER_BIN=$1
 DOCKERFILE=$2
-# The ENTRYPOINT JSON array, continuation lines joined.
-json=$(sed -n '/^ENTRYPOINT/,/\]$/p' "$DOCKERFILE" | sed 's/\\$//' | tr -d '\n' | sed 's/^ENTRYPOINT *//')
-mapfile -t argv < <(python3 -c 'import json,sys; [print(a) for a in json.loads(sys.argv[1])]' "$json")
+# The last ENTRYPOINT (the default target's, the server), continuation lines joined.
+mapfile -t argv < <(python3 - "$DOCKERFILE" <<'PY'
+import json, re, sys
+text = re.sub(r"\\\n", " ", open(sys.argv[1]).read())
+last = [l for l in text.splitlines() if l.startswith("ENTRYPOINT")][-1]
+for a in json.loads(last[len("ENTRYPOINT"):]): print(a)
+PY
+)
 [ "${argv[0]}" = "vlmhrl-server" ] || { echo "ENTRYPOINT does not run vlmhrl-server: ${argv[0]}"; exit 1; }
 # A non-loopback listen address needs the admin token: the container gets it from the
 # environment, and the printed configuration must not show it.

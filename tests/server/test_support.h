@@ -125,7 +125,7 @@ class TestBackend final : public server::TrainingBackend {
       }
       if (cancel.load()) {
         sink.checkpoint(config.checkpoint_dir + "/iter-" + std::to_string(i - 1));
-        return {nullptr, ""};
+        return {nullptr, "", ""};
       }
       std::this_thread::sleep_for(std::chrono::milliseconds(step_ms));
       if (!fail_with.empty() && i == 2) throw std::runtime_error(fail_with);
@@ -139,7 +139,7 @@ class TestBackend final : public server::TrainingBackend {
       sink.checkpoint(config.checkpoint_dir + "/iter-" + std::to_string(i));
     }
     return {std::make_shared<server::UniformRandomPolicy>(config.next_policy_version),
-            config.checkpoint_dir + "/final"};
+            config.checkpoint_dir + "/final", ""};
   }
   // load_policy succeeds when `loadable`, recording what it was asked for.
   bool loadable = false;

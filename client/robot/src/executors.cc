@@ -53,6 +53,7 @@ RecordingExecutor::RecordingExecutor(agent::SkillExecutor& inner, agent::Episode
 void RecordingExecutor::begin_subgoal(const agent::Subgoal& subgoal, const std::string& text,
                                       bool reset) {
   subgoal_ = text;
+  skill_ = std::string(agent::skill_name(subgoal.skill));
   inner_.begin_subgoal(subgoal, text, reset);
 }
 
@@ -63,9 +64,9 @@ agent::Action RecordingExecutor::act(const agent::Env& env, std::span<const uint
 }
 
 void RecordingExecutor::frame(const agent::Env& env) {
-  video_.add(agent::add_caption(
-      agent::render_full(env, 24),
-      {mission_, "subgoal: " + subgoal_ + " (" + std::string(inner_.name()) + " skill)"}));
+  video_.add(agent::add_caption(agent::render_full(env, 24),
+                                {mission_, "subgoal: " + subgoal_ + "  [" + skill_ + ", " +
+                                               std::string(inner_.name()) + "]"}));
 }
 
 }  // namespace vlmhrl::robot

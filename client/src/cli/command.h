@@ -2,6 +2,7 @@
 // registration function per subcommand (each in its own file here).
 #pragma once
 
+#include <google/protobuf/descriptor.h>
 #include <google/protobuf/message.h>
 
 #include <CLI/CLI.hpp>
@@ -20,6 +21,7 @@ namespace vlmhrl::client::cli {
 struct Context {
   bool json = false;
   CliIo io;
+  LevelStartSource levels;
 };
 
 // A registered subcommand: its parser and what runs when it was given. run returns the exit
@@ -52,14 +54,22 @@ void print_job(std::ostream& out, const v1::TrainJob& j);
 // Follows a job until it ends or the user interrupts; prints the bar or JSON lines.
 int follow(Client& client, const std::string& id, bool json, const CliIo& io);
 
-// An enum flag given as "high-level", "HIGH_LEVEL" or "TRAIN_TARGET_HIGH_LEVEL".
+// The values a user may give for an enum flag: its names without `prefix`, lower case with
+// dashes ("high-level"), UNSPECIFIED left out.
+std::string enum_choices(const google::protobuf::EnumDescriptor* d, const std::string& prefix);
+
+// An enum flag given as "high-level", "HIGH_LEVEL" or "TRAIN_TARGET_HIGH_LEVEL"; an unknown
+// value is refused with the valid ones.
 template <typename Enum>
 Enum parse_enum(const std::string& flag, const std::string& prefix, std::string value,
-                bool (*parse)(const std::string&, Enum*)) {
+                bool (*parse)(const std::string&, Enum*),
+                const google::protobuf::EnumDescriptor* descriptor) {
+  const std::string given = value;
   for (char& c : value) c = c == '-' ? '_' : static_cast<char>(std::toupper(c));
   Enum e{};
-  if (!parse(prefix + value, &e) && !parse(value, &e)) {
-    throw std::invalid_argument(flag + ": unknown value \"" + value + "\"");
+  if ((!parse(prefix + value, &e) && !parse(value, &e)) || static_cast<int>(e) == 0) {
+    throw std::invalid_argument(flag + ": unknown value \"" + given +
+                                "\" (valid: " + enum_choices(descriptor, prefix) + ")");
   }
   return e;
 }

@@ -26,6 +26,7 @@ Command add_health_command(CLI::App& app) {
       checks = {{"", "liveness"}, {"vlmhrl.v1.SubgoalService", "readiness"}};
     }
     bool all_serving = true;
+    std::string json;  // one document: {"serving": ..., "checks": [...]}
     for (const auto& [service, label] : checks) {
       Health h = Health::kUnknown;
       const grpc::Status st = client.health(service, &h);
@@ -33,11 +34,15 @@ Command add_health_command(CLI::App& app) {
       if (st.error_code() == grpc::StatusCode::NOT_FOUND) h = Health::kServiceUnknown;
       all_serving = all_serving && h == Health::kServing;
       if (ctx.json) {
-        ctx.io.out << "{\"service\": \"" << service << "\", \"status\": \"" << health_name(h)
-                   << "\"}\n";
+        json += std::string(json.empty() ? "" : ",") + "{\"check\":\"" + label +
+                "\",\"service\":\"" + service + "\",\"status\":\"" + health_name(h) + "\"}";
       } else {
         ctx.io.out << label << ": " << health_name(h) << "\n";
       }
+    }
+    if (ctx.json) {
+      ctx.io.out << "{\"serving\":" << (all_serving ? "true" : "false") << ",\"checks\":[" << json
+                 << "]}\n";
     }
     return all_serving ? 0 : 1;
   };

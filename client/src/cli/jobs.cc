@@ -20,7 +20,8 @@ Command add_jobs_command(CLI::App& app) {
     v1::ListTrainJobsRequest req;
     req.set_limit(o->limit);
     for (const std::string& s : o->states) {
-      req.add_states(parse_enum<v1::JobState>("--state", "JOB_STATE_", s, &v1::JobState_Parse));
+      req.add_states(parse_enum<v1::JobState>("--state", "JOB_STATE_", s, &v1::JobState_Parse,
+                                              v1::JobState_descriptor()));
     }
     v1::ListTrainJobsResponse resp;
     const grpc::Status st = client.list_jobs(req, &resp);

@@ -8,8 +8,8 @@ namespace vlmhrl::client::cli {
 
 Command add_propose_command(CLI::App& app) {
   struct Options {
-    std::string request, task, episode, run, goal, obs;
-    std::uint64_t seed = 0;
+    std::string request, task, episode, run, goal, obs, level;
+    std::uint64_t seed = 0, level_seed = 1;
     bool greedy = false;
   };
   auto o = std::make_shared<Options>();
@@ -21,15 +21,29 @@ Command add_propose_command(CLI::App& app) {
   c.app->add_option("--run", o->run, "run id (default: random)");
   c.app->add_option("--goal", o->goal, "mission text (without --request)");
   c.app->add_option("--obs-hex", o->obs, "initial symbolic observation, 147 bytes as hex");
-  c.app->add_option("--seed", o->seed, "sampling seed (0: derived by the server)");
+  c.app->add_option("--level", o->level,
+                    "start a simulated episode of this level: its mission and first observation "
+                    "(the task defaults to the level's name)");
+  c.app->add_option("--level-seed", o->level_seed, "seed of the --level episode")
+      ->capture_default_str();
+  c.app->add_option("--seed", o->seed, "sampling seed (0: derived by the server)")
+      ->capture_default_str();
   c.app->add_flag("--greedy", o->greedy, "most probable subgoal");
   c.run = [o](Client& client, const Context& ctx) {
     v1::ProposeSubgoalRequest req;
     if (!o->request.empty()) {
       read_json(o->request, &req);
+    } else if (!o->level.empty()) {
+      if (!ctx.levels) throw std::invalid_argument("--level: this build has no environment");
+      const LevelStart start = ctx.levels(o->level, o->level_seed);
+      req.mutable_history()->set_goal(start.goal);
+      req.mutable_history()->mutable_initial_observation()->mutable_symbolic()->set_grid(
+          start.grid);
+      if (o->task.empty()) req.mutable_task()->set_name(o->level);
     } else {
       if (o->task.empty() || o->goal.empty() || o->obs.empty()) {
-        throw std::invalid_argument("propose: give --request, or --task, --goal and --obs-hex");
+        throw std::invalid_argument(
+            "propose: give --level, --request, or --task with --goal and --obs-hex");
       }
       req.mutable_history()->set_goal(o->goal);
       req.mutable_history()->mutable_initial_observation()->mutable_symbolic()->set_grid(

@@ -7,7 +7,7 @@ namespace vlmhrl::client::cli {
 
 Command add_train_command(CLI::App& app) {
   struct Options {
-    std::string target, level, skill, source, lm_mode, preset, history, label, init;
+    std::string target, level, skill, source, lm_mode, preset, history, label, init, publish_mode;
     float lr = 0;
     std::uint64_t frames = 0, seed = 0, eval_interval = 0;
     std::uint32_t episodes = 0, minibatch = 0, epochs = 0, budget = 0, eval_episodes = 0;
@@ -34,25 +34,33 @@ Command add_train_command(CLI::App& app) {
   t->add_option("--eval-episodes", o->eval_episodes, "episodes per evaluation");
   t->add_option("--init-checkpoint", o->init, "checkpoint to start from");
   t->add_option("--label", o->label, "label shown in job lists");
-  t->add_flag("--publish-during-training", o->publish, "publish each improved policy");
+  t->add_flag("--publish-during-training", o->publish,
+              "publish each improved policy as it trains (instead of deciding at the end)");
+  t->add_option("--publish", o->publish_mode,
+                "at the end: if-better (its evaluation beats the served policy's on the same "
+                "episodes; REPORTED jobs always publish), always or never")
+      ->default_str("if-better");
   t->add_flag("--detach", o->detach, "print the job and return at once");
   c.run = [o](Client& client, const Context& ctx) {
     v1::TrainRequest req;
     req.set_target(parse_enum<v1::TrainTarget>("--target", "TRAIN_TARGET_", o->target,
-                                               &v1::TrainTarget_Parse));
+                                               &v1::TrainTarget_Parse,
+                                               v1::TrainTarget_descriptor()));
     req.set_level(o->level);
     req.set_skill(o->skill);
     if (!o->source.empty()) {
       req.set_source(parse_enum<v1::ExperienceSource>("--source", "EXPERIENCE_SOURCE_", o->source,
-                                                      &v1::ExperienceSource_Parse));
+                                                      &v1::ExperienceSource_Parse,
+                                                      v1::ExperienceSource_descriptor()));
     }
     if (!o->lm_mode.empty()) {
-      req.set_lm_mode(
-          parse_enum<v1::LmMode>("--lm-mode", "LM_MODE_", o->lm_mode, &v1::LmMode_Parse));
+      req.set_lm_mode(parse_enum<v1::LmMode>("--lm-mode", "LM_MODE_", o->lm_mode, &v1::LmMode_Parse,
+                                             v1::LmMode_descriptor()));
     }
     if (!o->history.empty()) {
       req.set_history_mode(parse_enum<v1::HistoryMode>("--history-mode", "HISTORY_MODE_",
-                                                       o->history, &v1::HistoryMode_Parse));
+                                                       o->history, &v1::HistoryMode_Parse,
+                                                       v1::HistoryMode_descriptor()));
     }
     req.set_lm_preset(o->preset);
     req.set_lr(o->lr);
@@ -66,6 +74,11 @@ Command add_train_command(CLI::App& app) {
     req.set_eval_episodes(o->eval_episodes);
     req.set_init_checkpoint(o->init);
     req.set_publish_during_training(o->publish);
+    if (!o->publish_mode.empty()) {
+      req.set_publish(parse_enum<v1::PublishMode>("--publish", "PUBLISH_MODE_", o->publish_mode,
+                                                  &v1::PublishMode_Parse,
+                                                  v1::PublishMode_descriptor()));
+    }
     req.set_label(o->label);
     v1::TrainJob job;
     const grpc::Status st = client.train(req, &job);

@@ -23,12 +23,13 @@
 // client/robot/; the latency benchmark against a running server is vlmhrl-bench-propose.
 //
 // Prints one line per episode on stderr and a summary on stdout:
-//   episodes N success_rate S mean_return R mean_subgoals M errors E ...
+//   episodes N success_rate S mean_return R return_std D mean_subgoals M errors E ...
 #include <grpcpp/grpcpp.h>
 
 #include <CLI/CLI.hpp>
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <random>
 #include <stdexcept>
@@ -170,7 +171,7 @@ int run(const Options& o) {
   }
 
   int done = 0, errors = 0, successes = 0, truncated = 0;
-  double ret = 0.0, subgoals = 0.0;
+  double ret = 0.0, ret2 = 0.0, subgoals = 0.0;
   for (const EpisodeResult& r : results) {
     if (r.error) {
       ++errors;
@@ -179,15 +180,18 @@ int run(const Options& o) {
     ++done;
     truncated += r.truncated ? 1 : 0;
     ret += r.ret;
+    ret2 += r.ret * r.ret;
     subgoals += r.subgoals;
     successes += r.ret > 0.0 ? 1 : 0;
   }
   const double n = std::max(1, done);
+  const double return_std = std::sqrt(std::max(0.0, ret2 / n - (ret / n) * (ret / n)));
   std::printf(
-      "episodes %d success_rate %.3f mean_return %.4f mean_subgoals %.2f truncated %d errors %d | "
-      "proposals %llu (%.1f/s) propose_ms p50 %.2f p99 %.2f cache_hits %llu | reports %llu "
+      "episodes %d success_rate %.3f mean_return %.4f return_std %.4f mean_subgoals %.2f "
+      "truncated %d errors %d | proposals %llu (%.1f/s) propose_ms p50 %.2f p99 %.2f cache_hits "
+      "%llu | reports %llu "
       "duplicates %llu retries %llu | policy_version %llu | wall %.1f s\n",
-      done, successes / n, ret / n, subgoals / n, truncated, errors,
+      done, successes / n, ret / n, return_std, subgoals / n, truncated, errors,
       static_cast<unsigned long long>(s.proposals.load()),
       s.proposals.load() / std::max(wall, 1e-9), percentile(s.latencies_ms, 0.5),
       percentile(s.latencies_ms, 0.99), static_cast<unsigned long long>(s.cache_hits.load()),

@@ -303,8 +303,21 @@ server::TrainResult HrlTrainingBackend::run_reported(const server::TrainConfig& 
   server::TrainResult result;
   if (iteration == 0) return result;  // nothing learned (cancelled while waiting)
   result.checkpoint = latest.string();
-  if (!cancel.load() && !config.publish_during_training) {
-    result.policy = load_policy(latest.string(), next_version);
+  if (config.publish_during_training) {
+    result.publish_decision =
+        "published each update as it trained (last v" + std::to_string(next_version - 1) + ")";
+  } else if (!cancel.load()) {
+    if (config.publish == server::PublishMode::kNever) {
+      result.publish_decision = "not published (publish NEVER); checkpoint " + latest.string();
+    } else {
+      result.policy = load_policy(latest.string(), next_version);
+      result.publish_decision =
+          "published v" + std::to_string(next_version) +
+          (config.publish == server::PublishMode::kAlways
+               ? " (publish ALWAYS)"
+               : ": a REPORTED job has no simulator to compare it with the served policy, so it "
+                 "publishes unless told NEVER");
+    }
   }
   return result;
 }
@@ -375,7 +388,7 @@ server::TrainResult HrlTrainingBackend::run(const server::TrainConfig& config,
     trainer.policy().load(agent::SafetensorsFile::open(config.init_checkpoint));
   }
   Listener listener(config, sink, trainer, tokenizer_, options_.cache);
-  trainer.run(&cancel, &listener, /*print=*/false);
+  const agent::EvalStats final_eval = trainer.run(&cancel, &listener, /*print=*/false);
 
   server::TrainResult result;
   const fs::path dir = config.checkpoint_dir;
@@ -383,13 +396,75 @@ server::TrainResult HrlTrainingBackend::run(const server::TrainConfig& config,
     // The best evaluated policy is already serving (the final evaluation took part); the
     // job's checkpoint names it so a restarted server reloads that one. Nothing published
     // means no evaluation beat the starting policy.
-    if (listener.published_any()) result.checkpoint = (dir / "best.safetensors").string();
+    if (listener.published_any()) {
+      result.checkpoint = (dir / "best.safetensors").string();
+      result.publish_decision = "published each better evaluation as it trained (last v" +
+                                std::to_string(listener.next_version() - 1) + ")";
+    } else {
+      result.publish_decision = "nothing published: no evaluation beat the job's first";
+    }
     return result;
   }
   // The file the trainer's final checkpoint wrote, which a restarted server reloads.
   result.checkpoint = (dir / "policy.safetensors").string();
-  if (!cancel.load()) result.policy = load_policy(result.checkpoint, listener.next_version());
+  if (cancel.load()) return result;
+  decide_publication(config, trainer, final_eval, listener.next_version(), result);
   return result;
+}
+
+void HrlTrainingBackend::decide_publication(const server::TrainConfig& config,
+                                            agent::HrlTrainer& trainer,
+                                            const agent::EvalStats& final_eval,
+                                            std::uint64_t version, server::TrainResult& result) {
+  const std::string v = "v" + std::to_string(version);
+  char ours[96];
+  std::snprintf(ours, sizeof ours, "%.3f (success %.2f)", final_eval.return_mean,
+                final_eval.success_rate);
+  if (config.publish == server::PublishMode::kNever) {
+    result.publish_decision = std::string("not published (publish NEVER): its evaluation ") + ours +
+                              "; checkpoint " + result.checkpoint;
+    return;
+  }
+  auto publish = [&](const std::string& why) {
+    result.policy = load_policy(result.checkpoint, version);
+    result.publish_decision = "published " + v + ": " + why;
+  };
+  if (config.publish == server::PublishMode::kAlways) {
+    publish(std::string("publish ALWAYS; its evaluation ") + ours);
+    return;
+  }
+  if (final_eval.episodes == 0) {
+    publish("no evaluation to compare (eval_episodes 0)");
+    return;
+  }
+  const server::PolicyPtr served = config.served_policy ? config.served_policy() : nullptr;
+  const fs::path served_file = fs::path(config.checkpoint_dir) / "served-policy.eval.safetensors";
+  if (!served || !served->save_weights(served_file.string())) {
+    publish(std::string("its evaluation ") + ours + "; the served policy (" +
+            (served ? served->describe() : std::string("none")) +
+            ") has no weights to evaluate on the same episodes");
+    return;
+  }
+  agent::EvalStats theirs;
+  {
+    std::unique_ptr<agent::FlamingoPolicy> other =
+        agent::FlamingoPolicy::from_checkpoint(served_file);
+    theirs = trainer.evaluate(*other, final_eval.episodes);
+  }
+  fs::remove(served_file);
+  char words[256];
+  std::snprintf(
+      words, sizeof words,
+      "its evaluation %s %s the served v%llu's %.3f (success %.2f) on the same %d episodes", ours,
+      final_eval.return_mean > theirs.return_mean ? "beats" : "does not beat",
+      static_cast<unsigned long long>(served->version()), theirs.return_mean, theirs.success_rate,
+      final_eval.episodes);
+  if (final_eval.return_mean > theirs.return_mean) {
+    publish(words);
+  } else {
+    result.publish_decision =
+        std::string("not published: ") + words + " (--publish always publishes anyway)";
+  }
 }
 
 server::PolicyPtr HrlTrainingBackend::load_policy(const std::string& checkpoint,

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cstdio>
 #include <thread>
 
 #include "../test_support.h"
@@ -43,8 +44,12 @@ server::ServerConfig config(const std::filesystem::path& dir) {
   return c;
 }
 
-v1::TrainRequest small_job(v1::ExperienceSource source = v1::EXPERIENCE_SOURCE_SIMULATED) {
+// A few iterations of a tiny job. The mechanics tests publish ALWAYS: whether so short a run
+// beats the served policy is not what they check (AJobPublishesOnlyWhatBeatsTheServedPolicy is).
+v1::TrainRequest small_job(v1::ExperienceSource source = v1::EXPERIENCE_SOURCE_SIMULATED,
+                           v1::PublishMode publish = v1::PUBLISH_MODE_ALWAYS) {
   v1::TrainRequest t;
+  t.set_publish(publish);
   t.set_target(v1::TRAIN_TARGET_HIGH_LEVEL);
   t.set_level(testing::kTask);
   t.set_source(source);
@@ -300,6 +305,56 @@ TEST(HrlBackend, AJobInterruptedByShutdownResumesFromItsCheckpoint) {
     EXPECT_GT(done.progress().iteration(), iterations_at_stop);
     EXPECT_EQ(r.server->policies().version(testing::kTask), done.progress().policy_version());
   }
+  std::filesystem::remove_all(dir);
+}
+
+v1::TrainJob run_job(Running& r, const v1::TrainRequest& request) {
+  grpc::ClientContext ctx;
+  set_deadline(ctx);
+  v1::TrainJob job;
+  EXPECT_TRUE(r.training->Train(&ctx, request, &job).ok());
+  return testing::wait_job_end(r, job.id());
+}
+
+TEST(HrlBackend, AJobPublishesOnlyWhatBeatsTheServedPolicy) {
+  const auto dir = testing::temp_dir("hrl-publish");
+  Running r(config(dir), components());
+  // ALWAYS: published whatever the evaluations say.
+  const v1::TrainJob first = run_job(r, small_job());
+  ASSERT_EQ(first.state(), v1::JOB_STATE_SUCCEEDED) << first.error();
+  EXPECT_EQ(first.progress().policy_version(), 2U);
+  EXPECT_EQ(first.publish_decision().rfind("published v2: publish ALWAYS; its evaluation ", 0), 0U)
+      << first.publish_decision();
+  ASSERT_EQ(r.server->policies().version(testing::kTask), 2U);
+  // IF_BETTER from the served policy's own weights with a learning rate too small to move
+  // them: the same weights on the same episodes score the same, which is not better.
+  v1::TrainRequest same = small_job(v1::EXPERIENCE_SOURCE_SIMULATED, v1::PUBLISH_MODE_IF_BETTER);
+  same.set_init_checkpoint(first.checkpoint());
+  same.set_lr(1e-30F);
+  const v1::TrainJob second = run_job(r, same);
+  ASSERT_EQ(second.state(), v1::JOB_STATE_SUCCEEDED) << second.error();
+  EXPECT_EQ(second.progress().policy_version(), 0U) << second.publish_decision();
+  EXPECT_EQ(r.server->policies().version(testing::kTask), 2U);
+  const std::string& d = second.publish_decision();
+  EXPECT_EQ(d.rfind("not published: its evaluation ", 0), 0U) << d;
+  EXPECT_NE(d.find("does not beat the served v2's"), std::string::npos) << d;
+  EXPECT_NE(d.find("on the same 2 episodes"), std::string::npos) << d;
+  // The two returns named are equal: the same weights were compared.
+  double ours = -1, theirs = -2;
+  ASSERT_EQ(std::sscanf(d.c_str(), "not published: its evaluation %lf", &ours), 1) << d;
+  ASSERT_EQ(std::sscanf(d.c_str() + d.find("served v2's ") + 12, "%lf", &theirs), 1) << d;
+  EXPECT_EQ(ours, theirs) << d;
+  EXPECT_NE(second.progress().message().find(d), std::string::npos)
+      << "the job's last message carries the decision";
+  // NEVER: nothing published, the checkpoint stays.
+  const v1::TrainJob third =
+      run_job(r, small_job(v1::EXPERIENCE_SOURCE_SIMULATED, v1::PUBLISH_MODE_NEVER));
+  ASSERT_EQ(third.state(), v1::JOB_STATE_SUCCEEDED) << third.error();
+  EXPECT_EQ(third.progress().policy_version(), 0U);
+  EXPECT_EQ(third.publish_decision().rfind("not published (publish NEVER)", 0), 0U)
+      << third.publish_decision();
+  EXPECT_EQ(r.server->policies().version(testing::kTask), 2U);
+  r.server->shutdown();
   std::filesystem::remove_all(dir);
 }
 

@@ -24,7 +24,14 @@ double interpolate(const Polyline& p, double x);
 struct MeanCurve {
   std::vector<double> x, mean, stderr_of_mean;
   int seeds = 0;
+  // When the seeds' curves end at different frames, the mean stops with the shortest: the
+  // longest seed's last frame (else 0), which the plot's legend names.
+  double longest_seed_end = 0.0;
 };
+
+// The longest curve's last x when it runs past `end` (where a mean over all of them stops),
+// else 0: MeanCurve::longest_seed_end.
+double longest_end_past(const std::vector<Polyline>& curves, double end);
 
 // Average-of-Polylines over seeds: a grid of `points` evenly spaced frames over the range all
 // curves cover ([max of the first x, min of the last x]); at each grid frame the mean of the
@@ -37,9 +44,10 @@ struct PlotSeries {
   MeanCurve curve;
 };
 
-// Draws the series (mean line and a shaded +-1 standard error band) with axes, ticks, labels
-// and a legend (in the corner the curves cross least), and writes a PNG (OpenCV). Throws when
-// the file cannot be written.
+// Draws the series (mean line ending in a dot, and a shaded +-1 standard error band) with
+// axes, ticks, labels, a legend below the plot (it never covers a curve; each series with its
+// seed count, and where it stops when its seeds differ in length) and a line naming the band,
+// and writes a PNG (OpenCV). Throws when the file cannot be written.
 void plot_curves_png(const std::filesystem::path& out, const std::vector<PlotSeries>& series,
                      const std::string& title, const std::string& x_label,
                      const std::string& y_label, int width = 900, int height = 600);

@@ -119,6 +119,9 @@ class HrlTrainer {
   IterationStats iterate();
   // Greedy evaluation on episodes eval_seed_base + 0..episodes-1.
   EvalStats evaluate(int episodes);
+  // The same episodes played by another policy (e.g. the one serving when a job ends), with
+  // this trainer's level, skills and rollout settings.
+  EvalStats evaluate(model::FlamingoPolicy& policy, int episodes);
   // Trains until config.frames (evaluating, logging and checkpointing on the way) or until
   // cancel becomes true; then checkpoints and returns. Progress lines go to stderr when
   // `print` is set. Returns the final evaluation.

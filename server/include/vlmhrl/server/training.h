@@ -7,6 +7,7 @@
 
 #include <atomic>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -18,6 +19,7 @@ namespace vlmhrl::server {
 
 enum class TrainTarget { kHighLevel = 1, kSkill = 2, kBaseline = 3 };
 enum class ExperienceSource { kSimulated = 1, kReported = 2 };
+enum class PublishMode { kIfBetter = 1, kAlways = 2, kNever = 3 };
 
 // One finished episode reported by a remote agent (ExperienceSource::kReported).
 struct ReportedEpisode {
@@ -65,6 +67,12 @@ struct TrainConfig {
   std::string resume_checkpoint;  // the job's own latest checkpoint after a restart
   std::string checkpoint_dir;     // where the job may write its checkpoints
   bool publish_during_training = false;
+  // At the end of a HIGH_LEVEL job (without publish_during_training): whether its policy
+  // replaces the served one. kIfBetter compares evaluations on the same episodes; a backend
+  // that cannot evaluate (REPORTED experience) publishes and says why.
+  PublishMode publish = PublishMode::kIfBetter;
+  // The policy serving the job's task at the moment of asking (set by the job manager).
+  std::function<PolicyPtr()> served_policy;
   // For HIGH_LEVEL: the task the job trains, and the version a policy it publishes must
   // carry (the first publish; later publishes add 1 each).
   std::shared_ptr<const TaskSpec> task;
@@ -100,11 +108,13 @@ class ProgressSink {
   virtual void publish(PolicyPtr policy) = 0;
 };
 
-// What a finished run hands back: the policy to publish (HIGH_LEVEL; may be null for
-// targets that do not serve proposals) and its final checkpoint.
+// What a finished run hands back: the policy to publish (HIGH_LEVEL; null for targets that
+// do not serve proposals, or when the job decided not to publish), its final checkpoint, and
+// in words what it published or did not, and why.
 struct TrainResult {
   PolicyPtr policy;
   std::string checkpoint;
+  std::string publish_decision;
 };
 
 class TrainingBackend {

@@ -49,7 +49,7 @@ class RecordingExecutor final : public agent::SkillExecutor {
  private:
   agent::SkillExecutor& inner_;
   agent::EpisodeVideo& video_;
-  std::string mission_, subgoal_;
+  std::string mission_, subgoal_, skill_;
 };
 
 }  // namespace vlmhrl::robot

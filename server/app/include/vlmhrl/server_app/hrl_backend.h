@@ -31,6 +31,7 @@
 #include <string>
 
 #include "vlmhrl/agent/model_api.h"
+#include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/server/training.h"
 #include "vlmhrl/server_app/flamingo_policy.h"
 
@@ -55,6 +56,12 @@ class HrlTrainingBackend final : public server::TrainingBackend {
   std::string describe() const override;
 
  private:
+  // A finished simulated job's publication: by config.publish, comparing its final
+  // evaluation with the served policy's on the same episodes; fills result.policy (when it
+  // publishes) and result.publish_decision.
+  void decide_publication(const server::TrainConfig& config, agent::HrlTrainer& trainer,
+                          const agent::EvalStats& final_eval, std::uint64_t version,
+                          server::TrainResult& result);
   server::TrainResult run_reported(const server::TrainConfig& config, server::ProgressSink& sink,
                                    const std::atomic<bool>& cancel);
   std::shared_ptr<const agent::BpeTokenizer> tokenizer_;
