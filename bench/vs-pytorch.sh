@@ -1,0 +1,100 @@
+#!/usr/bin/env bash
+# Our engine beside PyTorch on the same workloads, on this host, in one run: the PyTorch CPU
+# yardstick (torch_ref.py, kept outside the repository in ../shared/bench/pytorch-yardstick;
+# its packages come from scripts/setup-yardstick.sh) and our benchmarks (vlmhrl-bench-hrl
+# --yardstick, vlmhrl-bench-skill), alternated ROUNDS times, one thread each, at the
+# yardstick's `small` configuration (16 latents, resampler depth 1, 84 subgoals). Prints the
+# CPU model and one table: each side's median over the rounds, and ours / PyTorch as a speed
+# ratio (above 1: we are faster).
+#   bench/vs-pytorch.sh [ROUNDS]          (default 2; about 4 minutes per round)
+# Environment: BUILD (default build), YARDSTICK (the yardstick's folder), BUDGET (seconds of
+# timing per PyTorch workload, default 3), MIN_TIME (ours, default 2). Quiet the machine first:
+# other processes on the same cores make both sides slower, not equally.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROUNDS=${1:-2}
+BUILD=${BUILD:-build}
+YARDSTICK=${YARDSTICK:-../shared/bench/pytorch-yardstick}
+BUDGET=${BUDGET:-3}
+MIN_TIME=${MIN_TIME:-2}
+for b in "$BUILD/bench/vlmhrl-bench-hrl" "$BUILD/bench/vlmhrl-bench-skill"; do
+  [ -x "$b" ] || { echo "vs-pytorch: $b is missing (make build)" >&2; exit 1; }
+done
+[ -f "$YARDSTICK/torch_ref.py" ] || { echo "vs-pytorch: no $YARDSTICK/torch_ref.py" >&2; exit 1; }
+/usr/bin/python3 -c 'import torch' 2> /dev/null ||
+  { echo "vs-pytorch: PyTorch is missing (scripts/setup-yardstick.sh)" >&2; exit 1; }
+# The yardstick writes next to itself: run a copy.
+work=$(mktemp -d)
+trap 'rm -rf "$work"' EXIT
+mkdir -p "$work/yardstick" && cp -r "$YARDSTICK"/. "$work/yardstick/"
+
+CPU=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
+ISA=$(grep -qw avx512f /proc/cpuinfo && echo "AVX-512" || (grep -qw avx2 /proc/cpuinfo && echo "AVX2" || echo "no AVX2"))
+echo "host: $CPU ($ISA), $(nproc) cores; load before: $(cut -d' ' -f1-3 /proc/loadavg)"
+for r in $(seq 1 "$ROUNDS"); do
+  echo "round $r/$ROUNDS: PyTorch" >&2
+  /usr/bin/python3 "$work/yardstick/torch_ref.py" --threads 1 --variants jemalloc --lm small \
+    --latents 16 --perceiver-depth 1 --subgoals 84 --max-wait 0 --budget "$BUDGET" \
+    > "$work/torch-$r.txt" 2> "$work/torch-$r.err" ||
+    { tail -20 "$work/torch-$r.err"; exit 1; }
+  echo "round $r/$ROUNDS: ours" >&2
+  "$BUILD/bench/vlmhrl-bench-hrl" --yardstick --dense-adam --configs small --threads 1 \
+    --min-time "$MIN_TIME" > "$work/hrl-$r.txt"
+  "$BUILD/bench/vlmhrl-bench-skill" --threads 1 --min-time "$MIN_TIME" > "$work/skill-$r.txt"
+done
+
+/usr/bin/python3 - "$work" "$ROUNDS" << 'PY'
+import json, re, statistics, sys
+work, rounds = sys.argv[1], int(sys.argv[2])
+torch, ours = {}, {}
+for r in range(1, rounds + 1):
+    for line in open(f"{work}/torch-{r}.txt"):
+        if line.startswith("JSON:"):
+            for row in json.loads(line[5:])["rows"]:
+                torch.setdefault(row["name"], []).append(row["median_s"] * 1e3)
+    for line in open(f"{work}/hrl-{r}.txt"):
+        m = re.match(r"\s+small\s+(.+?)\s+median\s+([\d.]+) ms", line)
+        if m:
+            ours.setdefault(m.group(1), []).append(float(m.group(2)))
+    for line in open(f"{work}/skill-{r}.txt"):
+        # workload, frames/s, frames/cpu-s, wall ms, cpu ms, GFLOP/s, runs
+        m = re.match(r"(.+?)\s+[\d.]+\s+[\d.]+\s+([\d.]+)\s+[\d.]+\s+[\d.]+\s+\d+\s*$", line)
+        if m:
+            ours.setdefault(m.group(1).strip(), []).append(float(m.group(2)))
+med = lambda v: statistics.median(v) if v else None
+def find(d, pattern):
+    keys = [k for k in d if re.search(pattern, k)]
+    return (keys[0], med(d[keys[0]])) if keys else (None, None)
+rows = []
+def add(label, torch_pattern, ours_pattern, ours_ms=None, note=""):
+    tk, t = find(torch, torch_pattern)
+    ok, o = find(ours, ours_pattern) if ours_ms is None else ("derived", ours_ms)
+    rows.append((label, t, o, note))
+for hist in ("abstract", "full"):
+    add(f"HL infer small {hist} (full recompute)", rf"^HL infer small {hist}$",
+        rf"^HL infer {hist}, full recompute")
+for hist in ("abstract", "full"):
+    add(f"HL PPO small {hist}, M=8", rf"^HL PPO TuneAll small {hist}$",
+        rf"^HL PPO TuneAll {hist}, M=8, dense Adam")
+add("skill step, B=16", r"^Skill step$", r"^skill inference \(SkillRunner::act\), batch 16$")
+# Our skill benchmark times a whole PPO update (16x40 frames collected, 4 epochs of one
+# 640-frame minibatch): a minibatch is (update - collection at batch 16) / 4.
+_, upd = find(ours, r"^PPO update \(Table 2\)")
+_, step16 = find(ours, r"^skill inference \(SkillRunner::act\), batch 16$")
+derived = (upd - 40 * step16) / 4 if upd and step16 else None
+add("skill PPO update, 640 frames (one minibatch)", r"^Skill PPO update$", None, derived,
+    "ours derived: (PPO update - 40 steps of batch 16) / 4")
+print()
+print("| workload | PyTorch ms | ours ms | speed ratio (PyTorch / ours) |")
+print("|---|---|---|---|")
+for label, t, o, note in rows:
+    ratio = f"{t / o:.2f}" if t and o else "-"
+    fmt = lambda v: f"{v:.2f}" if v is not None else "-"
+    print(f"| {label} | {fmt(t)} | {fmt(o)} | {ratio} |" + (f" {note}" if note else ""))
+for hist in ("abstract", "full"):
+    _, t = find(torch, rf"^HL infer small {hist}$")
+    _, o = find(ours, rf"^HL propose {hist}, incremental")
+    if t and o:
+        print(f"| HL propose {hist}: ours incremental vs PyTorch's recompute | {t:.2f} | {o:.2f} | {t / o:.1f} |")
+print(f"\n(medians over {rounds} alternating rounds; one thread each)")
+PY
