@@ -37,6 +37,7 @@ for r in $(seq 1 "$ROUNDS"); do
     --latents 16 --perceiver-depth 1 --subgoals 84 --max-wait 0 --budget "$BUDGET" \
     > "$work/torch-$r.txt" 2> "$work/torch-$r.err" ||
     { tail -20 "$work/torch-$r.err"; exit 1; }
+  cp "$work/yardstick/torch_ref.json" "$work/torch-$r.json"  # the rows, written by the yardstick
   echo "round $r/$ROUNDS: ours" >&2
   "$BUILD/bench/vlmhrl-bench-hrl" --yardstick --dense-adam --configs small --threads 1 \
     --min-time "$MIN_TIME" > "$work/hrl-$r.txt"
@@ -48,10 +49,9 @@ import json, re, statistics, sys
 work, rounds = sys.argv[1], int(sys.argv[2])
 torch, ours = {}, {}
 for r in range(1, rounds + 1):
-    for line in open(f"{work}/torch-{r}.txt"):
-        if line.startswith("JSON:"):
-            for row in json.loads(line[5:])["rows"]:
-                torch.setdefault(row["name"], []).append(row["median_s"] * 1e3)
+    for run in json.load(open(f"{work}/torch-{r}.json"))["runs"]:
+        for row in run["rows"]:
+            torch.setdefault(row["name"], []).append(row["median_s"] * 1e3)
     for line in open(f"{work}/hrl-{r}.txt"):
         m = re.match(r"\s+small\s+(.+?)\s+median\s+([\d.]+) ms", line)
         if m:
