@@ -22,31 +22,6 @@ constexpr int64_t kKC = 256;   // most k per block: a B panel (kc x 32) stays in
 constexpr int64_t kMC = 384;   // rows per packed A block (L2)
 constexpr int64_t kNC = 3072;  // columns per packed B block
 
-// Packs op(A)[i0:i0+mc, k0:k0+kc] into panels of kMR rows: panel p holds, for each k, the kMR
-// values of rows p*kMR.. (zero beyond mc).
-void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_t k0, int64_t kc,
-            float* dst) {
-  for (int64_t p = 0; p < mc; p += kMR) {
-    const int64_t rows = std::min(kMR, mc - p);
-    float* d = dst + p * kc;
-    if (ta) {  // A stored [K, M]: the kMR values of one k are contiguous
-      for (int64_t k = 0; k < kc; ++k) {
-        const float* s = A + (k0 + k) * lda + i0 + p;
-        float* o = d + k * kMR;
-        copy_padded(o, s, rows, kMR);
-      }
-    } else {
-      for (int64_t r = 0; r < rows; ++r) {
-        const float* s = A + (i0 + p + r) * lda + k0;
-        for (int64_t k = 0; k < kc; ++k) d[k * kMR + r] = s[k];
-      }
-      for (int64_t r = rows; r < kMR; ++r) {
-        for (int64_t k = 0; k < kc; ++k) d[k * kMR + r] = 0.0f;
-      }
-    }
-  }
-}
-
 // In-place transpose of a 16x16 tile held in 16 registers: afterwards r[i] holds column i.
 inline void transpose16(__m512 r[16]) {
   __m512 t[16];
@@ -71,6 +46,44 @@ inline void transpose16(__m512 r[16]) {
     r[i + 4] = _mm512_shuffle_f32x4(t[i + 4], t[i + 12], 0x88);
     r[i + 8] = _mm512_shuffle_f32x4(t[i], t[i + 8], 0xdd);
     r[i + 12] = _mm512_shuffle_f32x4(t[i + 4], t[i + 12], 0xdd);
+  }
+}
+
+// Packs op(A)[i0:i0+mc, k0:k0+kc] into panels of kMR rows: panel p holds, for each k, the kMR
+// values of rows p*kMR.. (zero beyond mc). Only values move, so the products are the same
+// bits however the packing is done.
+void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_t k0, int64_t kc,
+            float* dst) {
+  constexpr __mmask16 kPanelLanes = (1u << kMR) - 1;
+  for (int64_t p = 0; p < mc; p += kMR) {
+    const int64_t rows = std::min(kMR, mc - p);
+    float* d = dst + p * kc;
+    if (ta) {  // A stored [K, M]: the kMR values of one k are contiguous
+      for (int64_t k = 0; k < kc; ++k) {
+        const float* s = A + (k0 + k) * lda + i0 + p;
+        float* o = d + k * kMR;
+        copy_padded(o, s, rows, kMR);
+      }
+      continue;
+    }
+    // A stored [M, K]: 16 k of the panel's rows at a time, transposed in registers (rows past
+    // the panel's end are zero lanes), each k's kMR lanes stored with a mask.
+    int64_t k = 0;
+    for (; k + 16 <= kc; k += 16) {
+      __m512 r[16];
+      for (int64_t c = 0; c < 16; ++c) {
+        r[c] = c < rows ? _mm512_loadu_ps(A + (i0 + p + c) * lda + k0 + k) : _mm512_setzero_ps();
+      }
+      transpose16(r);
+      for (int kk = 0; kk < 16; ++kk) _mm512_mask_storeu_ps(d + (k + kk) * kMR, kPanelLanes, r[kk]);
+    }
+    for (int64_t r = 0; r < rows; ++r) {
+      const float* s = A + (i0 + p + r) * lda + k0;
+      for (int64_t kk = k; kk < kc; ++kk) d[kk * kMR + r] = s[kk];
+    }
+    for (int64_t r = rows; r < kMR; ++r) {
+      for (int64_t kk = k; kk < kc; ++kk) d[kk * kMR + r] = 0.0f;
+    }
   }
 }
 
