@@ -60,7 +60,32 @@ bool starts_with(const std::string& data, const char* magic, std::size_t n) {
 RgbImage decode_image(const std::string& field, const v1::EncodedImage& img,
                       const ValidationLimits& l) {
   const std::string& data = img.data();
+  if (data.size() > l.max_image_bytes) {
+    throw_invalid(field + ".data: " + std::to_string(data.size()) + " bytes exceeds the limit of " +
+                  std::to_string(l.max_image_bytes));
+  }
+  const std::string size_words = std::to_string(img.width()) + "x" + std::to_string(img.height());
+  RgbImage out;
   switch (img.encoding()) {
+    case v1::IMAGE_ENCODING_RAW_RGB: {
+      if (img.width() == 0 || img.height() == 0) {
+        throw_invalid(field + ": RAW_RGB needs width and height (got " + size_words + ")");
+      }
+      if (img.width() > l.max_image_side || img.height() > l.max_image_side) {
+        throw_invalid(field + ": image " + size_words + " exceeds the side limit of " +
+                      std::to_string(l.max_image_side));
+      }
+      const std::uint64_t expected = std::uint64_t{img.width()} * img.height() * 3;
+      if (data.size() != expected) {
+        throw_invalid(field + ".data: " + std::to_string(data.size()) + " bytes, but a RAW_RGB " +
+                      "image of " + size_words + " is " + std::to_string(expected) +
+                      " (width x height x 3, R G B per pixel)");
+      }
+      out.width = static_cast<int>(img.width());
+      out.height = static_cast<int>(img.height());
+      out.rgb.assign(data.begin(), data.end());
+      return out;
+    }
     case v1::IMAGE_ENCODING_PNG:
       if (!starts_with(data, "\x89PNG\r\n\x1a\n", 8)) {
         throw_invalid(field + ".data: encoding is PNG but the bytes are not a PNG file");
@@ -72,13 +97,10 @@ RgbImage decode_image(const std::string& field, const v1::EncodedImage& img,
       }
       break;
     case v1::IMAGE_ENCODING_UNSPECIFIED:
-      throw_invalid(field + ".encoding: must be set (PNG or JPEG)");
+      throw_invalid(field + ".encoding: must be set (PNG, JPEG or RAW_RGB)");
     default:
-      throw_invalid(field + ".encoding: unknown value " + std::to_string(img.encoding()));
-  }
-  if (data.size() > l.max_image_bytes) {
-    throw_invalid(field + ".data: " + std::to_string(data.size()) + " bytes exceeds the limit of " +
-                  std::to_string(l.max_image_bytes));
+      throw_invalid(field + ".encoding: unknown value " + std::to_string(img.encoding()) +
+                    " (PNG, JPEG or RAW_RGB)");
   }
   try {
     const auto* bytes = reinterpret_cast<const std::uint8_t*>(data.data());
@@ -87,14 +109,18 @@ RgbImage decode_image(const std::string& field, const v1::EncodedImage& img,
                            img.encoding() == v1::IMAGE_ENCODING_PNG ? base::ImageFormat::kPng
                                                                     : base::ImageFormat::kJpeg,
                            l.max_image_side);
-    RgbImage out;
     out.width = pixels.width;
     out.height = pixels.height;
     out.rgb = std::move(pixels.rgb);
-    return out;
   } catch (const base::ImageDecodeError& e) {
     throw_invalid(field + ".data: " + e.what());
   }
+  if ((img.width() != 0 && img.width() != static_cast<std::uint32_t>(out.width)) ||
+      (img.height() != 0 && img.height() != static_cast<std::uint32_t>(out.height))) {
+    throw_invalid(field + ": width x height says " + size_words + " but the image decodes to " +
+                  std::to_string(out.width) + "x" + std::to_string(out.height));
+  }
+  return out;
 }
 
 SubgoalStatus status_from_proto(const std::string& field, int status) {

@@ -403,6 +403,20 @@ void SubgoalServiceImpl::server_info(v1::ServerInfo* info) const {
       sg->set_skill(task->subgoals[i].skill);
     }
     t->set_policy_version(s_.policies.version(task->name));
+    if (const PolicyPtr policy = s_.policies.get(task->name)) {
+      const ObservationSpec o = policy->observations();
+      v1::ObservationSpec* spec = t->mutable_observations();
+      spec->set_symbolic(o.symbolic);
+      spec->set_images(o.images);
+      if (o.images) {
+        spec->set_image_width(o.image_width);
+        spec->set_image_height(o.image_height);
+        for (const auto e :
+             {v1::IMAGE_ENCODING_PNG, v1::IMAGE_ENCODING_JPEG, v1::IMAGE_ENCODING_RAW_RGB}) {
+          spec->add_encodings(e);
+        }
+      }
+    }
   }
   if (s_.skills) {
     for (const SkillDescription& d : s_.skills->skills()) {

@@ -75,6 +75,10 @@ TEST_F(CliTest, InfoAndHealth) {
   Result r = cli({"info"});
   ASSERT_EQ(r.code, 0) << r.err;
   EXPECT_NE(r.out.find("task GoToBallNeighborOpenRoomR2"), std::string::npos) << r.out;
+  // The test server's uniform-random policy reads anything.
+  EXPECT_NE(r.out.find("reads symbolic grids, images (PNG, JPEG, RAW_RGB; any size)"),
+            std::string::npos)
+      << r.out;
   EXPECT_NE(r.out.find("drop next to the blue box  (DropNextTo)"), std::string::npos);
   EXPECT_NE(r.out.find("receive 67108864 B"), std::string::npos);
   r = cli({"--json", "info"});

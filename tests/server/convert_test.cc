@@ -225,6 +225,70 @@ TEST_F(ConvertTest, SizeLimits) {
   }
 }
 
+// RAW_RGB pixels with their stated size; a stated size must match what PNG/JPEG decode to;
+// each refusal names what was expected.
+TEST_F(ConvertTest, RawRgbAndStatedImageSizes) {
+  auto with_image = [&](const std::function<void(v1::EncodedImage*)>& set) {
+    auto r = propose_request();
+    set(r.mutable_history()->mutable_initial_observation()->mutable_image());
+    return r;
+  };
+  auto refused = [&](const v1::ProposeSubgoalRequest& r, const std::string& want) {
+    try {
+      proposal_query_from_proto(r, registry, limits, HistoryMode::kFull);
+      ADD_FAILURE() << "accepted; wanted a refusal naming: " << want;
+    } catch (const RpcError& e) {
+      EXPECT_EQ(e.code(), grpc::StatusCode::INVALID_ARGUMENT);
+      EXPECT_NE(std::string(e.what()).find(want), std::string::npos) << e.what();
+    }
+  };
+  std::string pixels;
+  for (int i = 0; i < 4 * 2 * 3; ++i) pixels.push_back(static_cast<char>(i));
+  const ProposalQuery q = proposal_query_from_proto(with_image([&](v1::EncodedImage* im) {
+                                                      im->set_encoding(v1::IMAGE_ENCODING_RAW_RGB);
+                                                      im->set_width(4);
+                                                      im->set_height(2);
+                                                      im->set_data(pixels);
+                                                    }),
+                                                    registry, limits, HistoryMode::kFull);
+  const Observation& o = q.history.initial_observation;
+  ASSERT_EQ(o.kind, Observation::Kind::kImage);
+  EXPECT_EQ(o.image.width, 4);
+  EXPECT_EQ(o.image.height, 2);
+  EXPECT_EQ(std::string(o.image.rgb.begin(), o.image.rgb.end()), pixels) << "R G B as sent";
+  refused(with_image([&](v1::EncodedImage* im) {
+            im->set_encoding(v1::IMAGE_ENCODING_RAW_RGB);
+            im->set_width(4);
+            im->set_height(3);
+            im->set_data(pixels);
+          }),
+          "24 bytes, but a RAW_RGB image of 4x3 is 36 (width x height x 3");
+  refused(with_image([&](v1::EncodedImage* im) {
+            im->set_encoding(v1::IMAGE_ENCODING_RAW_RGB);
+            im->set_data(pixels);
+          }),
+          "RAW_RGB needs width and height (got 0x0)");
+  refused(with_image([&](v1::EncodedImage* im) {
+            im->set_encoding(v1::IMAGE_ENCODING_PNG);
+            im->set_data(png_bytes(5, 3));
+            im->set_width(6);
+          }),
+          "width x height says 6x0 but the image decodes to 5x3");
+  refused(with_image([&](v1::EncodedImage* im) {
+            im->set_encoding(static_cast<v1::ImageEncoding>(9));
+            im->set_data(pixels);
+          }),
+          "unknown value 9 (PNG, JPEG or RAW_RGB)");
+  // A stated size that matches is fine.
+  EXPECT_NO_THROW(proposal_query_from_proto(with_image([&](v1::EncodedImage* im) {
+                                              im->set_encoding(v1::IMAGE_ENCODING_JPEG);
+                                              im->set_data(jpeg_bytes(8, 8));
+                                              im->set_width(8);
+                                              im->set_height(8);
+                                            }),
+                                            registry, limits, HistoryMode::kFull));
+}
+
 TEST_F(ConvertTest, ValidRequestTranslates) {
   auto r = propose_request("ep-7", 2);
   r.set_seed(42);

@@ -23,7 +23,18 @@ Command add_info_command(CLI::App& app) {
                       " parameters")
         << (si.admin_token_required() ? "  admin token required" : "") << "\n";
     for (const auto& t : si.tasks()) {
-      out << "task " << t.name() << "  policy v" << t.policy_version() << "\n";
+      out << "task " << t.name() << "  policy v" << t.policy_version();
+      const auto& o = t.observations();
+      std::string reads;
+      if (o.symbolic()) reads = "symbolic grids";
+      if (o.images()) {
+        reads += std::string(reads.empty() ? "" : ", ") + "images (PNG, JPEG, RAW_RGB; " +
+                 (o.image_width() == 0
+                      ? std::string("any size")
+                      : std::to_string(o.image_width()) + "x" + std::to_string(o.image_height())) +
+                 ")";
+      }
+      out << "  reads " << (reads.empty() ? std::string("nothing") : reads) << "\n";
       for (const auto& s : t.subgoals()) {
         out << "  " << s.id() << "  " << s.text() << "  (" << s.skill() << ")\n";
       }

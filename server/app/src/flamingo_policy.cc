@@ -43,7 +43,9 @@ agent::SubgoalOutcome to_agent(server::SubgoalStatus s) {
 const uint8_t* symbolic(const server::Observation& o, const std::string& where) {
   if (o.kind != server::Observation::Kind::kSymbolic) {
     throw std::invalid_argument(where +
-                                ": this policy reads BabyAI symbolic observations, not images");
+                                ": this task's policy reads BabyAI symbolic observations "
+                                "(SymbolicObservation, 147 bytes), not images (GetServerInfo "
+                                "lists what each task's policy reads)");
   }
   return o.grid.data();
 }

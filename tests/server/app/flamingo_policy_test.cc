@@ -317,8 +317,15 @@ TEST(FlamingoPolicy, UnreadableQueriesAreRejectedOneByOne) {
   ASSERT_EQ(out.size(), 3U);
   EXPECT_TRUE(out[0].rejected.empty()) << out[0].rejected;
   EXPECT_EQ(out[0].policy_version, 3U);
-  EXPECT_NE(out[1].rejected.find("symbolic"), std::string::npos) << out[1].rejected;
+  EXPECT_NE(out[1].rejected.find("reads BabyAI symbolic observations (SymbolicObservation, 147 "
+                                 "bytes), not images"),
+            std::string::npos)
+      << out[1].rejected;
   EXPECT_NE(out[2].rejected.find("fly to the moon"), std::string::npos) << out[2].rejected;
+  // What GetServerInfo reports for its tasks: symbolic grids, no images.
+  const server::ObservationSpec reads = p.observations();
+  EXPECT_TRUE(reads.symbolic);
+  EXPECT_FALSE(reads.images);
 }
 
 // A history beyond the model's image capacity is a typed refusal: what ran out and by how

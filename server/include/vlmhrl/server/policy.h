@@ -78,6 +78,15 @@ struct ModelSummary {
   std::uint32_t max_tokens = 0;
 };
 
+// What a policy reads (GetServerInfo's ObservationSpec): symbolic grids, images (at
+// width x height, or any size when 0), or both.
+struct ObservationSpec {
+  bool symbolic = true;
+  bool images = true;
+  std::uint32_t image_width = 0;
+  std::uint32_t image_height = 0;
+};
+
 // A high-level policy. Immutable once published: the server shares one instance between
 // threads and swaps in a new instance (load, validate, swap) instead of mutating it, so
 // every method must be safe to call concurrently.
@@ -100,6 +109,9 @@ class SubgoalPolicy {
 
   // The model behind it; the default describes no model (a baseline).
   virtual ModelSummary model() const { return {}; }
+
+  // The observations it reads; the default reads anything (a baseline that ignores them).
+  virtual ObservationSpec observations() const { return {}; }
 
   // Its per-episode cache (metrics); the default has none.
   virtual PolicyCacheStats cache_stats() const { return {}; }

@@ -51,6 +51,8 @@ class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
   std::uint64_t version() const override { return version_; }
   std::string describe() const override;
   server::ModelSummary model() const override;
+  // BabyAI symbolic grids only: the vision encoder embeds the 7x7x3 symbolic view.
+  server::ObservationSpec observations() const override { return {true, false, 0, 0}; }
 
   CacheStats cache_stats() const override;
   void end_episode(const std::string& episode_key) const override;
