@@ -161,6 +161,7 @@ class Sweep {
     for (size_t i = 0; i < matrix_.cells.size(); ++i) {
       const MatrixCell& c = matrix_.cells[i];
       if (!o_.only.empty() && c.key().find(o_.only) == std::string::npos) continue;
+      if (!o_.cell.empty() && c.key() != o_.cell) continue;
       const json cfg = read_config(c);
       const std::string status = cfg.value("status", "new");
       if (o_.dry_run) {
@@ -176,6 +177,11 @@ class Sweep {
       todo.push_back(i);
     }
     if (o_.dry_run) return 0;
+    if (!o_.cell.empty() && todo.empty() && !any_cell_named(o_.cell)) {
+      throw std::invalid_argument("--cell " + o_.cell + ": no such cell in " +
+                                  o_.matrix_file.string() + " (--dry-run lists them)");
+    }
+    if (!o_.slurm_script.empty()) return write_slurm(todo);
     say(std::to_string(todo.size()) + " cells to run, " + std::to_string(jobs_) + " at a time");
     std::signal(SIGTERM, on_signal);
     std::signal(SIGINT, on_signal);
@@ -437,6 +443,65 @@ class Sweep {
   SweepOptions o_;
   Matrix matrix_;
   fs::path bin_dir_;
+  bool any_cell_named(const std::string& key) const {
+    for (const MatrixCell& c : matrix_.cells)
+      if (c.key() == key) return true;
+    return false;
+  }
+
+  // One Slurm array task per cell of `todo`: each runs this sweep on its cell alone, so a
+  // task resumes from the cell's state folder (which must be on a filesystem every node
+  // sees) and a task whose cell is already done exits at once.
+  int write_slurm(const std::vector<size_t>& todo) const {
+    if (todo.empty()) {
+      say("no cells left to run: nothing written");
+      return 0;
+    }
+    const fs::path matrix = fs::absolute(o_.matrix_file);
+    const fs::path state = fs::absolute(matrix_.state_dir);
+    std::string cells;
+    for (size_t i : todo) cells += "  " + matrix_.cells[i].key() + "\n";
+    std::string text =
+        "#!/bin/bash\n"
+        "# Written by `vlmhrl-train sweep " +
+        o_.matrix_file.string() + " --slurm " + o_.slurm_script.string() +
+        "`: one array task per cell\n"
+        "# not yet done, one core each. Submit with `sbatch " +
+        o_.slurm_script.string() +
+        "`; after a stop, submit it again: every task\n"
+        "# resumes its cell from " +
+        state.string() +
+        " (shared by the nodes), and a finished cell's task exits at once.\n"
+        "#SBATCH --job-name=vlmhrl-matrix\n"
+        "#SBATCH --array=0-" +
+        std::to_string(todo.size() - 1) +
+        "\n"
+        "#SBATCH --cpus-per-task=1\n"
+        "#SBATCH --ntasks=1\n"
+        "#SBATCH --time=" +
+        o_.slurm_time +
+        "\n"
+        "#SBATCH --output=" +
+        (state / "slurm-%A_%a.log").string() +
+        "\n"
+        "set -euo pipefail\n"
+        "cells=(\n" +
+        cells +
+        ")\n"
+        "cd " +
+        fs::current_path().string() +
+        "\n"
+        "exec " +
+        (bin_dir_ / "vlmhrl-train").string() + " sweep " + matrix.string() +
+        " --jobs 1 --nice 0 --bin-dir " + bin_dir_.string() +
+        " --cell \"${cells[$SLURM_ARRAY_TASK_ID]}\"\n";
+    base::write_file_atomically(o_.slurm_script, text);
+    fs::permissions(o_.slurm_script, fs::perms::owner_exec | fs::perms::group_exec,
+                    fs::perm_options::add);
+    say("wrote " + o_.slurm_script.string() + ": " + std::to_string(todo.size()) + " array tasks");
+    return 0;
+  }
+
   int jobs_ = 1;
   std::vector<Running> running_;
   std::map<size_t, json> configs_;

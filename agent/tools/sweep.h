@@ -18,8 +18,13 @@ struct SweepOptions {
   int jobs = 0;                   // 0: one per core
   int nice = 10;
   std::string only;  // run only cells whose key contains this
+  std::string cell;  // run only the cell with exactly this key (a Slurm array task's)
   double poll_seconds = 30.0;
   bool dry_run = false;  // print the commands and each cell's state, start nothing
+  // Instead of running: write a Slurm batch script with one array task per cell not yet done,
+  // each running this sweep with --cell (the same resume rules, one core each).
+  std::filesystem::path slurm_script;
+  std::string slurm_time = "24:00:00";  // each task's time limit
 };
 
 int run_sweep(const SweepOptions& options);

@@ -182,7 +182,12 @@ int main(int argc, char** argv) {
                     "folder of vlmhrl-train and vlmhrl-baseline (default: this program's)");
   sweep->add_option("--poll-seconds", sweep_opts.poll_seconds, "results copy interval")
       ->capture_default_str();
+  sweep->add_option("--cell", sweep_opts.cell, "only the cell with exactly this key");
   sweep->add_flag("--dry-run", sweep_opts.dry_run, "list the cells, their state and commands");
+  sweep->add_option("--slurm", sweep_opts.slurm_script,
+                    "write a Slurm array script (one task per cell not done) instead of running");
+  sweep->add_option("--slurm-time", sweep_opts.slurm_time, "time limit of each Slurm task")
+      ->capture_default_str();
 
   agent::ReportOptions report_opts;
   CLI::App* report = app.add_subcommand(

@@ -62,4 +62,21 @@ grep -q "restored its carried state" "$work/log4" || fail "not restored: $(cat "
 grep -q "training state is lost" "$work/log4" && fail "restarted instead of restored"
 grep -q '"status": "done"' "$bres/config.json" || fail "the restored run is not done"
 [ ! -d "$bres/state" ] || fail "a done run keeps its carried state"
+
+# A Slurm array script: one task per cell not done, each the sweep on its own cell. Run here as
+# Slurm would run task 0 (no Slurm on this machine): the cell resumes and finishes.
+sed -i 's/"status": "done"/"status": "stopped"/' "$res/config.json"
+rm -rf "$work/out/$cell"
+"$train" sweep "$work/matrix.json" --slurm "$work/matrix.sbatch" --slurm-time 02:00:00 \
+  >"$work/log5" 2>&1 || fail "--slurm: $(cat "$work/log5")"
+grep -q "1 array tasks" "$work/log5" || fail "--slurm said: $(cat "$work/log5")"
+for want in "#SBATCH --array=0-0" "#SBATCH --time=02:00:00" "#SBATCH --cpus-per-task=1" \
+            "  $cell" '--cell "${cells[$SLURM_ARRAY_TASK_ID]}"'; do
+  grep -qF -- "$want" "$work/matrix.sbatch" || fail "the script lacks '$want': $(cat "$work/matrix.sbatch")"
+done
+grep -qF "DiscoverHiddenBallBlueBoxR2/base/s1" "$work/matrix.sbatch" && fail "a done cell got a task"
+SLURM_ARRAY_TASK_ID=0 bash "$work/matrix.sbatch" >"$work/log6" 2>&1 || fail "task 0: $(cat "$work/log6")"
+grep -q '"status": "done"' "$res/config.json" || fail "task 0 did not finish its cell"
+"$train" sweep "$work/matrix.json" --cell nope/x/s1 >"$work/log7" 2>&1 && fail "an unknown --cell ran"
+grep -q "no such cell" "$work/log7" || fail "unknown --cell said: $(cat "$work/log7")"
 echo "sweep_test: ok"
