@@ -181,6 +181,13 @@ int main(int argc, char** argv) {
       row(imitation ? "imitation (DAgger) update, 16x40 frames, 1 ep"
                     : "PPO update (Table 2), 16x40 frames, 4 epochs",
           frames, t, 1.0 + 3.0 * epochs);
+      if (!imitation) {
+        // The collection alone (environments, skill forward at batch 16): an update minus this
+        // is its optimisation, 4 epochs of one 640-frame minibatch (the yardstick's row).
+        const Timing c = time_it(
+            min_time, [&] { trainer.collect_only(false); }, 2);
+        row("PPO collection alone, 16x40 frames", frames, c, 1.0);
+      }
     }
   }
   return 0;

@@ -78,12 +78,12 @@ for hist in ("abstract", "full"):
         rf"^HL PPO TuneAll {hist}, M=8, dense Adam")
 add("skill step, B=16", r"^Skill step$", r"^skill inference \(SkillRunner::act\), batch 16$")
 # Our skill benchmark times a whole PPO update (16x40 frames collected, 4 epochs of one
-# 640-frame minibatch): a minibatch is (update - collection at batch 16) / 4.
+# 640-frame minibatch) and the collection alone: a minibatch is (update - collection) / 4.
 _, upd = find(ours, r"^PPO update \(Table 2\)")
-_, step16 = find(ours, r"^skill inference \(SkillRunner::act\), batch 16$")
-derived = (upd - 40 * step16) / 4 if upd and step16 else None
+_, col = find(ours, r"^PPO collection alone")
+derived = (upd - col) / 4 if upd and col else None
 add("skill PPO update, 640 frames (one minibatch)", r"^Skill PPO update$", None, derived,
-    "ours derived: (PPO update - 40 steps of batch 16) / 4")
+    "ours: (PPO update - its collection) / 4")
 print()
 print("| workload | PyTorch ms | ours ms | speed ratio (PyTorch / ours) |")
 print("|---|---|---|---|")
