@@ -58,11 +58,11 @@ void pack_a(bool ta, const float* A, int64_t lda, int64_t i0, int64_t mc, int64_
   for (int64_t p = 0; p < mc; p += kMR) {
     const int64_t rows = std::min(kMR, mc - p);
     float* d = dst + p * kc;
-    if (ta) {  // A stored [K, M]: the kMR values of one k are contiguous
+    if (ta) {  // A stored [K, M]: the kMR values of one k are contiguous, one masked move
+      const __mmask16 take = static_cast<__mmask16>((1u << rows) - 1);  // zero past the panel
       for (int64_t k = 0; k < kc; ++k) {
         const float* s = A + (k0 + k) * lda + i0 + p;
-        float* o = d + k * kMR;
-        copy_padded(o, s, rows, kMR);
+        _mm512_mask_storeu_ps(d + k * kMR, kPanelLanes, _mm512_maskz_loadu_ps(take, s));
       }
       continue;
     }
