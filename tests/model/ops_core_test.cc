@@ -243,6 +243,23 @@ TEST(CausalAttention, MatchesNaiveAndFiniteDifferences) {
   EXPECT_GRADCHECK(gradcheck("causal attention dqkv", forward, qkv, dqkv));
 }
 
+// Rows long enough that the softmax's exponentials run in full vectors (fastmath::exp),
+// against the double-precision reference.
+TEST(CausalAttention, LongRowsMatchTheDoubleReference) {
+  const int64_t B = 1, T = 70, NH = 2, hd = 8, C = NH * hd;
+  auto qkv = random_vector(B * T * 3 * C, 43, -2.0f, 2.0f);
+  auto y = zeros(B * T * C), att = zeros(B * NH * T * T);
+  causal_attention_forward(view(y, {B, T, C}), view(att, {B, NH, T, T}), view(qkv, {B, T, 3 * C}),
+                           NH);
+  const auto ref = naive_causal(qkv, B, T, C, NH);
+  for (size_t i = 0; i < y.size(); ++i) EXPECT_NEAR(y[i], ref[i], 1e-5) << i;
+  for (int64_t r = 0; r < B * NH * T; ++r) {
+    double s = 0;
+    for (int64_t u = 0; u < T; ++u) s += att[r * T + u];
+    EXPECT_NEAR(s, 1.0, 1e-6) << r;
+  }
+}
+
 TEST(CausalAttention, SingleSequenceLayoutEqualsBatchOfOne) {
   const int64_t T = 4, NH = 3, hd = 2, C = NH * hd;
   auto qkv = random_vector(T * 3 * C, 51);

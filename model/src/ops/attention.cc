@@ -14,6 +14,7 @@
 
 #include "../scratch.h"
 #include "vlmhrl/model/gemm.h"
+#include "vlmhrl/model/ops/transcendental.h"
 #include "vlmhrl/model/threads.h"
 
 namespace vlmhrl::model {
@@ -73,11 +74,10 @@ void attn_forward(const Attn& a, Operand q, Operand k, Operand v, Operand o) {
         }
         float m = row[lo];
         for (int64_t s = lo + 1; s < hi; ++s) m = std::max(m, row[s]);
+        // The exponentials vectorise (fastmath::exp, within 2 ulp); the sum keeps its order.
+        for (int64_t s = lo; s < hi; ++s) row[s] = fastmath::exp(row[s] - m);
         float sum = 0.0f;
-        for (int64_t s = lo; s < hi; ++s) {
-          row[s] = std::exp(row[s] - m);
-          sum += row[s];
-        }
+        for (int64_t s = lo; s < hi; ++s) sum += row[s];
         const float inv = 1.0f / sum;
         for (int64_t s = 0; s < lo; ++s) row[s] = 0.0f;
         for (int64_t s = lo; s < hi; ++s) row[s] *= inv;
