@@ -234,7 +234,9 @@ MeanCurve average_on_grid(const std::vector<Polyline>& curves, double x_min, dou
     begin = std::max(begin, c.x.front()), end = std::min(end, c.x.back());
   MeanCurve m;
   m.seeds = static_cast<int>(curves.size());
-  m.longest_seed_end = longest_end_past(curves, end);
+  // Seeds that run past the grid's end do not make the mean stop early.
+  const double longest = std::min(longest_end_past(curves, end), x_max);
+  m.longest_seed_end = longest > end + 1e-9 * std::max(1.0, std::abs(end)) ? longest : 0.0;
   const double step = (x_max - x_min) / (points - 1);
   for (int i = 0; i < points; ++i) {
     const double x = x_min + step * i;
