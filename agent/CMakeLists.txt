@@ -20,7 +20,7 @@ endif()
 vlmhrl_executable(NAME vlmhrl-train
                   SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/tools/train_main.cc
                           ${CMAKE_CURRENT_SOURCE_DIR}/tools/sweep.cc
-                  DEPS vlmhrl_agent CLI11::CLI11)
+                  DEPS vlmhrl_agent vlmhrl_process_group CLI11::CLI11)
 
 # vlmhrl-model's `flamingo` subcommand reads histories in the wire contract's JSON form, which
 # agent/ owns, so it joins the tool here; the model library itself stays independent of agent/.

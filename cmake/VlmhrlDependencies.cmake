@@ -14,4 +14,16 @@ find_package(PNG REQUIRED)
 find_package(JPEG REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(prometheus-cpp CONFIG REQUIRED)
+# MPI (Open MPI): data-parallel training over processes. Optional: without it every trainer
+# runs in one process, as before.
+find_package(MPI COMPONENTS CXX QUIET)
+if(MPI_CXX_FOUND)
+  option(VLMHRL_MPI "Data-parallel training over MPI processes" ON)
+else()
+  option(VLMHRL_MPI "Data-parallel training over MPI processes" OFF)
+endif()
+if(VLMHRL_MPI AND NOT MPI_CXX_FOUND)
+  message(FATAL_ERROR "VLMHRL_MPI is ON but no MPI was found (apt-get install libopenmpi-dev)")
+endif()
+message(STATUS "vlmhrl: MPI data-parallel training ${VLMHRL_MPI}")
 find_package(BLAS)  # OpenBLAS: the GEMM yardstick in bench/, never linked by the engine

@@ -31,7 +31,7 @@ WORKDIR /src
 COPY scripts/setup.sh scripts/setup.sh
 RUN scripts/setup.sh && rm -rf /var/lib/apt/lists/*
 COPY . .
-RUN VLMHRL_REVISION=${VLMHRL_REVISION} cmake -S . -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DVLMHRL_NATIVE=OFF \
+RUN VLMHRL_REVISION=${VLMHRL_REVISION} cmake -S . -B /build -G Ninja -DCMAKE_BUILD_TYPE=Release -DVLMHRL_NATIVE=OFF -DVLMHRL_MPI=OFF \
           -DVLMHRL_MARCH=${VLMHRL_MARCH} \
  && VLMHRL_REVISION=${VLMHRL_REVISION} cmake --build /build -j"$(nproc)" --target vlmhrl-server vlmhrl vlmhrl-agent \
  && mkdir -p /out/bin /out/share/vlmhrl \

@@ -16,6 +16,8 @@ PACKAGES=(
   libgif-dev libpng-dev libjpeg62-turbo-dev
   # tests, CLI, logs, JSON, storage
   libgtest-dev libgmock-dev nlohmann-json3-dev libcli11-dev libspdlog-dev libsqlite3-dev sqlite3
+  # data-parallel training across processes (optional at build time: VLMHRL_MPI)
+  libopenmpi-dev openmpi-bin
 )
 
 missing=()

@@ -5,7 +5,9 @@
 #include <cstring>
 #include <stdexcept>
 #include <string>
+#include <utility>
 
+#include "vlmhrl/base/communicator.h"
 #include "vlmhrl/model/ops/categorical.h"
 #include "vlmhrl/model/ops/ppo.h"
 
@@ -223,12 +225,13 @@ void SparseRowAdam::step() {
 }
 
 HrlPpo::HrlPpo(model::FlamingoPolicy& policy, model::Adam& adam, PpoConfig config,
-               std::span<const uint8_t> action_mask)
+               std::span<const uint8_t> action_mask, std::shared_ptr<base::Communicator> comm)
     : policy_(policy),
       adam_(adam),
       sparse_(policy, adam),
       config_(config),
-      action_mask_(action_mask.begin(), action_mask.end()) {
+      action_mask_(action_mask.begin(), action_mask.end()),
+      comm_(std::move(comm)) {
   if (config_.epochs < 1 || config_.minibatch_episodes < 1)
     throw std::invalid_argument("ppo: epochs and minibatch_episodes must be >= 1");
 }
@@ -250,22 +253,41 @@ std::vector<std::vector<float>> normalized_advantages(std::span<const std::span<
 }
 
 MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
+  if (episodes.empty()) throw std::invalid_argument("ppo: empty minibatch");
+  std::vector<EpisodeShare> shares;
+  for (HrlEpisode* ep : episodes) shares.push_back(share_of(*ep));
+  std::vector<const EpisodeShare*> batch;
+  for (const EpisodeShare& sh : shares) batch.push_back(&sh);
+  return step(batch);
+}
+
+HrlPpo::EpisodeShare HrlPpo::share_of(HrlEpisode& ep) {
+  const int K = ep.num_subgoals();
+  if (K < 1 || ep.advantages.size() != static_cast<size_t>(K) ||
+      ep.history.decision_positions.size() < static_cast<size_t>(K))
+    throw std::invalid_argument("ppo: episode without subgoals, advantages or decisions");
+  return {K, ep.advantages, &ep};
+}
+
+MinibatchStats HrlPpo::step(std::span<const EpisodeShare* const> batch) {
   const model::FlamingoConfig& mc = policy_.config();
   const int64_t L = mc.resampler.num_latents, d = mc.d(), A = mc.heads.num_actions;
   const int64_t bytes = mc.image_bytes();
-  if (episodes.empty()) throw std::invalid_argument("ppo: empty minibatch");
+  const bool shared = comm_ && comm_->size() > 1;
   std::vector<int> ks;
+  for (const EpisodeShare* sh : batch) ks.push_back(sh->subgoals);
+  // This process's episodes of the minibatch (all of them on one process).
+  std::vector<size_t> local;
   images_.clear();
   media_index_.clear();
   std::vector<int64_t> first_image, tokens_used, media_used;
   const bool trim =
       config_.trim_after_last_decision && mc.vision.bn_mode == model::BnMode::kRunningStats;
-  for (HrlEpisode* ep : episodes) {
-    const int K = ep->num_subgoals();
-    if (K < 1 || ep->advantages.size() != static_cast<size_t>(K) ||
-        ep->history.decision_positions.size() < static_cast<size_t>(K))
-      throw std::invalid_argument("ppo: episode without subgoals, advantages or decisions");
-    ks.push_back(K);
+  for (size_t j = 0; j < batch.size(); ++j) {
+    HrlEpisode* ep = batch[j]->local;
+    if (ep == nullptr) continue;
+    local.push_back(j);
+    const int K = ks[j];
     const int64_t M = static_cast<int64_t>(ep->history.media.size());
     if (static_cast<int64_t>(ep->images.size()) != M * bytes)
       throw std::invalid_argument("ppo: episode has " + std::to_string(ep->images.size()) +
@@ -291,22 +313,26 @@ MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
   std::vector<std::vector<float>> norm_adv;
   if (config_.normalize_advantages) {
     std::vector<std::span<const float>> adv;
-    for (size_t j = 0; j < episodes.size(); ++j)
-      adv.emplace_back(episodes[j]->advantages.data(), static_cast<size_t>(ks[j]));
+    for (const EpisodeShare* sh : batch) adv.push_back(sh->advantages);
     norm_adv = normalized_advantages(adv);
   }
 
   policy_.zero_grad();
   encode_arena_.reset();
   model::FlamingoEncodePass enc;
-  TensorView latents = policy_.encode_images(enc, images_, media_index_, encode_arena_, true);
-  TensorView dlatents = encode_arena_.alloc_zero({N, L, d});
+  TensorView latents, dlatents;
+  if (N > 0) {
+    latents = policy_.encode_images(enc, images_, media_index_, encode_arena_, !shared);
+    dlatents = encode_arena_.alloc_zero({N, L, d});
+  }
+  if (shared) policy_.update_bn_stats_shared(enc, [this](std::span<double> v) { comm_->sum(v); });
   MinibatchStats stats;
-  for (size_t j = 0; j < episodes.size(); ++j) {
-    HrlEpisode& ep = *episodes[j];
+  for (size_t i = 0; i < local.size(); ++i) {
+    const size_t j = local[i];
+    HrlEpisode& ep = *batch[j]->local;
     const int64_t K = ks[j];
-    const int64_t M = media_used[j];
-    const auto T_used = static_cast<size_t>(tokens_used[j]);
+    const int64_t M = media_used[i];
+    const auto T_used = static_cast<size_t>(tokens_used[i]);
     episode_arena_.reset();
     model::FlamingoEpisode fe;
     fe.ids = std::span<const int32_t>(ep.history.ids).first(T_used);
@@ -314,8 +340,8 @@ MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
     fe.decision_positions =
         std::span<const int32_t>(ep.history.decision_positions).first(static_cast<size_t>(K));
     fe.action_mask = action_mask_;
-    TensorView lat(latents.data + first_image[j] * L * d, {M, L, d});
-    TensorView dlat(dlatents.data + first_image[j] * L * d, {M, L, d});
+    TensorView lat(latents.data + first_image[i] * L * d, {M, L, d});
+    TensorView dlat(dlatents.data + first_image[i] * L * d, {M, L, d});
     model::FlamingoEpisodePass pass;
     const model::FlamingoOutputs out = policy_.forward(pass, fe, lat, episode_arena_, false);
     TensorView dlogits = episode_arena_.alloc({K, A});
@@ -329,39 +355,136 @@ MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
     stats.logp.push_back(std::move(lp));
     policy_.backward(pass, dlogits, dvalue, dlat, episode_arena_);
   }
-  policy_.encode_backward(enc, dlatents, encode_arena_);
+  if (N > 0) policy_.encode_backward(enc, dlatents, encode_arena_);
+  if (shared) {
+    sum_gradients();
+    double t[4] = {stats.terms.loss, stats.terms.policy, stats.terms.value, stats.terms.entropy};
+    comm_->sum(t);
+    stats.terms = LossTerms{t[0], t[1], t[2], t[3]};
+  }
   stats.grad_norm = sparse_.clip_grad_norm(config_.max_grad_norm);
   sparse_.step();
   return stats;
 }
 
+void HrlPpo::sum_gradients() {
+  model::ParamStore& ps = policy_.params();
+  const model::ParamStore::Id wte = ps.at("lm.wte.weight");
+  // The token-embedding rows any process wrote: the only nonzero ones of its gradient.
+  std::vector<int32_t> rows;
+  if (!ps.frozen(wte)) {
+    const auto mine = policy_.wte_rows_written();
+    rows = base::all_gather_values<int32_t>(*comm_, mine);
+    std::sort(rows.begin(), rows.end());
+    rows.erase(std::unique(rows.begin(), rows.end()), rows.end());
+    policy_.note_wte_rows_written(rows);
+  }
+  // Every trainable gradient, lm.wte by those rows, packed into one buffer for one sum.
+  std::vector<std::pair<size_t, size_t>> ranges;
+  for (size_t id = 0; id < ps.count(); ++id) {
+    const model::ParamInfo& p = ps.infos()[id];
+    if (p.frozen) continue;
+    if (static_cast<model::ParamStore::Id>(id) != wte) {
+      ranges.emplace_back(p.offset, static_cast<size_t>(p.numel));
+      continue;
+    }
+    const auto cols = static_cast<size_t>(p.numel / p.shape[0]);
+    for (const int32_t r : rows) ranges.emplace_back(p.offset + r * cols, cols);
+  }
+  size_t n = 0;
+  for (const auto& [off, len] : ranges) n += len;
+  grad_buffer_.resize(n);
+  float* g = ps.grads();
+  size_t at = 0;
+  for (const auto& [off, len] : ranges) {
+    std::memcpy(grad_buffer_.data() + at, g + off, len * sizeof(float));
+    at += len;
+  }
+  comm_->sum(std::span<float>(grad_buffer_));
+  at = 0;
+  for (const auto& [off, len] : ranges) {
+    std::memcpy(g + off, grad_buffer_.data() + at, len * sizeof(float));
+    at += len;
+  }
+}
+
 UpdateStats HrlPpo::update(std::vector<HrlEpisode>& episodes, AgentRng& rng) {
-  const size_t n = episodes.size();
+  std::vector<int> positions(episodes.size());
+  for (size_t i = 0; i < positions.size(); ++i) positions[i] = static_cast<int>(i);
+  return update_shared(episodes, positions, static_cast<int>(episodes.size()), rng);
+}
+
+UpdateStats HrlPpo::update_shared(std::vector<HrlEpisode>& mine, std::span<const int> positions,
+                                  int total, AgentRng& rng) {
+  if (positions.size() != mine.size())
+    throw std::invalid_argument("ppo: " + std::to_string(mine.size()) + " episodes but " +
+                                std::to_string(positions.size()) + " positions");
+  const auto n = static_cast<size_t>(total);
   const size_t mb = static_cast<size_t>(config_.minibatch_episodes);
-  UpdateStats total;
-  if (n < mb) return total;
+  UpdateStats total_stats;
+  if (n < mb) return total_stats;
+  std::vector<EpisodeShare> shares(n);
+  std::vector<uint8_t> seen(n, 0);
+  for (size_t i = 0; i < mine.size(); ++i) {
+    const auto p = static_cast<size_t>(positions[i]);
+    if (p >= n || seen[p])
+      throw std::invalid_argument("ppo: episode position " + std::to_string(p) +
+                                  " repeated or outside [0, " + std::to_string(n) + ")");
+    seen[p] = 1;
+    shares[p] = share_of(mine[i]);
+  }
+  if (comm_ && comm_->size() > 1) {
+    // Every process learns every episode's subgoal count and advantages (the minibatch's
+    // Eq. 1 weights and advantage statistics need them): [position, K, advantages...].
+    std::vector<float> wire;
+    for (size_t i = 0; i < mine.size(); ++i) {
+      wire.push_back(static_cast<float>(positions[i]));
+      wire.push_back(static_cast<float>(mine[i].num_subgoals()));
+      wire.insert(wire.end(), mine[i].advantages.begin(), mine[i].advantages.end());
+    }
+    const std::vector<float> all = base::all_gather_values<float>(*comm_, wire);
+    remote_advantages_.assign(n, {});
+    for (size_t at = 0; at < all.size();) {
+      const auto p = static_cast<size_t>(all[at]);
+      const auto K = static_cast<size_t>(all[at + 1]);
+      at += 2;
+      if (p >= n || at + K > all.size())
+        throw std::runtime_error("ppo: malformed episode summaries from another process");
+      if (!seen[p]) {
+        remote_advantages_[p].assign(all.begin() + static_cast<std::ptrdiff_t>(at),
+                                     all.begin() + static_cast<std::ptrdiff_t>(at + K));
+        shares[p] = {static_cast<int>(K), remote_advantages_[p], nullptr};
+        seen[p] = 1;
+      }
+      at += K;
+    }
+  }
+  for (size_t p = 0; p < n; ++p)
+    if (!seen[p])
+      throw std::invalid_argument("ppo: no process holds episode " + std::to_string(p) + " of " +
+                                  std::to_string(n));
   std::vector<size_t> order(n);
   for (int epoch = 0; epoch < config_.epochs; ++epoch) {
     for (size_t i = 0; i < n; ++i) order[i] = i;
     for (size_t i = n; i > 1; --i) std::swap(order[i - 1], order[rng.below(i)]);
     for (size_t b = 0; b + mb <= n; b += mb) {
-      std::vector<HrlEpisode*> batch;
-      for (size_t i = b; i < b + mb; ++i) batch.push_back(&episodes[order[i]]);
-      const MinibatchStats s = update_minibatch(batch);
-      total.terms += s.terms;
-      total.grad_norm += s.grad_norm;
-      ++total.minibatches;
+      std::vector<const EpisodeShare*> batch;
+      for (size_t i = b; i < b + mb; ++i) batch.push_back(&shares[order[i]]);
+      const MinibatchStats s = step(batch);
+      total_stats.terms += s.terms;
+      total_stats.grad_norm += s.grad_norm;
+      ++total_stats.minibatches;
     }
   }
-  if (total.minibatches > 0) {
-    const double inv = 1.0 / total.minibatches;
-    total.terms.loss *= inv;
-    total.terms.policy *= inv;
-    total.terms.value *= inv;
-    total.terms.entropy *= inv;
-    total.grad_norm *= inv;
+  if (total_stats.minibatches > 0) {
+    const double inv = 1.0 / total_stats.minibatches;
+    total_stats.terms.loss *= inv;
+    total_stats.terms.policy *= inv;
+    total_stats.terms.value *= inv;
+    total_stats.terms.entropy *= inv;
+    total_stats.grad_norm *= inv;
   }
-  return total;
+  return total_stats;
 }
 
 }  // namespace vlmhrl::agent

@@ -1,5 +1,6 @@
 #include "vlmhrl/agent/trainer.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -7,6 +8,7 @@
 #include <fstream>
 #include <sstream>
 #include <stdexcept>
+#include <utility>
 
 #include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/model/safetensors.h"
@@ -23,6 +25,9 @@ constexpr const char* kCsvHeader =
 // Above this share of episodes cut at the model's capacity, a run warns (log and report).
 constexpr double kCapacityWarnShare = 0.001;
 constexpr uint64_t kTrainSeedModulus = 1'000'000'000;
+// Training episode e samples its subgoals from its own stream, mix_seed(seed ^ this, e), so that
+// an iteration's episodes are the same whichever process collects them.
+constexpr uint64_t kSamplingStream = 0x73616d706c65ULL;
 
 double seconds_since(std::chrono::steady_clock::time_point t0) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -70,7 +75,13 @@ model::FlamingoConfig hrl_model_config(const HrlTrainConfig& config) {
 }
 
 HrlTrainer::HrlTrainer(HrlTrainConfig config, std::unique_ptr<SkillExecutor> executor)
-    : config_(std::move(config)), rng_(mix_seed(config_.seed, 0x7261696e)) {
+    : config_(std::move(config)),
+      comm_(config_.comm ? config_.comm : base::single_process()),
+      rng_(mix_seed(config_.seed, 0x7261696e)) {
+  if (comm_->size() > 1 && config_.bn_mode != model::BnMode::kRunningStats)
+    throw std::invalid_argument(
+        "hrl trainer: data-parallel training needs --bn running (batch-statistics BatchNorm "
+        "normalises over the whole minibatch, which no process holds)");
   if (config_.episodes_per_iteration < config_.ppo.minibatch_episodes)
     throw std::invalid_argument(
         "hrl trainer: episodes_per_iteration " + std::to_string(config_.episodes_per_iteration) +
@@ -85,7 +96,7 @@ HrlTrainer::HrlTrainer(HrlTrainConfig config, std::unique_ptr<SkillExecutor> exe
   ac.lr = config_.lr;
   adam_ = std::make_unique<model::Adam>(policy_->params(), ac);
   actions_ = ActionSpace(subgoal_texts(*level_), policy_->config().heads.num_actions);
-  ppo_ = std::make_unique<HrlPpo>(*policy_, *adam_, config_.ppo, actions_.mask());
+  ppo_ = std::make_unique<HrlPpo>(*policy_, *adam_, config_.ppo, actions_.mask(), comm_);
   executor_ =
       executor ? std::move(executor) : make_skill_executor(config_.skills, config_.skills_dir);
   executor_->check_serves(level_->subgoals());
@@ -97,31 +108,41 @@ IterationStats HrlTrainer::iterate() {
   IterationStats s;
   const auto t0 = std::chrono::steady_clock::now();
   const double c0 = process_cpu_seconds();
+  const int N = config_.episodes_per_iteration, P = comm_->size(), me = comm_->rank();
+  // Episode e of the iteration is this process's when e mod P is its rank.
   std::vector<HrlEpisode> eps;
-  for (int e = 0; e < config_.episodes_per_iteration; ++e) {
-    const uint64_t env_seed =
-        mix_seed(config_.seed, static_cast<uint64_t>(episodes_)) % kTrainSeedModulus;
-    ++episodes_;
+  std::vector<int> positions;
+  // frames, return, success, subgoals, capacity hits: summed over the processes.
+  double sums[5] = {0, 0, 0, 0, 0};
+  for (int e = me; e < N; e += P) {
+    const auto index = static_cast<uint64_t>(episodes_ + e);
+    const uint64_t env_seed = mix_seed(config_.seed, index) % kTrainSeedModulus;
+    AgentRng sampling(mix_seed(config_.seed ^ kSamplingStream, index));
     eps.push_back(collect_episode(*policy_, *tokenizer_, *level_, env_seed, actions_, *executor_,
-                                  config_.rollout, &rng_, rollout_arena_));
+                                  config_.rollout, &sampling, rollout_arena_));
+    positions.push_back(e);
     HrlEpisode& ep = eps.back();
     compute_advantages(ep, config_.gamma, config_.lambda);
-    frames_ += ep.frames;
-    s.train_return_mean += ep.raw_return;
-    s.train_success_rate += ep.success ? 1.0 : 0.0;
-    s.subgoals_mean += ep.num_subgoals();
-    s.capacity_hits += ep.truncated ? 1 : 0;
+    sums[0] += ep.frames;
+    sums[1] += ep.raw_return;
+    sums[2] += ep.success ? 1.0 : 0.0;
+    sums[3] += ep.num_subgoals();
+    sums[4] += ep.truncated ? 1 : 0;
   }
+  comm_->sum(sums);
+  episodes_ += N;
+  frames_ += static_cast<int64_t>(sums[0]);
+  s.capacity_hits = static_cast<int>(sums[4]);
   capacity_hits_ += s.capacity_hits;
-  s.episodes = static_cast<int>(eps.size());
-  s.train_return_mean /= s.episodes;
-  s.train_success_rate /= s.episodes;
-  s.subgoals_mean /= s.episodes;
+  s.episodes = N;
+  s.train_return_mean = sums[1] / N;
+  s.train_success_rate = sums[2] / N;
+  s.subgoals_mean = sums[3] / N;
   s.collect_seconds = seconds_since(t0);
   const double c1 = process_cpu_seconds();
   s.collect_cpu_seconds = c1 - c0;
   const auto t1 = std::chrono::steady_clock::now();
-  s.update = ppo_->update(eps, rng_);
+  s.update = ppo_->update_shared(eps, positions, N, rng_);
   s.update_seconds = seconds_since(t1);
   s.update_cpu_seconds = process_cpu_seconds() - c1;
   ++iterations_;
@@ -138,26 +159,68 @@ EvalStats HrlTrainer::evaluate(int episodes) {
 EvalStats HrlTrainer::evaluate(model::FlamingoPolicy& policy, int episodes) {
   EvalStats r;
   r.episodes = episodes;
-  double sum = 0.0, sum2 = 0.0;
-  for (int i = 0; i < episodes; ++i) {
+  // return, return^2, success, subgoals, frames, capacity hits: summed over the processes,
+  // each of which plays the episodes i with i mod P = its rank.
+  double sums[6] = {0, 0, 0, 0, 0, 0};
+  for (int i = comm_->rank(); i < episodes; i += comm_->size()) {
     const HrlEpisode ep =
         collect_episode(policy, *tokenizer_, *level_, config_.eval_seed_base + i, actions_,
                         *executor_, config_.rollout, nullptr, rollout_arena_);
-    sum += ep.raw_return;
-    sum2 += ep.raw_return * ep.raw_return;
-    r.success_rate += ep.success ? 1.0 : 0.0;
-    r.subgoals_mean += ep.num_subgoals();
-    r.frames_mean += ep.frames;
-    r.capacity_hits += ep.truncated ? 1 : 0;
+    sums[0] += ep.raw_return;
+    sums[1] += ep.raw_return * ep.raw_return;
+    sums[2] += ep.success ? 1.0 : 0.0;
+    sums[3] += ep.num_subgoals();
+    sums[4] += ep.frames;
+    sums[5] += ep.truncated ? 1 : 0;
   }
+  comm_->sum(sums);
+  r.capacity_hits = static_cast<int>(sums[5]);
   if (episodes > 0) {
-    r.return_mean = sum / episodes;
-    r.return_std = std::sqrt(std::max(0.0, sum2 / episodes - r.return_mean * r.return_mean));
-    r.success_rate /= episodes;
-    r.subgoals_mean /= episodes;
-    r.frames_mean /= episodes;
+    r.return_mean = sums[0] / episodes;
+    r.return_std = std::sqrt(std::max(0.0, sums[1] / episodes - r.return_mean * r.return_mean));
+    r.success_rate = sums[2] / episodes;
+    r.subgoals_mean = sums[3] / episodes;
+    r.frames_mean = sums[4] / episodes;
   }
   return r;
+}
+
+uint64_t HrlTrainer::state_checksum() const {
+  // FNV-1a over the parameters, the BatchNorm statistics and Adam's moments.
+  uint64_t h = 1469598103934665603ULL;
+  const auto add = [&h](const float* p, size_t n) {
+    const auto* b = reinterpret_cast<const uint8_t*>(p);
+    for (size_t i = 0; i < n * sizeof(float); ++i) h = (h ^ b[i]) * 1099511628211ULL;
+  };
+  model::ParamStore& ps = policy_->params();
+  const size_t n = ps.size();
+  add(ps.data(), n);
+  add(adam_->m(), n);
+  add(adam_->v(), n);
+  for (int k = 0; k < 2; ++k) {
+    const model::TensorView m = policy_->vision().running_mean(k);
+    const model::TensorView v = policy_->vision().running_var(k);
+    add(m.data, static_cast<size_t>(m.numel()));
+    add(v.data, static_cast<size_t>(v.numel()));
+  }
+  return h;
+}
+
+void HrlTrainer::check_processes_agree() {
+  if (comm_->size() == 1) return;
+  const uint64_t mine = state_checksum();
+  const std::vector<uint64_t> all =
+      base::all_gather_values<uint64_t>(*comm_, std::span<const uint64_t>(&mine, 1));
+  for (size_t r = 1; r < all.size(); ++r)
+    if (all[r] != all[0]) {
+      char buf[256];
+      std::snprintf(buf, sizeof(buf),
+                    "hrl trainer: at iteration %lld the training state of process %zu (checksum "
+                    "%016llx) differs from process 0's (%016llx): the processes diverged",
+                    static_cast<long long>(iterations_), r, static_cast<unsigned long long>(all[r]),
+                    static_cast<unsigned long long>(all[0]));
+      throw std::runtime_error(buf);
+    }
 }
 
 void HrlTrainer::save_checkpoint(const fs::path& dir) {
@@ -258,7 +321,9 @@ std::shared_ptr<const model::FlamingoPolicy> HrlTrainer::snapshot_policy(
 
 EvalStats HrlTrainer::run(const std::atomic<bool>* cancel, HrlProgressListener* listener,
                           bool print) {
-  const bool files = !config_.out_dir.empty();
+  // Process 0 alone writes files and prints; every process runs the same collectives.
+  const bool files = !config_.out_dir.empty() && comm_->is_root();
+  print = print && comm_->is_root();
   const fs::path ckdir = config_.out_dir / "checkpoints";
   const fs::path csv_path = config_.out_dir / "eval.csv";
   if (files) {
@@ -279,6 +344,7 @@ EvalStats HrlTrainer::run(const std::atomic<bool>* cancel, HrlProgressListener* 
     base::write_file_atomically(csv_path, kept);
   }
   auto checkpoint = [&]() {
+    check_processes_agree();
     if (!files) return;
     const std::string name = "iter-" + std::to_string(iterations_);
     const fs::path tmp = ckdir / (name + ".tmp"), dst = ckdir / name;
@@ -348,7 +414,15 @@ EvalStats HrlTrainer::run(const std::atomic<bool>* cancel, HrlProgressListener* 
     do_eval(p);
     if (listener) listener->on_progress(p);
   }
-  while (frames_ < config_.frames && !(cancel && cancel->load())) {
+  // Every process checkpoints and stops after the same iteration: process 0's clock decides
+  // the checkpoints, and a stop request (SIGTERM) on any process stops them all.
+  auto agree = [&](bool root_flag) {
+    double f[2] = {comm_->is_root() && root_flag ? 1.0 : 0.0, cancel && cancel->load() ? 1.0 : 0.0};
+    comm_->sum(f);
+    return std::pair<bool, bool>(f[0] > 0.0, f[1] > 0.0);
+  };
+  bool stop = agree(false).second;
+  while (frames_ < config_.frames && !stop) {
     HrlProgress p;
     p.iteration = iterate();
     window_terms += p.iteration.update.terms;
@@ -374,18 +448,20 @@ EvalStats HrlTrainer::run(const std::atomic<bool>* cancel, HrlProgressListener* 
     if (print) std::fprintf(stderr, "%s\n", line);
     if (frames_ >= next_eval_frames_ || frames_ >= config_.frames) do_eval(p);
     if (listener) listener->on_progress(p);
-    if (seconds_since(last_ckpt) >= config_.checkpoint_seconds) {
+    const auto [checkpoint_due, stop_requested] =
+        agree(seconds_since(last_ckpt) >= config_.checkpoint_seconds);
+    if (checkpoint_due) {
       checkpoint();
       last_ckpt = std::chrono::steady_clock::now();
     }
+    stop = stop_requested;
   }
   checkpoint();
   if (print)
     std::fprintf(stderr, "[hrl] %s%s\n", capacity_warning() ? "WARNING: " : "",
                  capacity_summary().c_str());
   // A stopped run reports without spending another evaluation.
-  if (last_eval.episodes == 0 && !(cancel && cancel->load()))
-    last_eval = evaluate(config_.eval_episodes);
+  if (last_eval.episodes == 0 && !stop) last_eval = evaluate(config_.eval_episodes);
   return last_eval;
 }
 

@@ -6,10 +6,12 @@
 //   vlmhrl-train sweep docs/results/matrix.json      (the research matrix, resumable)
 //   vlmhrl-train report docs/results/matrix          (docs/results/paper-comparison.md)
 // Re-running the same hrl command continues from its latest checkpoint.
+// `mpirun -np P vlmhrl-train hrl ...` trains one run on P processes (docs/scale-out.md).
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
 #include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -17,6 +19,7 @@
 #include "vlmhrl/agent/matrix_report.h"
 #include "vlmhrl/agent/plot.h"
 #include "vlmhrl/agent/trainer.h"
+#include "vlmhrl/base/process_group.h"
 #include "vlmhrl/model/threads.h"
 #include "vlmhrl/skills/stop_signal.h"
 
@@ -39,7 +42,8 @@ agent::HistoryMode parse_history(const std::string& s) {
 }
 
 int run_hrl(agent::HrlTrainConfig cfg, const std::string& history, const std::string& lm_mode,
-            const std::string& style, const std::string& bn, double frames, int threads) {
+            const std::string& style, const std::string& bn, double frames, int threads,
+            const std::shared_ptr<base::Communicator>& comm) {
   cfg.rollout.history_mode = parse_history(history);
   cfg.lm_mode = parse_lm_mode_flag(lm_mode);
   if (style == "paper")
@@ -57,20 +61,27 @@ int run_hrl(agent::HrlTrainConfig cfg, const std::string& history, const std::st
   if (cfg.out_dir.empty())
     cfg.out_dir = "out/hrl-" + cfg.level + "-" + cfg.lm_preset + "-" + lm_mode + "-" + history +
                   "-" + cfg.skills + "-s" + std::to_string(cfg.seed);
+  cfg.comm = comm;
   agent::HrlTrainer trainer(cfg);
-  if (trainer.resume())
-    std::fprintf(stderr, "[hrl] resumed %s at iteration %lld, %lld frames\n", cfg.out_dir.c_str(),
-                 static_cast<long long>(trainer.iterations()),
-                 static_cast<long long>(trainer.frames()));
-  else
-    std::fprintf(stderr, "[hrl] new run in %s (%lld parameters, %s skills)\n", cfg.out_dir.c_str(),
+  const bool root = comm->is_root();
+  const std::string procs = comm->size() > 1 ? ", " + comm->describe() : "";
+  if (trainer.resume()) {
+    if (root)
+      std::fprintf(stderr, "[hrl] resumed %s at iteration %lld, %lld frames%s\n",
+                   cfg.out_dir.c_str(), static_cast<long long>(trainer.iterations()),
+                   static_cast<long long>(trainer.frames()), procs.c_str());
+  } else if (root) {
+    std::fprintf(stderr, "[hrl] new run in %s (%lld parameters, %s skills%s)\n",
+                 cfg.out_dir.c_str(),
                  static_cast<long long>(trainer.policy().params().num_parameters()),
-                 cfg.skills.c_str());
+                 cfg.skills.c_str(), procs.c_str());
+  }
   // SIGTERM or SIGINT: the run checkpoints after the current iteration and exits 0.
   const agent::EvalStats e = trainer.run(skills::stop_on_signals());
-  std::printf("frames %lld return_mean %.4f return_std %.4f success_rate %.4f\n",
-              static_cast<long long>(trainer.frames()), e.return_mean, e.return_std,
-              e.success_rate);
+  if (root)
+    std::printf("frames %lld return_mean %.4f return_std %.4f success_rate %.4f\n",
+                static_cast<long long>(trainer.frames()), e.return_mean, e.return_std,
+                e.success_rate);
   return 0;
 }
 
@@ -104,6 +115,8 @@ int run_plot(const std::vector<std::string>& csvs, const std::vector<std::string
 }  // namespace
 
 int main(int argc, char** argv) {
+  // Under mpirun every process runs this program; `hrl` then trains one run data-parallel.
+  const std::shared_ptr<base::Communicator> comm = base::process_group(&argc, &argv);
   CLI::App app{"vlmhrl-train: high-level policy training and learning curves"};
   app.require_subcommand(1);
 
@@ -204,7 +217,7 @@ int main(int argc, char** argv) {
   try {
     if (*hrl) {
       cfg.out_dir = out_dir;
-      return run_hrl(cfg, history, lm_mode, style, bn, frames, threads);
+      return run_hrl(cfg, history, lm_mode, style, bn, frames, threads, comm);
     }
     if (*sweep) return agent::run_sweep(sweep_opts);
     if (*report) {
@@ -215,8 +228,14 @@ int main(int argc, char** argv) {
     if (*plot)
       return run_plot(csvs, baselines, plot_out, column, label, baseline_label, title, points);
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "vlmhrl-train: %s\n", e.what());
-    return 1;
+    if (comm->size() == 1) {
+      std::fprintf(stderr, "vlmhrl-train: %s\n", e.what());
+      return 1;
+    }
+    // The other processes may be waiting in a collective: end them all.
+    std::fprintf(stderr, "vlmhrl-train (process %d of %d): %s\n", comm->rank(), comm->size(),
+                 e.what());
+    comm->abort(1);
   }
   return 1;
 }

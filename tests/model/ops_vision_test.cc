@@ -113,6 +113,34 @@ TEST(BatchNorm2d, TrainModeGradientsAndRunningStatistics) {
   EXPECT_GRADCHECK(gradcheck("batchnorm train dbias", forward, b, db));
 }
 
+// The running statistics of a batch split over two processes (the steps of ops/batchnorm.h,
+// each step's sums added between them) equal those of the whole batch.
+TEST(BatchNorm2d, RunningStatisticsOfASplitBatchEqualTheWholeBatch) {
+  const int64_t M = 37, C = 5, first = 12;
+  auto x = random_vector(M * C, 41), g = random_vector(C, 42), b = random_vector(C, 43);
+  for (float& v : x) v = 3.0f * v + 1.5f;  // away from zero mean, unit variance
+  std::vector<float> rm = {0.5f, -0.5f, 0.1f, 0.0f, 2.0f}, rv = {1.0f, 2.0f, 0.3f, 1.0f, 4.0f};
+  auto rm_split = rm, rv_split = rv;
+  auto y = zeros(x.size()), mean = zeros(C), rstd = zeros(C);
+  batchnorm_forward_train(view(y, {M, C}), view(mean, {C}), view(rstd, {C}), view(rm, {C}),
+                          view(rv, {C}), view(x, {M, C}), view(g, {C}), view(b, {C}));
+  const TensorView part0(x.data(), {first, C}), part1(x.data() + first * C, {M - first, C});
+  std::vector<double> s0(C, 0.0), s1(C, 0.0), q0(C, 0.0), q1(C, 0.0), mu(C), sq(C);
+  batchnorm_channel_sums(s0, part0);
+  batchnorm_channel_sums(s1, part1);
+  for (int64_t c = 0; c < C; ++c) mu[c] = (s0[c] + s1[c]) / static_cast<double>(M);
+  batchnorm_channel_sq_dev(q0, part0, mu);
+  batchnorm_channel_sq_dev(q1, part1, mu);
+  for (int64_t c = 0; c < C; ++c) sq[c] = q0[c] + q1[c];
+  batchnorm_update_running(view(rm_split, {C}), view(rv_split, {C}), mu, sq, M, 0.1f);
+  for (int64_t c = 0; c < C; ++c) {
+    EXPECT_NEAR(rm_split[c], rm[c], 1e-6f * (1.0f + std::fabs(rm[c]))) << c;
+    EXPECT_NEAR(rv_split[c], rv[c], 1e-6f * (1.0f + std::fabs(rv[c]))) << c;
+  }
+  EXPECT_THROW(batchnorm_update_running(view(rm_split, {C}), view(rv_split, {C}), mu, sq, 1, 0.1f),
+               std::invalid_argument);
+}
+
 TEST(BatchNorm2d, EvalModeUsesRunningStatistics) {
   const int64_t N = 2, S = 4, C = 3;
   auto x = random_vector(N * S * C, 21), g = random_vector(C, 22), b = random_vector(C, 23),

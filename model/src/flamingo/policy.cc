@@ -206,6 +206,25 @@ void FlamingoPolicy::backward(FlamingoEpisodePass& pass, TensorView dlogits, Ten
     wte_rows_.insert(wte_rows_.end(), pass.lm.ids.begin(), pass.lm.ids.end());
 }
 
+void FlamingoPolicy::update_bn_stats_shared(const FlamingoEncodePass& pass,
+                                            const std::function<void(std::span<double>)>& sum) {
+  if (config_.vision.bn_mode != BnMode::kRunningStats)
+    throw std::logic_error(
+        "flamingo: statistics shared over processes need running-statistics BatchNorm");
+  const auto W = static_cast<size_t>(config_.vision.width);
+  // [2W] channel sums, then the row count.
+  std::vector<double> s(2 * W + 1, 0.0);
+  vision_.running_stats_sums(pass.vision, std::span<double>(s).first(2 * W));
+  s[2 * W] = static_cast<double>(flamingo::VisionEncoder::running_stats_rows(pass.vision));
+  sum(s);
+  const auto rows = static_cast<int64_t>(s[2 * W]);
+  std::vector<double> mean(2 * W), sq(2 * W, 0.0);
+  for (size_t c = 0; c < 2 * W; ++c) mean[c] = s[c] / static_cast<double>(rows);
+  vision_.running_stats_sq_dev(pass.vision, mean, sq);
+  sum(sq);
+  vision_.update_running_stats(mean, sq, rows);
+}
+
 void FlamingoPolicy::zero_grad() {
   const ParamStore::Id wte = store_.at("lm.wte.weight");
   // A parameter frozen at the previous call may hold stale gradients: clear it in full.

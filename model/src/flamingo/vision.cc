@@ -61,6 +61,33 @@ int64_t VisionEncoder::image_bytes() const {
              : static_cast<int64_t>(cfg_.rgb_size) * cfg_.rgb_size * 3;
 }
 
+void VisionEncoder::running_stats_sums(const Pass& p, std::span<double> sums) const {
+  const int64_t W = cfg_.width;
+  if (static_cast<int64_t>(sums.size()) != 2 * W)
+    throw std::invalid_argument("flamingo vision: running_stats_sums needs 2W entries");
+  if (p.N == 0) return;
+  batchnorm_channel_sums(sums.first(W), p.c1);
+  batchnorm_channel_sums(sums.subspan(W, W), p.c2);
+}
+
+void VisionEncoder::running_stats_sq_dev(const Pass& p, std::span<const double> mean,
+                                         std::span<double> sq) const {
+  const int64_t W = cfg_.width;
+  if (static_cast<int64_t>(sq.size()) != 2 * W || static_cast<int64_t>(mean.size()) != 2 * W)
+    throw std::invalid_argument("flamingo vision: running_stats_sq_dev needs 2W entries");
+  if (p.N == 0) return;
+  batchnorm_channel_sq_dev(sq.first(W), p.c1, mean.first(W));
+  batchnorm_channel_sq_dev(sq.subspan(W, W), p.c2, mean.subspan(W, W));
+}
+
+void VisionEncoder::update_running_stats(std::span<const double> mean, std::span<const double> sq,
+                                         int64_t rows) const {
+  const auto W = static_cast<size_t>(cfg_.width);
+  for (int k = 0; k < 2; ++k)
+    batchnorm_update_running(running_mean(k), running_var(k), mean.subspan(k * W, W),
+                             sq.subspan(k * W, W), rows, cfg_.bn_momentum);
+}
+
 TensorView VisionEncoder::forward(Pass& p, std::span<const uint8_t> images, int64_t N,
                                   bool batch_stats, bool update_running_stats, Arena& arena) const {
   const int64_t W = cfg_.width;

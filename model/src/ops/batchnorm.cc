@@ -4,6 +4,7 @@
 #include "vlmhrl/model/ops/batchnorm.h"
 
 #include <cmath>
+#include <string>
 #include <vector>
 
 #include "vlmhrl/model/threads.h"
@@ -94,18 +95,9 @@ void batchnorm_forward_train(TensorView out, TensorView mean, TensorView rstd,
     fail_arg(op, "needs more than one value per channel, got " + inp.str());
   const size_t C = static_cast<size_t>(d.C);
   std::vector<double> sum(C, 0.0), sq(C, 0.0), mu(C);
-  for (int64_t r = 0; r < d.M; ++r) {
-    const float* x = inp.data + r * d.C;
-    for (size_t c = 0; c < C; ++c) sum[c] += x[c];
-  }
+  batchnorm_channel_sums(sum, inp);
   for (size_t c = 0; c < C; ++c) mu[c] = sum[c] / static_cast<double>(d.M);
-  for (int64_t r = 0; r < d.M; ++r) {
-    const float* x = inp.data + r * d.C;
-    for (size_t c = 0; c < C; ++c) {
-      const double dv = x[c] - mu[c];
-      sq[c] += dv * dv;
-    }
-  }
+  batchnorm_channel_sq_dev(sq, inp, mu);
   std::vector<float> scale(C), shift(C);
   for (size_t c = 0; c < C; ++c) {
     const double var = sq[c] / static_cast<double>(d.M);
@@ -115,14 +107,56 @@ void batchnorm_forward_train(TensorView out, TensorView mean, TensorView rstd,
     rstd.data[c] = r;
     scale[c] = (weight.empty() ? 1.0f : weight.data[c]) * r;
     shift[c] = (bias.empty() ? 0.0f : bias.data[c]) - muf * scale[c];
-    if (running) {
-      const double unbiased = var * static_cast<double>(d.M) / static_cast<double>(d.M - 1);
-      running_mean.data[c] = (1.0f - momentum) * running_mean.data[c] + momentum * muf;
-      running_var.data[c] =
-          (1.0f - momentum) * running_var.data[c] + momentum * static_cast<float>(unbiased);
+  }
+  if (running) batchnorm_update_running(running_mean, running_var, mu, sq, d.M, momentum);
+  apply_affine(out, inp, scale.data(), shift.data(), d);
+}
+
+void batchnorm_channel_sums(std::span<double> sum, TensorView inp) {
+  const int64_t C = inp.cols(), M = inp.rows();
+  if (static_cast<int64_t>(sum.size()) != C)
+    fail_arg("batchnorm_channel_sums", "sum has " + std::to_string(sum.size()) + " entries for " +
+                                           std::to_string(C) + " channels");
+  for (int64_t r = 0; r < M; ++r) {
+    const float* x = inp.data + r * C;
+    for (int64_t c = 0; c < C; ++c) sum[c] += x[c];
+  }
+}
+
+void batchnorm_channel_sq_dev(std::span<double> sq, TensorView inp, std::span<const double> mean) {
+  const int64_t C = inp.cols(), M = inp.rows();
+  if (static_cast<int64_t>(sq.size()) != C || static_cast<int64_t>(mean.size()) != C)
+    fail_arg("batchnorm_channel_sq_dev", "sq / mean have " + std::to_string(sq.size()) + " / " +
+                                             std::to_string(mean.size()) + " entries for " +
+                                             std::to_string(C) + " channels");
+  for (int64_t r = 0; r < M; ++r) {
+    const float* x = inp.data + r * C;
+    for (int64_t c = 0; c < C; ++c) {
+      const double dv = x[c] - mean[c];
+      sq[c] += dv * dv;
     }
   }
-  apply_affine(out, inp, scale.data(), shift.data(), d);
+}
+
+void batchnorm_update_running(TensorView running_mean, TensorView running_var,
+                              std::span<const double> mean, std::span<const double> sq, int64_t m,
+                              float momentum) {
+  const char* op = "batchnorm_update_running";
+  const auto C = static_cast<int64_t>(mean.size());
+  check_numel(op, "running_mean", running_mean, C);
+  check_numel(op, "running_var", running_var, C);
+  if (static_cast<int64_t>(sq.size()) != C)
+    fail_arg(op, "sq has " + std::to_string(sq.size()) + " entries for " + std::to_string(C) +
+                     " channels");
+  if (m < 2) fail_arg(op, "needs more than one value per channel, got " + std::to_string(m));
+  for (int64_t c = 0; c < C; ++c) {
+    const double var = sq[c] / static_cast<double>(m);
+    const double unbiased = var * static_cast<double>(m) / static_cast<double>(m - 1);
+    const auto muf = static_cast<float>(mean[c]);
+    running_mean.data[c] = (1.0f - momentum) * running_mean.data[c] + momentum * muf;
+    running_var.data[c] =
+        (1.0f - momentum) * running_var.data[c] + momentum * static_cast<float>(unbiased);
+  }
 }
 
 void batchnorm_backward_train(TensorView dinp, TensorView dweight, TensorView dbias,

@@ -6,11 +6,13 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
 #include <span>
 #include <vector>
 
 #include "vlmhrl/agent/rng.h"
 #include "vlmhrl/agent/rollout.h"
+#include "vlmhrl/base/communicator.h"
 #include "vlmhrl/model/arena.h"
 #include "vlmhrl/model/flamingo/policy.h"
 #include "vlmhrl/model/optim.h"
@@ -133,26 +135,51 @@ class HrlPpo {
   // The policy's config must have dropout 0 for exact ratios (the forward runs with train =
   // false, so the LM's dropout is off regardless).
   // action_mask: the task's mask over the actor outputs (ActionSpace::mask), may be empty.
+  // comm: the processes of a data-parallel run (null or size 1: this process alone).
   HrlPpo(model::FlamingoPolicy& policy, model::Adam& adam, PpoConfig config,
-         std::span<const uint8_t> action_mask);
+         std::span<const uint8_t> action_mask, std::shared_ptr<base::Communicator> comm = nullptr);
 
-  // One gradient step on a minibatch of episodes (each with advantages computed).
+  // One gradient step on a minibatch of episodes (each with advantages computed), on this
+  // process alone.
   MinibatchStats update_minibatch(std::span<HrlEpisode* const> episodes);
   // K epochs over the episodes: shuffle (rng), split into floor(N/M) minibatches, step each.
   UpdateStats update(std::vector<HrlEpisode>& episodes, AgentRng& rng);
+  // The same over an iteration's `total` episodes spread over the processes: `mine` holds this
+  // process's, mine[i] at position positions[i] of the iteration, and every process calls it
+  // with the same rng state. Each minibatch step runs the forward and backward of the
+  // process's own episodes, adds the gradients (and the BatchNorm statistics, the loss terms)
+  // over the processes, then clips and steps identically everywhere: the result equals one
+  // process's update() over all the episodes up to the order of the additions.
+  UpdateStats update_shared(std::vector<HrlEpisode>& mine, std::span<const int> positions,
+                            int total, AgentRng& rng);
   const PpoConfig& config() const { return config_; }
   // Call after Adam's state was written from outside (a loaded checkpoint).
   void optimizer_state_changed() { sparse_.invalidate(); }
 
  private:
+  // A minibatch entry: what every process knows of an episode, and the episode itself on the
+  // process that collected it (else null).
+  struct EpisodeShare {
+    int subgoals = 0;
+    std::span<const float> advantages;
+    HrlEpisode* local = nullptr;
+  };
+  static EpisodeShare share_of(HrlEpisode& ep);
+  MinibatchStats step(std::span<const EpisodeShare* const> batch);
+  // Adds every trainable gradient over the processes.
+  void sum_gradients();
+
   model::FlamingoPolicy& policy_;
   model::Adam& adam_;
   SparseRowAdam sparse_;
   PpoConfig config_;
   std::vector<uint8_t> action_mask_;
+  std::shared_ptr<base::Communicator> comm_;
   model::Arena encode_arena_, episode_arena_;
   std::vector<uint8_t> images_;
   std::vector<int32_t> media_index_;
+  std::vector<std::vector<float>> remote_advantages_;
+  std::vector<float> grad_buffer_;
 };
 
 }  // namespace vlmhrl::agent

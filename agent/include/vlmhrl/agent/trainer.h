@@ -16,8 +16,11 @@
 //                  counters and the RNG state. A checkpoint directory is complete before
 //                  `latest` (written atomically) names it; the two newest are kept.
 //   policy.safetensors  the latest policy alone (FlamingoPolicy::from_checkpoint loads it).
-// Seeds: training episode e uses mix_seed(seed, e) mod 1e9; evaluation episode i uses
-// eval_seed_base + i (1e9 + i by default), so the two never overlap.
+// Seeds: training episode e uses mix_seed(seed, e) mod 1e9 for its level and samples its
+// subgoals from its own generator (mix_seed(seed ^ a constant, e)), so a run's episodes do not
+// depend on how many processes collect them; evaluation episode i uses eval_seed_base + i
+// (1e9 + i by default), so the two never overlap. The update's shuffles draw from the run's
+// generator (saved in checkpoints).
 #pragma once
 
 #include <atomic>
@@ -33,6 +36,7 @@
 #include "vlmhrl/agent/rng.h"
 #include "vlmhrl/agent/rollout.h"
 #include "vlmhrl/agent/skill_executor.h"
+#include "vlmhrl/base/communicator.h"
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/model/bpe_tokenizer.h"
 #include "vlmhrl/model/flamingo/config.h"
@@ -70,6 +74,12 @@ struct HrlTrainConfig {
   std::filesystem::path tokenizer_dir;
   // Overrides the preset (tests use tiny models); applied after lm_preset.
   std::function<void(model::FlamingoConfig&)> customize_model;
+  // The processes training this run together (null: this one alone). Each collects the
+  // iteration's episodes e with e mod P = its rank and plays the evaluation episodes likewise;
+  // updates add gradients over them (HrlPpo::update_shared); process 0 alone writes files.
+  // Every process must build its trainer from the same config. Needs running-statistics
+  // BatchNorm when P > 1.
+  std::shared_ptr<base::Communicator> comm;
 };
 
 struct EvalStats {
@@ -145,13 +155,20 @@ class HrlTrainer {
   bool capacity_warning() const;
   std::string capacity_summary() const;
   const AgentRng& rng() const { return rng_; }
+  // FNV-1a of the parameters, BatchNorm statistics and Adam moments: equal on every process of
+  // a data-parallel run.
+  uint64_t state_checksum() const;
   // Copy of the current policy (through a checkpoint in memory-independent form), for
   // publishing to servers while training continues.
   std::shared_ptr<const model::FlamingoPolicy> snapshot_policy(
       const std::filesystem::path& scratch_file);
 
  private:
+  // Compares state_checksum() over the processes; throws on every process when they differ.
+  void check_processes_agree();
+
   HrlTrainConfig config_;
+  std::shared_ptr<base::Communicator> comm_;
   std::shared_ptr<const model::BpeTokenizer> tokenizer_;
   std::unique_ptr<env::Level> level_;
   std::unique_ptr<model::FlamingoPolicy> policy_;

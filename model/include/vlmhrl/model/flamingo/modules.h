@@ -204,6 +204,15 @@ class VisionEncoder {
   // BatchNorm running statistics of layer k (0, 1): [W] each. Not parameters; saved with them.
   TensorView running_mean(int k) const { return TensorView(run_mean_[k].data(), {cfg_.width}); }
   TensorView running_var(int k) const { return TensorView(run_var_[k].data(), {cfg_.width}); }
+  // Running statistics of a training batch split over processes (ops/batchnorm.h): a pass run
+  // without update_running_stats contributes its conv outputs' per-channel sums (sums, sq:
+  // [2W], layer k at k*W; a pass with N = 0 adds nothing); rows(p) = its values per channel.
+  void running_stats_sums(const Pass& p, std::span<double> sums) const;
+  void running_stats_sq_dev(const Pass& p, std::span<const double> mean,
+                            std::span<double> sq) const;
+  static int64_t running_stats_rows(const Pass& p) { return p.N * 49; }
+  void update_running_stats(std::span<const double> mean, std::span<const double> sq,
+                            int64_t rows) const;
 
  private:
   struct ConvBn {

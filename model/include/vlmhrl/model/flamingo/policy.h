@@ -43,6 +43,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <memory>
 #include <span>
@@ -168,6 +169,11 @@ class FlamingoPolicy {
   // Token-embedding rows (ids, unsorted, possibly repeated) whose gradient backward() wrote
   // since the last zero_grad(); every other lm.wte gradient row is zero after zero_grad().
   std::span<const int32_t> wte_rows_written() const { return wte_rows_; }
+  // Rows whose gradient was written outside backward() (the sum of several processes'
+  // gradients), so that zero_grad() clears them too.
+  void note_wte_rows_written(std::span<const int32_t> rows) {
+    wte_rows_.insert(wte_rows_.end(), rows.begin(), rows.end());
+  }
 
   // ---- images -> latents ------------------------------------------------------------------
   // images: N * config().image_bytes() bytes; media_index[i]: image i's 0-based position in its
@@ -178,6 +184,13 @@ class FlamingoPolicy {
   TensorView encode_images(FlamingoEncodePass& pass, std::span<const uint8_t> images,
                            std::span<const int32_t> media_index, Arena& arena,
                            bool update_bn_stats = false) const;
+  // Running BatchNorm statistics of a training batch split over processes (kRunningStats):
+  // each process encodes its share with update_bn_stats = false (a default pass when it has no
+  // image), then calls this with `sum`, which adds a buffer over the processes in place. The
+  // statistics move as one encode_images(update_bn_stats = true) over the whole batch would,
+  // up to the order of the additions.
+  void update_bn_stats_shared(const FlamingoEncodePass& pass,
+                              const std::function<void(std::span<double>)>& sum);
   // dlatents [N,L,d] -> resampler and vision parameter gradients.
   void encode_backward(FlamingoEncodePass& pass, TensorView dlatents, Arena& arena);
 

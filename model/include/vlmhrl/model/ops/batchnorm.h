@@ -3,6 +3,8 @@
 // is one of the m values each channel is normalised over. See ops.h for the conventions.
 #pragma once
 
+#include <span>
+
 #include "vlmhrl/model/tensor.h"
 
 namespace vlmhrl::model {
@@ -15,6 +17,20 @@ void batchnorm_forward_train(TensorView out, TensorView mean, TensorView rstd,
                              TensorView running_mean, TensorView running_var, TensorView inp,
                              TensorView weight, TensorView bias, float momentum = 0.1f,
                              float eps = 1e-5f);
+// The batch statistics of a batch split over processes (data-parallel training), in the
+// steps batchnorm_forward_train takes, with each step's sums added over the processes before
+// the next (m: the rows of all processes):
+//   batchnorm_channel_sums:   sum[c] += sum_r inp[r,c]               then mean = sum / m;
+//   batchnorm_channel_sq_dev: sq[c] += sum_r (inp[r,c] - mean[c])^2;
+//   batchnorm_update_running: batchnorm_forward_train's running-statistics update for the
+//                             whole batch (var = sq / m).
+// batchnorm_forward_train runs the same three steps on one process.
+void batchnorm_channel_sums(std::span<double> sum, TensorView inp);
+void batchnorm_channel_sq_dev(std::span<double> sq, TensorView inp, std::span<const double> mean);
+void batchnorm_update_running(TensorView running_mean, TensorView running_var,
+                              std::span<const double> mean, std::span<const double> sq, int64_t m,
+                              float momentum);
+
 // dinp += weight rstd (dout - mean(dout) - xhat mean(dout xhat));
 // dweight += sum(dout xhat); dbias += sum(dout).
 void batchnorm_backward_train(TensorView dinp, TensorView dweight, TensorView dbias,
