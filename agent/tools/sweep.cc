@@ -166,9 +166,11 @@ class Sweep {
       const std::string status = cfg.value("status", "new");
       if (o_.dry_run) {
         const std::string f = missing_file(c);
-        std::printf("%-60s %-8s %8lld/%-8lld %s %s%s\n", c.key().c_str(), status.c_str(),
+        const std::string launch = join(launcher_of(c));
+        std::printf("%-60s %-8s %8lld/%-8lld %s%s%s %s%s\n", c.key().c_str(), status.c_str(),
                     static_cast<long long>(cfg.value("frames_evaluated", int64_t{0})),
-                    static_cast<long long>(c.frames), c.program.c_str(),
+                    static_cast<long long>(c.frames), launch.c_str(), launch.empty() ? "" : " ",
+                    c.program.c_str(),
                     join(command_of(c, cfg)).c_str(),
                     f.empty() ? "" : ("  (needs " + f + ")").c_str());
         continue;
@@ -243,6 +245,18 @@ class Sweep {
     return matrix_.configs.at(c.config).trainer;
   }
 
+  // The MPI launcher a cell's run starts under ({} for one process): HRL cells only, the
+  // other trainers run on one process.
+  std::vector<std::string> launcher_of(const MatrixCell& c) const {
+    if (o_.mpi_processes <= 1 || trainer_of(c) != "hrl") return {};
+    std::vector<std::string> l = {o_.mpiexec, "-np", std::to_string(o_.mpi_processes)};
+    if (!o_.mpi_hostfile.empty()) {
+      l.push_back("--hostfile");
+      l.push_back(fs::absolute(o_.mpi_hostfile).string());
+    }
+    return l;
+  }
+
   // The first file the cell's configuration needs and this machine lacks, or "".
   std::string missing_file(const MatrixCell& c) const {
     for (const auto& f : matrix_.configs.at(c.config).requires_files)
@@ -310,10 +324,13 @@ class Sweep {
     // with it); `checkout` is what the working tree said when the segment started, which
     // differs when the binaries were built earlier (segments before 2026-12-21 21:40 UTC
     // recorded only the checkout, as their `revision`).
+    const std::vector<std::string> launch = launcher_of(c);
     cfg["segments"].push_back({{"started", now_utc()},
                                {"revision", base::build_revision()},
                                {"checkout", source_revision()},
-                               {"cpu_model", cpu_model()}});
+                               {"cpu_model", cpu_model()},
+                               {"processes", launch.empty() ? 1 : o_.mpi_processes}});
+    if (!launch.empty()) cfg["segments"].back()["launcher"] = join(launch);
     cfg["revision"] = cfg["segments"].front()["revision"];
     cfg["cpu_model"] = cfg["segments"].front()["cpu_model"];
     configs_[i] = cfg;
@@ -344,18 +361,23 @@ class Sweep {
         close(fd);
       }
       std::vector<char*> argv;
+      for (const auto& a : launch) argv.push_back(const_cast<char*>(a.c_str()));
       const std::string prog = program.string();
       argv.push_back(const_cast<char*>(prog.c_str()));
       for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
       argv.push_back(nullptr);
-      execv(prog.c_str(), argv.data());
-      std::perror("execv");
+      // The launcher is found on PATH; the trainers in bin_dir_.
+      if (launch.empty())
+        execv(prog.c_str(), argv.data());
+      else
+        execvp(argv[0], argv.data());
+      std::perror(launch.empty() ? "execv" : "execvp (is Open MPI installed?)");
       _exit(127);
     }
     sigprocmask(SIG_SETMASK, &old, nullptr);
     running_.push_back({pid, i, lock_fd});
-    say("started " + c.key() + " (pid " + std::to_string(pid) + "): " + c.program + " " +
-        join(args));
+    say("started " + c.key() + " (pid " + std::to_string(pid) + "): " +
+        (launch.empty() ? "" : join(launch) + " ") + c.program + " " + join(args));
   }
 
   const std::vector<std::string>& carried(const MatrixCell& c) const {
@@ -477,7 +499,9 @@ class Sweep {
         std::to_string(todo.size() - 1) +
         "\n"
         "#SBATCH --cpus-per-task=1\n"
-        "#SBATCH --ntasks=1\n"
+        "#SBATCH --ntasks=" +
+        std::to_string(std::max(1, o_.mpi_processes)) +
+        "\n"
         "#SBATCH --time=" +
         o_.slurm_time +
         "\n"
@@ -493,13 +517,22 @@ class Sweep {
         "\n"
         "exec " +
         (bin_dir_ / "vlmhrl-train").string() + " sweep " + matrix.string() +
-        " --jobs 1 --nice 0 --bin-dir " + bin_dir_.string() +
+        " --jobs 1 --nice 0 --bin-dir " + bin_dir_.string() + mpi_flags() +
         " --cell \"${cells[$SLURM_ARRAY_TASK_ID]}\"\n";
     base::write_file_atomically(o_.slurm_script, text);
     fs::permissions(o_.slurm_script, fs::perms::owner_exec | fs::perms::group_exec,
                     fs::perm_options::add);
     say("wrote " + o_.slurm_script.string() + ": " + std::to_string(todo.size()) + " array tasks");
     return 0;
+  }
+
+  // The sweep's MPI flags, for the Slurm tasks' own sweeps.
+  std::string mpi_flags() const {
+    if (o_.mpi_processes <= 1) return "";
+    std::string f = " --mpi-processes " + std::to_string(o_.mpi_processes) + " --mpiexec " +
+                    o_.mpiexec;
+    if (!o_.mpi_hostfile.empty()) f += " --mpi-hostfile " + fs::absolute(o_.mpi_hostfile).string();
+    return f;
   }
 
   int jobs_ = 1;

@@ -25,6 +25,12 @@ struct SweepOptions {
   // each running this sweep with --cell (the same resume rules, one core each).
   std::filesystem::path slurm_script;
   std::string slurm_time = "24:00:00";  // each task's time limit
+  // Each HRL cell on this many MPI processes (`mpiexec -np P [--hostfile F] vlmhrl-train hrl
+  // ...`, docs/scale-out.md); baseline cells run on one. In a Slurm script each task asks for
+  // P tasks and its mpiexec starts them inside the allocation.
+  int mpi_processes = 1;
+  std::filesystem::path mpi_hostfile;  // nodes for mpiexec (empty: this node, or Slurm's)
+  std::string mpiexec = "mpirun";
 };
 
 int run_sweep(const SweepOptions& options);

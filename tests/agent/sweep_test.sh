@@ -77,6 +77,20 @@ done
 grep -qF "DiscoverHiddenBallBlueBoxR2/base/s1" "$work/matrix.sbatch" && fail "a done cell got a task"
 SLURM_ARRAY_TASK_ID=0 bash "$work/matrix.sbatch" >"$work/log6" 2>&1 || fail "task 0: $(cat "$work/log6")"
 grep -q '"status": "done"' "$res/config.json" || fail "task 0 did not finish its cell"
+# HRL cells on MPI processes: the launcher prefixes the HRL cell's command (not the baseline's)
+# and a Slurm task asks for that many tasks.
+"$train" sweep "$work/matrix.json" --dry-run --mpi-processes 2 --mpi-hostfile "$work/hosts" \
+  >"$work/log8" 2>&1 || fail "--mpi-processes dry run: $(cat "$work/log8")"
+grep "^$cell " "$work/log8" | grep -qF "mpirun -np 2 --hostfile $work/hosts vlmhrl-train hrl" ||
+  fail "no mpirun prefix: $(cat "$work/log8")"
+grep "^DiscoverHiddenBallBlueBoxR2/base/s1 " "$work/log8" | grep -q mpirun &&
+  fail "a baseline cell got mpirun: $(cat "$work/log8")"
+sed -i 's/"status": "done"/"status": "stopped"/' "$res/config.json"
+"$train" sweep "$work/matrix.json" --slurm "$work/mpi.sbatch" --mpi-processes 2 \
+  >"$work/log9" 2>&1 || fail "--slurm with MPI: $(cat "$work/log9")"
+grep -qF "#SBATCH --ntasks=2" "$work/mpi.sbatch" || fail "no --ntasks=2: $(cat "$work/mpi.sbatch")"
+grep -qF -- "--mpi-processes 2 --mpiexec mpirun" "$work/mpi.sbatch" ||
+  fail "the task's sweep lacks the MPI flags: $(cat "$work/mpi.sbatch")"
 "$train" sweep "$work/matrix.json" --cell nope/x/s1 >"$work/log7" 2>&1 && fail "an unknown --cell ran"
 grep -q "no such cell" "$work/log7" || fail "unknown --cell said: $(cat "$work/log7")"
 echo "sweep_test: ok"
