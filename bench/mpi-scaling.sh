@@ -3,10 +3,14 @@
 # the same command otherwise: the matrix's settings (small, abstract, shipped skills, N=4 M=4
 # K=4) on DiscoverHiddenBallBlueBoxR2, one engine thread per process, no evaluation after the
 # untrained one. Needs the cores free (each process takes one).
-#   bench/mpi-scaling.sh [BUILD_DIR] [FRAMES]
+#   bench/mpi-scaling.sh [BUILD_DIR] [FRAMES] [EPISODES MINIBATCH]
+# EPISODES and MINIBATCH (N and M, default the matrix's 4 and 4): a minibatch's episodes are
+# the unit of work the processes share, so larger ones split more evenly.
 set -euo pipefail
 build=${1:-build}
 frames=${2:-6000}
+episodes=${3:-4}
+minibatch=${4:-4}
 train="$build/agent/vlmhrl-train"
 work=$(mktemp -d)
 trap 'rm -rf "$work"' EXIT
@@ -15,8 +19,9 @@ launch=(mpirun --oversubscribe --bind-to none --mca btl self,vader
 [ "$(id -u)" -eq 0 ] && launch+=(--allow-run-as-root)
 args=(hrl --level DiscoverHiddenBallBlueBoxR2 --lm small --skills pretrained --seed 1
       --frames "$frames" --eval-interval 100000000 --eval-episodes 4 --threads 1
-      --checkpoint-seconds 100000)
+      --checkpoint-seconds 100000 --episodes "$episodes" --minibatch "$minibatch")
 echo "cpu: $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2- | sed 's/^ *//'), $(nproc) cores"
+echo "N=$episodes M=$minibatch"
 echo "processes  frames  train_seconds  frames_per_second"
 for P in 1 2; do
   if [ "$P" -eq 1 ]; then

@@ -7,6 +7,7 @@
 #include <string>
 #include <utility>
 
+#include "vlmhrl/agent/episode_transfer.h"
 #include "vlmhrl/base/communicator.h"
 #include "vlmhrl/model/ops/categorical.h"
 #include "vlmhrl/model/ops/ppo.h"
@@ -253,41 +254,50 @@ std::vector<std::vector<float>> normalized_advantages(std::span<const std::span<
 }
 
 MinibatchStats HrlPpo::update_minibatch(std::span<HrlEpisode* const> episodes) {
-  if (episodes.empty()) throw std::invalid_argument("ppo: empty minibatch");
-  std::vector<EpisodeShare> shares;
-  for (HrlEpisode* ep : episodes) shares.push_back(share_of(*ep));
-  std::vector<const EpisodeShare*> batch;
-  for (const EpisodeShare& sh : shares) batch.push_back(&sh);
-  return step(batch);
+  return step(episodes, /*shared=*/false);
 }
 
-HrlPpo::EpisodeShare HrlPpo::share_of(HrlEpisode& ep) {
+namespace {
+
+void check_trainable(const HrlEpisode& ep) {
   const int K = ep.num_subgoals();
   if (K < 1 || ep.advantages.size() != static_cast<size_t>(K) ||
       ep.history.decision_positions.size() < static_cast<size_t>(K))
     throw std::invalid_argument("ppo: episode without subgoals, advantages or decisions");
-  return {K, ep.advantages, &ep};
 }
 
-MinibatchStats HrlPpo::step(std::span<const EpisodeShare* const> batch) {
+// The process that takes each minibatch entry: the costliest first, each to the process with
+// the least cost so far (ties: the lower index), the same on every process.
+std::vector<int> balance(std::span<const int64_t> cost, int processes) {
+  std::vector<size_t> order(cost.size());
+  for (size_t i = 0; i < order.size(); ++i) order[i] = i;
+  std::stable_sort(order.begin(), order.end(),
+                   [&](size_t a, size_t b) { return cost[a] > cost[b]; });
+  std::vector<int64_t> load(static_cast<size_t>(processes), 0);
+  std::vector<int> owner(cost.size(), 0);
+  for (const size_t j : order) {
+    const auto least = static_cast<int>(std::min_element(load.begin(), load.end()) - load.begin());
+    owner[j] = least;
+    load[static_cast<size_t>(least)] += cost[j];
+  }
+  return owner;
+}
+
+}  // namespace
+
+MinibatchStats HrlPpo::step(std::span<HrlEpisode* const> batch, bool shared) {
   const model::FlamingoConfig& mc = policy_.config();
   const int64_t L = mc.resampler.num_latents, d = mc.d(), A = mc.heads.num_actions;
   const int64_t bytes = mc.image_bytes();
-  const bool shared = comm_ && comm_->size() > 1;
+  if (batch.empty()) throw std::invalid_argument("ppo: empty minibatch");
   std::vector<int> ks;
-  for (const EpisodeShare* sh : batch) ks.push_back(sh->subgoals);
-  // This process's episodes of the minibatch (all of them on one process).
-  std::vector<size_t> local;
-  images_.clear();
-  media_index_.clear();
-  std::vector<int64_t> first_image, tokens_used, media_used;
+  std::vector<int64_t> tokens_used, media_used;
   const bool trim =
       config_.trim_after_last_decision && mc.vision.bn_mode == model::BnMode::kRunningStats;
-  for (size_t j = 0; j < batch.size(); ++j) {
-    HrlEpisode* ep = batch[j]->local;
-    if (ep == nullptr) continue;
-    local.push_back(j);
-    const int K = ks[j];
+  for (HrlEpisode* ep : batch) {
+    check_trainable(*ep);
+    const int K = ep->num_subgoals();
+    ks.push_back(K);
     const int64_t M = static_cast<int64_t>(ep->history.media.size());
     if (static_cast<int64_t>(ep->images.size()) != M * bytes)
       throw std::invalid_argument("ppo: episode has " + std::to_string(ep->images.size()) +
@@ -304,16 +314,35 @@ MinibatchStats HrlPpo::step(std::span<const EpisodeShare* const> batch) {
     }
     tokens_used.push_back(T_used);
     media_used.push_back(M_used);
-    first_image.push_back(static_cast<int64_t>(media_index_.size()));
-    images_.insert(images_.end(), ep->images.begin(), ep->images.begin() + M_used * bytes);
-    for (int64_t m = 0; m < M_used; ++m) media_index_.push_back(static_cast<int32_t>(m));
+  }
+  // This process's entries of the minibatch: all of them alone, else a share balanced by
+  // the tokens and images each entry runs.
+  std::vector<size_t> mine;
+  if (shared) {
+    std::vector<int64_t> cost(batch.size());
+    for (size_t j = 0; j < batch.size(); ++j) cost[j] = tokens_used[j] + media_used[j];
+    const std::vector<int> owner = balance(cost, comm_->size());
+    for (size_t j = 0; j < batch.size(); ++j)
+      if (owner[j] == comm_->rank()) mine.push_back(j);
+  } else {
+    for (size_t j = 0; j < batch.size(); ++j) mine.push_back(j);
+  }
+  images_.clear();
+  media_index_.clear();
+  std::vector<int64_t> first_image(batch.size(), 0);
+  for (const size_t j : mine) {
+    first_image[j] = static_cast<int64_t>(media_index_.size());
+    const HrlEpisode& ep = *batch[j];
+    images_.insert(images_.end(), ep.images.begin(), ep.images.begin() + media_used[j] * bytes);
+    for (int64_t m = 0; m < media_used[j]; ++m) media_index_.push_back(static_cast<int32_t>(m));
   }
   const auto weights = eq1_weights(ks);
   const int64_t N = static_cast<int64_t>(media_index_.size());
   std::vector<std::vector<float>> norm_adv;
   if (config_.normalize_advantages) {
     std::vector<std::span<const float>> adv;
-    for (const EpisodeShare* sh : batch) adv.push_back(sh->advantages);
+    for (size_t j = 0; j < batch.size(); ++j)
+      adv.emplace_back(batch[j]->advantages.data(), static_cast<size_t>(ks[j]));
     norm_adv = normalized_advantages(adv);
   }
 
@@ -327,12 +356,11 @@ MinibatchStats HrlPpo::step(std::span<const EpisodeShare* const> batch) {
   }
   if (shared) policy_.update_bn_stats_shared(enc, [this](std::span<double> v) { comm_->sum(v); });
   MinibatchStats stats;
-  for (size_t i = 0; i < local.size(); ++i) {
-    const size_t j = local[i];
-    HrlEpisode& ep = *batch[j]->local;
+  for (const size_t j : mine) {
+    HrlEpisode& ep = *batch[j];
     const int64_t K = ks[j];
-    const int64_t M = media_used[i];
-    const auto T_used = static_cast<size_t>(tokens_used[i]);
+    const int64_t M = media_used[j];
+    const auto T_used = static_cast<size_t>(tokens_used[j]);
     episode_arena_.reset();
     model::FlamingoEpisode fe;
     fe.ids = std::span<const int32_t>(ep.history.ids).first(T_used);
@@ -340,8 +368,8 @@ MinibatchStats HrlPpo::step(std::span<const EpisodeShare* const> batch) {
     fe.decision_positions =
         std::span<const int32_t>(ep.history.decision_positions).first(static_cast<size_t>(K));
     fe.action_mask = action_mask_;
-    TensorView lat(latents.data + first_image[i] * L * d, {M, L, d});
-    TensorView dlat(dlatents.data + first_image[i] * L * d, {M, L, d});
+    TensorView lat(latents.data + first_image[j] * L * d, {M, L, d});
+    TensorView dlat(dlatents.data + first_image[j] * L * d, {M, L, d});
     model::FlamingoEpisodePass pass;
     const model::FlamingoOutputs out = policy_.forward(pass, fe, lat, episode_arena_, false);
     TensorView dlogits = episode_arena_.alloc({K, A});
@@ -423,44 +451,43 @@ UpdateStats HrlPpo::update_shared(std::vector<HrlEpisode>& mine, std::span<const
   const size_t mb = static_cast<size_t>(config_.minibatch_episodes);
   UpdateStats total_stats;
   if (n < mb) return total_stats;
-  std::vector<EpisodeShare> shares(n);
-  std::vector<uint8_t> seen(n, 0);
-  for (size_t i = 0; i < mine.size(); ++i) {
-    const auto p = static_cast<size_t>(positions[i]);
-    if (p >= n || seen[p])
+  std::vector<HrlEpisode*> at(n, nullptr);
+  const auto place = [&](size_t p, HrlEpisode* ep) {
+    if (p >= n || at[p] != nullptr)
       throw std::invalid_argument("ppo: episode position " + std::to_string(p) +
                                   " repeated or outside [0, " + std::to_string(n) + ")");
-    seen[p] = 1;
-    shares[p] = share_of(mine[i]);
-  }
-  if (comm_ && comm_->size() > 1) {
-    // Every process learns every episode's subgoal count and advantages (the minibatch's
-    // Eq. 1 weights and advantage statistics need them): [position, K, advantages...].
-    std::vector<float> wire;
+    at[p] = ep;
+  };
+  for (size_t i = 0; i < mine.size(); ++i) place(static_cast<size_t>(positions[i]), &mine[i]);
+  const bool shared = comm_ && comm_->size() > 1;
+  if (shared) {
+    // Every process gets every episode (a few kilobytes each), so that each minibatch can be
+    // split evenly whoever collected its episodes: [position u32, update fields]...
+    std::vector<uint8_t> wire;
     for (size_t i = 0; i < mine.size(); ++i) {
-      wire.push_back(static_cast<float>(positions[i]));
-      wire.push_back(static_cast<float>(mine[i].num_subgoals()));
-      wire.insert(wire.end(), mine[i].advantages.begin(), mine[i].advantages.end());
+      const auto p = static_cast<uint32_t>(positions[i]);
+      const auto* pb = reinterpret_cast<const uint8_t*>(&p);
+      wire.insert(wire.end(), pb, pb + sizeof(p));
+      append_update_fields(mine[i], wire);
     }
-    const std::vector<float> all = base::all_gather_values<float>(*comm_, wire);
-    remote_advantages_.assign(n, {});
-    for (size_t at = 0; at < all.size();) {
-      const auto p = static_cast<size_t>(all[at]);
-      const auto K = static_cast<size_t>(all[at + 1]);
-      at += 2;
-      if (p >= n || at + K > all.size())
-        throw std::runtime_error("ppo: malformed episode summaries from another process");
-      if (!seen[p]) {
-        remote_advantages_[p].assign(all.begin() + static_cast<std::ptrdiff_t>(at),
-                                     all.begin() + static_cast<std::ptrdiff_t>(at + K));
-        shares[p] = {static_cast<int>(K), remote_advantages_[p], nullptr};
-        seen[p] = 1;
+    const auto parts = comm_->all_gather(wire);
+    others_.clear();
+    others_.reserve(n);  // stable addresses for `at`
+    for (int r = 0; r < comm_->size(); ++r) {
+      if (r == comm_->rank()) continue;
+      const std::vector<uint8_t>& b = parts[static_cast<size_t>(r)];
+      for (size_t off = 0; off < b.size();) {
+        uint32_t p = 0;
+        if (off + sizeof(p) > b.size()) throw std::runtime_error("ppo: truncated episode bytes");
+        std::memcpy(&p, b.data() + off, sizeof(p));
+        off += sizeof(p);
+        others_.push_back(read_update_fields(b, off));
+        place(p, &others_.back());
       }
-      at += K;
     }
   }
   for (size_t p = 0; p < n; ++p)
-    if (!seen[p])
+    if (at[p] == nullptr)
       throw std::invalid_argument("ppo: no process holds episode " + std::to_string(p) + " of " +
                                   std::to_string(n));
   std::vector<size_t> order(n);
@@ -468,9 +495,9 @@ UpdateStats HrlPpo::update_shared(std::vector<HrlEpisode>& mine, std::span<const
     for (size_t i = 0; i < n; ++i) order[i] = i;
     for (size_t i = n; i > 1; --i) std::swap(order[i - 1], order[rng.below(i)]);
     for (size_t b = 0; b + mb <= n; b += mb) {
-      std::vector<const EpisodeShare*> batch;
-      for (size_t i = b; i < b + mb; ++i) batch.push_back(&shares[order[i]]);
-      const MinibatchStats s = step(batch);
+      std::vector<HrlEpisode*> batch;
+      for (size_t i = b; i < b + mb; ++i) batch.push_back(at[order[i]]);
+      const MinibatchStats s = step(batch, shared);
       total_stats.terms += s.terms;
       total_stats.grad_norm += s.grad_norm;
       ++total_stats.minibatches;

@@ -170,8 +170,7 @@ class Sweep {
         std::printf("%-60s %-8s %8lld/%-8lld %s%s%s %s%s\n", c.key().c_str(), status.c_str(),
                     static_cast<long long>(cfg.value("frames_evaluated", int64_t{0})),
                     static_cast<long long>(c.frames), launch.c_str(), launch.empty() ? "" : " ",
-                    c.program.c_str(),
-                    join(command_of(c, cfg)).c_str(),
+                    c.program.c_str(), join(command_of(c, cfg)).c_str(),
                     f.empty() ? "" : ("  (needs " + f + ")").c_str());
         continue;
       }
@@ -376,8 +375,8 @@ class Sweep {
     }
     sigprocmask(SIG_SETMASK, &old, nullptr);
     running_.push_back({pid, i, lock_fd});
-    say("started " + c.key() + " (pid " + std::to_string(pid) + "): " +
-        (launch.empty() ? "" : join(launch) + " ") + c.program + " " + join(args));
+    say("started " + c.key() + " (pid " + std::to_string(pid) +
+        "): " + (launch.empty() ? "" : join(launch) + " ") + c.program + " " + join(args));
   }
 
   const std::vector<std::string>& carried(const MatrixCell& c) const {
@@ -529,8 +528,8 @@ class Sweep {
   // The sweep's MPI flags, for the Slurm tasks' own sweeps.
   std::string mpi_flags() const {
     if (o_.mpi_processes <= 1) return "";
-    std::string f = " --mpi-processes " + std::to_string(o_.mpi_processes) + " --mpiexec " +
-                    o_.mpiexec;
+    std::string f =
+        " --mpi-processes " + std::to_string(o_.mpi_processes) + " --mpiexec " + o_.mpiexec;
     if (!o_.mpi_hostfile.empty()) f += " --mpi-hostfile " + fs::absolute(o_.mpi_hostfile).string();
     return f;
   }

@@ -201,8 +201,9 @@ int main(int argc, char** argv) {
                     "write a Slurm array script (one task per cell not done) instead of running");
   sweep->add_option("--slurm-time", sweep_opts.slurm_time, "time limit of each Slurm task")
       ->capture_default_str();
-  sweep->add_option("--mpi-processes", sweep_opts.mpi_processes,
-                    "MPI processes per HRL cell (mpiexec -np P; baseline cells run on one)")
+  sweep
+      ->add_option("--mpi-processes", sweep_opts.mpi_processes,
+                   "MPI processes per HRL cell (mpiexec -np P; baseline cells run on one)")
       ->capture_default_str();
   sweep->add_option("--mpi-hostfile", sweep_opts.mpi_hostfile, "mpiexec --hostfile for HRL cells");
   sweep->add_option("--mpiexec", sweep_opts.mpiexec, "the MPI launcher")->capture_default_str();

@@ -1,7 +1,7 @@
 // Data-parallel training with threads standing in for processes (thread_communicator.h): two
 // ranks collect the same episodes as one process, end every iteration with the same state on
 // both ranks, and stay within float rounding of the one-process run; diverged ranks stop the
-// run; batch-statistics BatchNorm is refused.
+// run; batch-statistics BatchNorm is refused; episodes cross between processes intact.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -13,6 +13,7 @@
 
 #include "thread_communicator.h"
 #include "tiny_model.h"
+#include "vlmhrl/agent/episode_transfer.h"
 #include "vlmhrl/agent/trainer.h"
 
 namespace vlmhrl::agent {
@@ -121,6 +122,52 @@ TEST(DataParallel, BatchStatisticsBatchNormIsRefused) {
   c.bn_mode = model::BnMode::kBatchStats;
   std::vector<RankResult> two = on_ranks(2, c, [](HrlTrainer&, RankResult&, int) {});
   for (const RankResult& r : two) EXPECT_NE(r.error.find("--bn running"), std::string::npos);
+}
+
+TEST(EpisodeTransfer, RoundTripsTheUpdateFieldsAndRejectsBadBytes) {
+  HrlEpisode ep;
+  ep.history.ids = {5, 6, 7, 8, 9};
+  ep.history.media_locations = {0, 1, 0, 1, 0};
+  ep.history.media.resize(2);
+  ep.history.decision_positions = {2, 4};
+  ep.images.assign(2 * 147, 3);
+  ep.actions = {1, 4};
+  ep.subgoals = {1, 4};
+  ep.logp_old = {-0.5f, -1.25f};
+  ep.value_old = {0.25f, 2.0f};
+  ep.advantages = {1.5f, -0.75f};
+  ep.returns = {1.75f, 1.25f};
+  std::vector<uint8_t> bytes;
+  append_update_fields(ep, bytes);
+  append_update_fields(ep, bytes);
+  size_t at = 0;
+  for (int copy = 0; copy < 2; ++copy) {
+    const HrlEpisode back = read_update_fields(bytes, at);
+    EXPECT_EQ(back.history.ids, ep.history.ids);
+    EXPECT_EQ(back.history.media_locations, ep.history.media_locations);
+    EXPECT_EQ(back.history.media.size(), 2u);
+    EXPECT_EQ(back.history.decision_positions, ep.history.decision_positions);
+    EXPECT_EQ(back.images, ep.images);
+    EXPECT_EQ(back.actions, ep.actions);
+    EXPECT_EQ(back.num_subgoals(), 2);
+    EXPECT_EQ(back.logp_old, ep.logp_old);
+    EXPECT_EQ(back.value_old, ep.value_old);
+    EXPECT_EQ(back.advantages, ep.advantages);
+    EXPECT_EQ(back.returns, ep.returns);
+  }
+  EXPECT_EQ(at, bytes.size());
+  for (size_t cut : {size_t{3}, bytes.size() / 4, bytes.size() / 2 - 1}) {
+    size_t from = 0;
+    EXPECT_THROW(read_update_fields(std::span<const uint8_t>(bytes).first(cut), from),
+                 std::runtime_error)
+        << cut;
+  }
+  HrlEpisode bad = ep;
+  bad.returns.pop_back();
+  std::vector<uint8_t> b2;
+  append_update_fields(bad, b2);
+  size_t from = 0;
+  EXPECT_THROW(read_update_fields(b2, from), std::runtime_error);
 }
 
 }  // namespace

@@ -146,10 +146,11 @@ class HrlPpo {
   UpdateStats update(std::vector<HrlEpisode>& episodes, AgentRng& rng);
   // The same over an iteration's `total` episodes spread over the processes: `mine` holds this
   // process's, mine[i] at position positions[i] of the iteration, and every process calls it
-  // with the same rng state. Each minibatch step runs the forward and backward of the
-  // process's own episodes, adds the gradients (and the BatchNorm statistics, the loss terms)
-  // over the processes, then clips and steps identically everywhere: the result equals one
-  // process's update() over all the episodes up to the order of the additions.
+  // with the same rng state. The processes first exchange their episodes; each minibatch step
+  // then runs the forward and backward of a share of its episodes balanced by their tokens and
+  // images, adds the gradients (and the BatchNorm statistics, the loss terms) over the
+  // processes, and clips and steps identically everywhere: the result equals one process's
+  // update() over all the episodes up to the order of the additions.
   UpdateStats update_shared(std::vector<HrlEpisode>& mine, std::span<const int> positions,
                             int total, AgentRng& rng);
   const PpoConfig& config() const { return config_; }
@@ -157,15 +158,9 @@ class HrlPpo {
   void optimizer_state_changed() { sparse_.invalidate(); }
 
  private:
-  // A minibatch entry: what every process knows of an episode, and the episode itself on the
-  // process that collected it (else null).
-  struct EpisodeShare {
-    int subgoals = 0;
-    std::span<const float> advantages;
-    HrlEpisode* local = nullptr;
-  };
-  static EpisodeShare share_of(HrlEpisode& ep);
-  MinibatchStats step(std::span<const EpisodeShare* const> batch);
+  // One gradient step. shared: this process takes its balanced share of the minibatch's
+  // episodes, and gradients, BatchNorm statistics and loss terms are added over the processes.
+  MinibatchStats step(std::span<HrlEpisode* const> batch, bool shared);
   // Adds every trainable gradient over the processes.
   void sum_gradients();
 
@@ -178,7 +173,7 @@ class HrlPpo {
   model::Arena encode_arena_, episode_arena_;
   std::vector<uint8_t> images_;
   std::vector<int32_t> media_index_;
-  std::vector<std::vector<float>> remote_advantages_;
+  std::vector<HrlEpisode> others_;  // the other processes' episodes of the current update
   std::vector<float> grad_buffer_;
 };
 
