@@ -11,6 +11,6 @@ target_compile_definitions(vlmhrl_skills PUBLIC
 
 vlmhrl_executable(NAME vlmhrl-skills SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/tools/skills_main.cc
                                            ${CMAKE_CURRENT_SOURCE_DIR}/tools/forward_command.cc
-                  DEPS vlmhrl_skills CLI11::CLI11)
+                  DEPS vlmhrl_skills vlmhrl_process_group CLI11::CLI11)
 vlmhrl_executable(NAME vlmhrl-baseline SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/tools/baseline_main.cc
-                  DEPS vlmhrl_skills CLI11::CLI11)
+                  DEPS vlmhrl_skills vlmhrl_process_group CLI11::CLI11)

@@ -5,6 +5,7 @@ foreach(module base proto env model skills agent server client)
   endif()
 endforeach()
 add_subdirectory(fuzz)
+add_subdirectory(mpi)
 
 # Fails when any of our sources is not clang-formatted (scripts/format.sh fixes them).
 add_test(NAME format.clang_format

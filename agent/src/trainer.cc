@@ -11,6 +11,7 @@
 #include <utility>
 
 #include "vlmhrl/base/atomic_file.h"
+#include "vlmhrl/base/checksum.h"
 #include "vlmhrl/model/safetensors.h"
 
 namespace vlmhrl::agent {
@@ -186,41 +187,25 @@ EvalStats HrlTrainer::evaluate(model::FlamingoPolicy& policy, int episodes) {
 }
 
 uint64_t HrlTrainer::state_checksum() const {
-  // FNV-1a over the parameters, the BatchNorm statistics and Adam's moments.
-  uint64_t h = 1469598103934665603ULL;
-  const auto add = [&h](const float* p, size_t n) {
-    const auto* b = reinterpret_cast<const uint8_t*>(p);
-    for (size_t i = 0; i < n * sizeof(float); ++i) h = (h ^ b[i]) * 1099511628211ULL;
-  };
+  base::Fnv1a h;
   model::ParamStore& ps = policy_->params();
   const size_t n = ps.size();
-  add(ps.data(), n);
-  add(adam_->m(), n);
-  add(adam_->v(), n);
+  h.add(ps.data(), n * sizeof(float));
+  h.add(adam_->m(), n * sizeof(float));
+  h.add(adam_->v(), n * sizeof(float));
   for (int k = 0; k < 2; ++k) {
     const model::TensorView m = policy_->vision().running_mean(k);
     const model::TensorView v = policy_->vision().running_var(k);
-    add(m.data, static_cast<size_t>(m.numel()));
-    add(v.data, static_cast<size_t>(v.numel()));
+    h.add(m.data, sizeof(float) * static_cast<size_t>(m.numel()));
+    h.add(v.data, sizeof(float) * static_cast<size_t>(v.numel()));
   }
-  return h;
+  return h.value();
 }
 
 void HrlTrainer::check_processes_agree() {
-  if (comm_->size() == 1) return;
-  const uint64_t mine = state_checksum();
-  const std::vector<uint64_t> all =
-      base::all_gather_values<uint64_t>(*comm_, std::span<const uint64_t>(&mine, 1));
-  for (size_t r = 1; r < all.size(); ++r)
-    if (all[r] != all[0]) {
-      char buf[256];
-      std::snprintf(buf, sizeof(buf),
-                    "hrl trainer: at iteration %lld the training state of process %zu (checksum "
-                    "%016llx) differs from process 0's (%016llx): the processes diverged",
-                    static_cast<long long>(iterations_), r, static_cast<unsigned long long>(all[r]),
-                    static_cast<unsigned long long>(all[0]));
-      throw std::runtime_error(buf);
-    }
+  base::require_same_everywhere(
+      *comm_, state_checksum(),
+      "hrl trainer: the training state at iteration " + std::to_string(iterations_));
 }
 
 void HrlTrainer::save_checkpoint(const fs::path& dir) {

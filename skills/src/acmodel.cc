@@ -179,7 +179,7 @@ void ACModel::bn_forward(int k, const float* x, float* out, int B, bool train, S
     grow(cache.bn_rstd[k], C);
     model::batchnorm_forward_train(image(out, B), vec(cache.bn_mean[k], C),
                                    vec(cache.bn_rstd[k], C), Buf(n.rm), Buf(n.rv), image(x, B),
-                                   P(n.w), P(n.b), kBnMomentum, kBnEps);
+                                   P(n.w), P(n.b), kBnMomentum, kBnEps, across_);
   } else {
     model::batchnorm_forward_eval(image(out, B), image(x, B), P(n.w), P(n.b), Buf(n.rm), Buf(n.rv),
                                   kBnEps);
@@ -191,7 +191,7 @@ void ACModel::bn_backward(int k, const float* x, const float* dy, float* dx, int
   const auto& n = bn_[k];
   if (cache.train) {
     model::batchnorm_backward_train(image(dx, B), G(n.w), G(n.b), image(dy, B), image(x, B), P(n.w),
-                                    vec(cache.bn_mean[k], C), vec(cache.bn_rstd[k], C));
+                                    vec(cache.bn_mean[k], C), vec(cache.bn_rstd[k], C), across_);
   } else {
     model::batchnorm_backward_eval(image(dx, B), G(n.w), G(n.b), image(dy, B), image(x, B), P(n.w),
                                    Buf(n.rm), Buf(n.rv), kBnEps);

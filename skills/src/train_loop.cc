@@ -7,6 +7,7 @@
 #include <string>
 
 #include "vlmhrl/base/atomic_file.h"
+#include "vlmhrl/base/checksum.h"
 #include "vlmhrl/model/safetensors.h"
 #include "vlmhrl/model/threads.h"
 #include "vlmhrl/skills/checkpoint.h"
@@ -45,10 +46,25 @@ void trim_csv_to_frames(const std::filesystem::path& csv, int64_t frames) {
   base::write_file_atomically(csv, kept);
 }
 
+// FNV-1a of the weights, BatchNorm statistics and Adam moments (equal on every process).
+uint64_t state_checksum(ACModel& model, model::Adam& adam) {
+  base::Fnv1a h;
+  const size_t n = model.params().size();
+  h.add(model.params().data(), n * sizeof(float));
+  h.add(model.buffers().data(), model.buffers().size() * sizeof(float));
+  h.add(adam.m(), n * sizeof(float));
+  h.add(adam.v(), n * sizeof(float));
+  return h.value();
+}
+
 }  // namespace
 
 int run_training(const TrainJob& job) {
   namespace fs = std::filesystem;
+  // Data parallel: every process runs this loop on the same decisions (the collection and the
+  // evaluations are replicated, so their results agree); process 0 alone writes and prints.
+  const std::shared_ptr<base::Communicator> comm = job.comm ? job.comm : base::single_process();
+  const bool root = comm->is_root();
   fs::create_directories(job.out_dir);
   const fs::path state_path = job.out_dir / "state.safetensors";
   const fs::path best_path = job.out_dir / "best.safetensors";
@@ -61,10 +77,11 @@ int run_training(const TrainJob& job) {
   const bool warm_start = !job.init_weights.empty() && !fs::exists(state_path);
   if (warm_start) {
     load_checkpoint(job.init_weights, model, vocab);
-    std::fprintf(stderr, "[%s] warm start from %s (%d words)\n", job.name.c_str(),
-                 job.init_weights.c_str(), vocab.size());
+    if (root)
+      std::fprintf(stderr, "[%s] warm start from %s (%d words)\n", job.name.c_str(),
+                   job.init_weights.c_str(), vocab.size());
   }
-  Trainer trainer(job.config, model, vocab);
+  Trainer trainer(job.config, model, vocab, comm);
   double wall = 0.0, best_success = -1.0, best_return = 0.0;
   int64_t best_frames = 0;
   std::string status = "training";
@@ -78,13 +95,15 @@ int run_training(const TrainJob& job) {
     best_return = meta_double(m, "best_return", 0);
     best_frames = static_cast<int64_t>(meta_double(m, "best_frames", 0));
     status = m.count("status") ? m.at("status") : "training";
-    trim_csv_to_frames(csv_path, frames);
-    std::fprintf(stderr, "[%s] resumed from %s at %lld frames (%.0f s so far, best success %.3f)\n",
-                 job.name.c_str(), state_path.c_str(), static_cast<long long>(frames), wall,
-                 best_success);
+    if (root) trim_csv_to_frames(csv_path, frames);
+    if (root)
+      std::fprintf(
+          stderr, "[%s] resumed from %s at %lld frames (%.0f s so far, best success %.3f)\n",
+          job.name.c_str(), state_path.c_str(), static_cast<long long>(frames), wall, best_success);
     if (status == "done" &&
         (job.target_success > 0.0 ? best_success >= job.target_success : frames >= job.frames)) {
-      std::fprintf(stderr, "[%s] already finished: %s\n", job.name.c_str(), final_path.c_str());
+      if (root)
+        std::fprintf(stderr, "[%s] already finished: %s\n", job.name.c_str(), final_path.c_str());
       return 0;
     }
   }
@@ -93,8 +112,12 @@ int run_training(const TrainJob& job) {
       fs::exists(confirmed_path)
           ? meta_double(model::SafetensorsFile::open(confirmed_path).metadata(), "eval_success", -1)
           : -1.0;
-  const bool new_csv = !fs::exists(csv_path);
-  std::ofstream csv(csv_path, std::ios::app);
+  // Process 0's view, before it creates the file (the sum orders the check before the open).
+  double csv_flag[1] = {root && !fs::exists(csv_path) ? 1.0 : 0.0};
+  comm->sum(csv_flag);
+  const bool new_csv = csv_flag[0] > 0.0;
+  std::ofstream csv;
+  if (root) csv.open(csv_path, std::ios::app);
   if (new_csv)
     csv << "frames,return_mean,return_std,success_rate,policy_loss,value_loss,entropy,fps,"
            "train_return,train_success\n";
@@ -113,6 +136,10 @@ int run_training(const TrainJob& job) {
     return m;
   };
   auto save_state = [&]() {
+    require_same_everywhere(
+        *comm, state_checksum(model, trainer.adam()),
+        job.name + ": the training state at update " + std::to_string(trainer.updates()));
+    if (!root) return;
     Metadata m = base_meta();
     m["status"] = status;
     m["best_success"] = fmt(best_success, 4);
@@ -127,8 +154,9 @@ int run_training(const TrainJob& job) {
     csv << "0," << fmt(ev.return_mean, 5) << ',' << fmt(ev.return_std, 5) << ','
         << fmt(ev.success_rate, 4) << ",0,0,0,0,0,0\n";
     csv.flush();
-    std::fprintf(stderr, "[%s eval] frames 0 success %.3f return %.3f +- %.3f steps %.1f\n",
-                 job.name.c_str(), ev.success_rate, ev.return_mean, ev.return_std, ev.steps_mean);
+    if (root)
+      std::fprintf(stderr, "[%s eval] frames 0 success %.3f return %.3f +- %.3f steps %.1f\n",
+                   job.name.c_str(), ev.success_rate, ev.return_mean, ev.return_std, ev.steps_mean);
   }
   auto last_ckpt = std::chrono::steady_clock::now();
   auto seg_start = std::chrono::steady_clock::now();
@@ -181,7 +209,7 @@ int run_training(const TrainJob& job) {
       }
       line += " val " + fmt(st.value_loss, 4) + " ent " + fmt(st.entropy, 3) + " gn " +
               fmt(st.grad_norm, 3);
-      std::fprintf(stderr, "%s\n", line.c_str());
+      if (root) std::fprintf(stderr, "%s\n", line.c_str());
     }
     const bool last = trainer.frames() >= job.frames;
     const double train_success =
@@ -205,9 +233,10 @@ int run_training(const TrainJob& job) {
       train_return_sum = 0, train_episodes = train_successes = 0;
       frames_at_eval = trainer.frames();
       secs_at_eval = wall;
-      std::fprintf(stderr, "[%s eval] frames %lld success %.3f return %.3f +- %.3f steps %.1f\n",
-                   job.name.c_str(), static_cast<long long>(trainer.frames()), ev.success_rate,
-                   ev.return_mean, ev.return_std, ev.steps_mean);
+      if (root)
+        std::fprintf(stderr, "[%s eval] frames %lld success %.3f return %.3f +- %.3f steps %.1f\n",
+                     job.name.c_str(), static_cast<long long>(trainer.frames()), ev.success_rate,
+                     ev.return_mean, ev.return_std, ev.steps_mean);
       progress.evaluated = true;
       progress.eval = ev;
       if (ev.success_rate > best_success ||
@@ -219,58 +248,70 @@ int run_training(const TrainJob& job) {
         m["eval_success"] = fmt(ev.success_rate, 4);
         m["eval_return"] = fmt(ev.return_mean, 4);
         m["eval_episodes"] = std::to_string(ev.episodes);
-        save_checkpoint(best_path, model, vocab, m);
+        if (root) save_checkpoint(best_path, model, vocab, m);
       }
       if (job.target_success > 0.0 && ev.success_rate >= job.target_success) {
         const EvalResult conf =
             evaluate(model, vocab, job.config.level, job.confirm_episodes, job.config.seed + 1000);
-        std::fprintf(stderr, "[%s confirm] %d episodes: success %.4f return %.4f\n",
-                     job.name.c_str(), conf.episodes, conf.success_rate, conf.return_mean);
+        if (root)
+          std::fprintf(stderr, "[%s confirm] %d episodes: success %.4f return %.4f\n",
+                       job.name.c_str(), conf.episodes, conf.success_rate, conf.return_mean);
         Metadata confirmed = base_meta();
         confirmed["eval_success"] = fmt(conf.success_rate, 4);
         confirmed["eval_return"] = fmt(conf.return_mean, 4);
         confirmed["eval_episodes"] = std::to_string(conf.episodes);
         if (conf.success_rate > best_confirmed) {
           best_confirmed = conf.success_rate;
-          save_checkpoint(confirmed_path, model, vocab, confirmed);
+          if (root) save_checkpoint(confirmed_path, model, vocab, confirmed);
         }
         if (conf.success_rate >= job.target_success) {
           best_success = conf.success_rate;
           best_return = conf.return_mean;
           best_frames = trainer.frames();
-          save_checkpoint(best_path, model, vocab, confirmed);
-          save_checkpoint(final_path, model, vocab, confirmed);
+          if (root) {
+            save_checkpoint(best_path, model, vocab, confirmed);
+            save_checkpoint(final_path, model, vocab, confirmed);
+          }
           status = "done";
           save_state();
-          std::fprintf(stderr, "[%s] target reached: %s\n", job.name.c_str(), final_path.c_str());
+          if (root)
+            std::fprintf(stderr, "[%s] target reached: %s\n", job.name.c_str(), final_path.c_str());
           progress.checkpoint = state_path;
           if (job.on_progress) job.on_progress(progress);
           return 0;
         }
       }
     }
-    const bool cancelled = job.cancel && job.cancel->load();
-    if (cancelled ||
-        std::chrono::duration<double>(std::chrono::steady_clock::now() - last_ckpt).count() >=
-            job.checkpoint_seconds) {
+    // Process 0's clock decides the checkpoints; a stop on any process stops them all.
+    double flags[2] = {
+        root && std::chrono::duration<double>(std::chrono::steady_clock::now() - last_ckpt)
+                        .count() >= job.checkpoint_seconds
+            ? 1.0
+            : 0.0,
+        job.cancel && job.cancel->load() ? 1.0 : 0.0};
+    comm->sum(flags);
+    const bool cancelled = flags[1] > 0.0;
+    if (cancelled || flags[0] > 0.0) {
       save_state();
       last_ckpt = std::chrono::steady_clock::now();
       progress.checkpoint = state_path;
     }
     if (job.on_progress) job.on_progress(progress);
     if (cancelled && !last) {
-      std::fprintf(stderr, "[%s] cancelled at %lld frames; state saved\n", job.name.c_str(),
-                   static_cast<long long>(trainer.frames()));
+      if (root)
+        std::fprintf(stderr, "[%s] cancelled at %lld frames; state saved\n", job.name.c_str(),
+                     static_cast<long long>(trainer.frames()));
       return kTrainingCancelled;
     }
   }
   status = "done";
   save_state();
-  if (std::filesystem::exists(best_path)) {
+  if (root && std::filesystem::exists(best_path)) {
     base::copy_file_atomically(best_path, final_path);
   }
-  std::fprintf(stderr, "[%s] frame budget spent; best success %.3f at %lld frames\n",
-               job.name.c_str(), best_success, static_cast<long long>(best_frames));
+  if (root)
+    std::fprintf(stderr, "[%s] frame budget spent; best success %.3f at %lld frames\n",
+                 job.name.c_str(), best_success, static_cast<long long>(best_frames));
   return 0;
 }
 

@@ -6,6 +6,7 @@
 #include <cstring>
 #include <numeric>
 #include <stdexcept>
+#include <utility>
 
 #include "vlmhrl/model/ops/categorical.h"
 #include "vlmhrl/model/threads.h"
@@ -54,8 +55,10 @@ struct Trainer::Batch {
   }
 };
 
-Trainer::Trainer(const TrainConfig& config, ACModel& model, Vocab& vocab)
+Trainer::Trainer(const TrainConfig& config, ACModel& model, Vocab& vocab,
+                 std::shared_ptr<base::Communicator> comm)
     : config_(config),
+      comm_(std::move(comm)),
       model_(model),
       vocab_(vocab),
       adam_(model.params(), model::AdamConfig{static_cast<float>(config.lr), 0.9f, 0.999f,
@@ -78,6 +81,18 @@ Trainer::Trainer(const TrainConfig& config, ACModel& model, Vocab& vocab)
   if (!(c.bc_expert_floor >= 0.0 && c.bc_expert_floor <= 1.0)) {
     throw std::invalid_argument("TrainConfig: bc_expert_floor must lie in [0, 1], got " +
                                 std::to_string(c.bc_expert_floor));
+  }
+  if (comm_ && comm_->size() > 1) {
+    // Every minibatch must give each process a sequence.
+    const int64_t seqs = static_cast<int64_t>(c.procs) * c.frames_per_proc / c.recurrence;
+    for (const int batch : {c.batch_size, c.bc_batch_size}) {
+      const int64_t per = batch / c.recurrence, last = seqs % per;
+      if (std::min(per, seqs) < comm_->size() || (last != 0 && last < comm_->size()))
+        throw std::invalid_argument("TrainConfig: a minibatch of " + std::to_string(per) +
+                                    " sequences (of " + std::to_string(seqs) +
+                                    ") cannot be split over " + std::to_string(comm_->size()) +
+                                    " processes: each needs at least one");
+    }
   }
   if (config_.bc_expert_frames <= 0)
     config_.bc_expert_frames = std::max<int64_t>(1, c.bc_frames / 4);
@@ -315,6 +330,13 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
   const double c_v = imitation ? config_.bc_value_coef : config_.value_loss_coef;
   const double eps = config_.clip_eps;
   model_.set_critic_trunk_gradient(!(imitation && config_.bc_critic_detached));
+  // Data parallel: every process collected the same batch; each minibatch's sequences are
+  // split over the processes (j = rank, rank + P, ...), BatchNorm runs over all of them, and
+  // the gradients and loss sums are added before the identical steps.
+  const bool shared = step && comm_ && comm_->size() > 1;
+  const int procs = shared ? comm_->size() : 1, me = shared ? comm_->rank() : 0;
+  const model::CrossProcessSum across = [this](std::span<double> v) { comm_->sum(v); };
+  if (shared) model_.set_cross_process_sum(&across);
   int steps = 0;
   int64_t labelled = 0, correct = 0;
   for (int epoch = 0; epoch < epochs; ++epoch) {
@@ -324,11 +346,16 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
     }
     for (size_t g0 = 0; g0 < starts.size(); g0 += per_batch) {
       const int n = static_cast<int>(std::min<size_t>(per_batch, starts.size() - g0));
-      for (int j = 0; j < n; ++j) {
-        std::memcpy(mem0.data() + static_cast<size_t>(j) * kMemorySize,
-                    b.memory.data() + starts[g0 + j] * kMemorySize, kMemorySize * sizeof(float));
+      std::vector<int> js;  // this process's sequences of the minibatch
+      for (int j = me; j < n; j += procs) js.push_back(j);
+      const int nl = static_cast<int>(js.size());
+      for (int jj = 0; jj < nl; ++jj) {
+        std::memcpy(mem0.data() + static_cast<size_t>(jj) * kMemorySize,
+                    b.memory.data() + starts[g0 + js[jj]] * kMemorySize,
+                    kMemorySize * sizeof(float));
       }
       double pol_sum = 0.0, val_sum = 0.0, ent_sum = 0.0, bc_sum = 0.0;
+      int64_t group_labelled = 0, group_correct = 0;
       const double w = 1.0 / (static_cast<double>(R) * n);
       for (int i = 0; i < R; ++i) {
         int L = 1;
@@ -336,10 +363,10 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
           const int64_t k = starts[g0 + j] + i;
           L = std::max(L, b.instr_len[k]);
         }
-        for (int j = 0; j < n; ++j) {
-          const int64_t k = starts[g0 + j] + i;
+        for (int j = 0; j < nl; ++j) {
+          const int64_t k = starts[g0 + js[j]] + i;
           // Diagnostic only: the instruction of the next sequence of the minibatch.
-          const int64_t ki = swap_instr ? starts[g0 + (j + 1) % n] + i : k;
+          const int64_t ki = swap_instr ? starts[g0 + (js[j] + 1) % n] + i : k;
           std::memcpy(obs.data() + static_cast<size_t>(j) * kObsBytes, b.obs.data() + k * kObsBytes,
                       kObsBytes);
           std::copy_n(b.instr.data() + ki * kMaxWords, L,
@@ -348,17 +375,17 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
           mask[j] = b.mask[k];
         }
         const StepInput in =
-            StepInput::of(n, obs.data(), instr.data(), lens.data(), L,
+            StepInput::of(nl, obs.data(), instr.data(), lens.data(), L,
                           i == 0 ? mem0.data() : caches_[i - 1].memory_out.data(), mask.data());
         StepCache& c = caches_[i];
         model_.forward(in, c, /*train=*/true);
-        dlogits[i].assign(static_cast<size_t>(n) * kNumActions, 0.0f);
-        dvalue[i].assign(n, 0.0f);
-        const model::TensorView logp_v(logp.data(), {n, kNumActions});
-        model::categorical_forward(logp_v, {}, model::TensorView(ent.data(), {n}),
-                                   model::TensorView(c.logits.data(), {n, kNumActions}), {});
-        for (int j = 0; j < n; ++j) {
-          const int64_t k = starts[g0 + j] + i;
+        dlogits[i].assign(static_cast<size_t>(nl) * kNumActions, 0.0f);
+        dvalue[i].assign(nl, 0.0f);
+        const model::TensorView logp_v(logp.data(), {nl, kNumActions});
+        model::categorical_forward(logp_v, {}, model::TensorView(ent.data(), {nl}),
+                                   model::TensorView(c.logits.data(), {nl, kNumActions}), {});
+        for (int j = 0; j < nl; ++j) {
+          const int64_t k = starts[g0 + js[j]] + i;
           const float* lp = logp.data() + static_cast<size_t>(j) * kNumActions;
           ent_sum += ent[j];
           double d_lp = 0.0;  // dL / dlog pi(a)
@@ -367,8 +394,8 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
             a = b.expert[k];
             bc_sum += -lp[a];
             d_lp = -w;
-            ++labelled;
-            if (model::categorical_argmax(lp, kNumActions) == a) ++correct;
+            ++group_labelled;
+            if (model::categorical_argmax(lp, kNumActions) == a) ++group_correct;
           } else {
             a = b.action[k];
             const double ratio = std::exp(static_cast<double>(lp[a]) - b.logp[k]);
@@ -390,11 +417,25 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
           val_sum += std::max(l1, l2);
           dvalue[i][j] = static_cast<float>(l1 >= l2 ? c_v * w * 2.0 * (V - Ret) : 0.0);
         }
-        model::categorical_backward(model::TensorView(dlogits[i].data(), {n, kNumActions}),
-                                    model::TensorView(dlp.data(), {n}),
-                                    model::TensorView(dent.data(), {n}), logp_v,
-                                    std::span<const int32_t>(act.data(), n));
+        model::categorical_backward(model::TensorView(dlogits[i].data(), {nl, kNumActions}),
+                                    model::TensorView(dlp.data(), {nl}),
+                                    model::TensorView(dent.data(), {nl}), logp_v,
+                                    std::span<const int32_t>(act.data(), nl));
       }
+      if (shared) {
+        double sums[6] = {pol_sum,
+                          val_sum,
+                          ent_sum,
+                          bc_sum,
+                          static_cast<double>(group_labelled),
+                          static_cast<double>(group_correct)};
+        comm_->sum(sums);
+        pol_sum = sums[0], val_sum = sums[1], ent_sum = sums[2], bc_sum = sums[3];
+        group_labelled = static_cast<int64_t>(sums[4]);
+        group_correct = static_cast<int64_t>(sums[5]);
+      }
+      labelled += group_labelled;
+      correct += group_correct;
       const double denom = static_cast<double>(R) * n;
       st.policy_loss += pol_sum / denom;
       st.value_loss += val_sum / denom;
@@ -403,13 +444,14 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
       ++steps;
       if (!step) continue;
       model_.params().zero_grad();
-      std::fill(dmem_a.begin(), dmem_a.begin() + static_cast<size_t>(n) * kMemorySize, 0.0f);
+      std::fill(dmem_a.begin(), dmem_a.begin() + static_cast<size_t>(nl) * kMemorySize, 0.0f);
       for (int i = R - 1; i >= 0; --i) {
-        std::fill(dmem_b.begin(), dmem_b.begin() + static_cast<size_t>(n) * kMemorySize, 0.0f);
+        std::fill(dmem_b.begin(), dmem_b.begin() + static_cast<size_t>(nl) * kMemorySize, 0.0f);
         model_.backward(caches_[i], dlogits[i].data(), dvalue[i].data(),
                         i < R - 1 ? dmem_a.data() : nullptr, i > 0 ? dmem_b.data() : nullptr);
         std::swap(dmem_a, dmem_b);
       }
+      if (shared) comm_->sum(std::span<float>(model_.params().grads(), model_.params().size()));
       st.grad_norm += model::clip_grad_norm(model_.params(), config_.max_grad_norm);
       adam_.step();
       model_.params_changed();
@@ -423,6 +465,7 @@ void Trainer::optimise(bool imitation, UpdateStats& st, bool step, bool swap_ins
     st.grad_norm /= steps;
   }
   model_.set_critic_trunk_gradient(true);
+  model_.set_cross_process_sum(nullptr);
   st.bc_accuracy = labelled > 0 ? static_cast<double>(correct) / labelled : 0.0;
 }
 

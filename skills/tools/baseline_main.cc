@@ -1,11 +1,14 @@
 // vlmhrl-baseline: the paper's primitive-action baseline, the skill network trained with
 // BabyAI PPO directly on a testing level; one CSV row per evaluation.
 //   vlmhrl-baseline train --level DiscoverHiddenBallBlueBoxR2 --frames 1e6 --seed 1
+// `mpirun -np P vlmhrl-baseline train ...` trains one run on P processes (docs/scale-out.md).
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
+#include <memory>
 #include <string>
 
+#include "vlmhrl/base/process_group.h"
 #include "vlmhrl/model/threads.h"
 #include "vlmhrl/skills/stop_signal.h"
 #include "vlmhrl/skills/train_loop.h"
@@ -13,6 +16,8 @@
 using namespace vlmhrl;
 
 int main(int argc, char** argv) {
+  // Under mpirun every process runs this program and trains the one job data-parallel.
+  const std::shared_ptr<base::Communicator> comm = base::process_group(&argc, &argv);
   CLI::App app{"vlmhrl-baseline: PPO on primitive actions (the paper's baseline)"};
   app.require_subcommand(1);
   int threads = 0;
@@ -43,10 +48,17 @@ int main(int argc, char** argv) {
                       ? "out/baseline/" + job.config.level + "-s" + std::to_string(job.config.seed)
                       : out_dir;
     job.cancel = skills::stop_on_signals();
+    job.comm = comm;
     skills::run_training(job);  // a signal stops it with its state saved: rerun to resume
     return 0;
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "vlmhrl-baseline: %s\n", e.what());
-    return 1;
+    if (comm->size() == 1) {
+      std::fprintf(stderr, "vlmhrl-baseline: %s\n", e.what());
+      return 1;
+    }
+    // The other processes may be waiting in a collective: end them all.
+    std::fprintf(stderr, "vlmhrl-baseline (process %d of %d): %s\n", comm->rank(), comm->size(),
+                 e.what());
+    comm->abort(1);
   }
 }

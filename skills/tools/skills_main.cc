@@ -5,9 +5,11 @@
 #include <CLI/CLI.hpp>
 #include <cstdio>
 #include <exception>
+#include <memory>
 #include <string>
 
 #include "forward_command.h"
+#include "vlmhrl/base/process_group.h"
 #include "vlmhrl/model/threads.h"
 #include "vlmhrl/skills/checkpoint.h"
 #include "vlmhrl/skills/evaluate.h"
@@ -19,6 +21,8 @@
 using namespace vlmhrl;
 
 int main(int argc, char** argv) {
+  // Under mpirun every process runs this program; `train` then trains one skill data-parallel.
+  const std::shared_ptr<base::Communicator> comm = base::process_group(&argc, &argv);
   CLI::App app{"vlmhrl-skills: BabyAI ACModel skills (training, evaluation)"};
   app.require_subcommand(1);
   int threads = 0;
@@ -133,6 +137,7 @@ int main(int argc, char** argv) {
       job.config.bc_expert_seen_cells = bc_expert == "seen";
       job.out_dir = out_dir.empty() ? "out/skills/" + sname : out_dir;
       job.cancel = skills::stop_on_signals();
+      job.comm = comm;
       skills::run_training(job);  // a signal stops it with its state saved: rerun to resume
       return 0;
     }
@@ -191,8 +196,14 @@ int main(int argc, char** argv) {
       return 0;
     }
   } catch (const std::exception& e) {
-    std::fprintf(stderr, "vlmhrl-skills: %s\n", e.what());
-    return 1;
+    if (comm->size() == 1) {
+      std::fprintf(stderr, "vlmhrl-skills: %s\n", e.what());
+      return 1;
+    }
+    // The other processes may be waiting in a collective: end them all.
+    std::fprintf(stderr, "vlmhrl-skills (process %d of %d): %s\n", comm->rank(), comm->size(),
+                 e.what());
+    comm->abort(1);
   }
   return 0;
 }

@@ -1,7 +1,8 @@
-// Data-parallel training with threads standing in for processes (thread_communicator.h): two
-// ranks collect the same episodes as one process, end every iteration with the same state on
-// both ranks, and stay within float rounding of the one-process run; diverged ranks stop the
-// run; batch-statistics BatchNorm is refused; episodes cross between processes intact.
+// Data-parallel training with threads standing in for processes
+// (tests/support/thread_communicator.h): two ranks collect the same episodes as one process,
+// end every iteration with the same state on both ranks, and stay within float rounding of
+// the one-process run; diverged ranks stop the run; batch-statistics BatchNorm is refused;
+// episodes cross between processes intact.
 #include <gtest/gtest.h>
 
 #include <cmath>
@@ -11,7 +12,7 @@
 #include <thread>
 #include <vector>
 
-#include "thread_communicator.h"
+#include "../support/thread_communicator.h"
 #include "tiny_model.h"
 #include "vlmhrl/agent/episode_transfer.h"
 #include "vlmhrl/agent/trainer.h"
@@ -42,13 +43,13 @@ struct RankResult {
 // Runs `body` on P ranks, each on its own thread with its own trainer.
 template <class Body>
 std::vector<RankResult> on_ranks(int P, HrlTrainConfig c, Body body) {
-  auto group = std::make_shared<testing::ThreadGroup>(P);
+  auto group = std::make_shared<vlmhrl::testing::ThreadGroup>(P);
   std::vector<RankResult> out(static_cast<size_t>(P));
   std::vector<std::thread> threads;
   for (int r = 0; r < P; ++r)
     threads.emplace_back([&, r] {
       HrlTrainConfig cr = c;
-      cr.comm = std::make_shared<testing::ThreadCommunicator>(group, r);
+      cr.comm = std::make_shared<vlmhrl::testing::ThreadCommunicator>(group, r);
       try {
         HrlTrainer t(cr);
         body(t, out[static_cast<size_t>(r)], r);

@@ -4,8 +4,12 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <memory>
+#include <span>
+#include <thread>
 #include <vector>
 
+#include "../support/thread_communicator.h"
 #include "gradcheck.h"
 #include "vlmhrl/model/ops.h"
 
@@ -139,6 +143,66 @@ TEST(BatchNorm2d, RunningStatisticsOfASplitBatchEqualTheWholeBatch) {
   }
   EXPECT_THROW(batchnorm_update_running(view(rm_split, {C}), view(rv_split, {C}), mu, sq, 1, 0.1f),
                std::invalid_argument);
+}
+
+// Synchronised BatchNorm: a batch split over two processes (threads here), each running the
+// train-mode forward and backward on its rows with the sums added across, gives the whole
+// batch's outputs, statistics and input gradients, and parameter gradients that add up to the
+// whole batch's.
+TEST(BatchNorm2d, SharedOverProcessesEqualsTheWholeBatch) {
+  const int64_t M = 20, C = 3, first = 8;
+  auto x = random_vector(M * C, 51, -2.0f, 2.0f), g = random_vector(C, 52),
+       b = random_vector(C, 53), dy = random_vector(M * C, 54);
+  auto y = zeros(x.size()), mean = zeros(C), rstd = zeros(C), dx = zeros(x.size()), dg = zeros(C),
+       db = zeros(C);
+  std::vector<float> rm = {0.5f, -0.5f, 0.1f}, rv = {1.0f, 2.0f, 0.3f};
+  const auto rm0 = rm, rv0 = rv;
+  batchnorm_forward_train(view(y, {M, C}), view(mean, {C}), view(rstd, {C}), view(rm, {C}),
+                          view(rv, {C}), view(x, {M, C}), view(g, {C}), view(b, {C}));
+  batchnorm_backward_train(view(dx, {M, C}), view(dg, {C}), view(db, {C}), view(dy, {M, C}),
+                           view(x, {M, C}), view(g, {C}), view(mean, {C}), view(rstd, {C}));
+
+  struct Part {
+    int64_t row0, rows;
+    std::vector<float> y, mean, rstd, rm, rv, dx, dg, db;
+  };
+  std::vector<Part> parts = {{0, first, {}, {}, {}, {}, {}, {}, {}, {}},
+                             {first, M - first, {}, {}, {}, {}, {}, {}, {}, {}}};
+  auto group = std::make_shared<vlmhrl::testing::ThreadGroup>(2);
+  std::vector<std::thread> threads;
+  for (int r = 0; r < 2; ++r)
+    threads.emplace_back([&, r] {
+      vlmhrl::testing::ThreadCommunicator comm(group, r);
+      const CrossProcessSum across = [&](std::span<double> v) { comm.sum(v); };
+      Part& p = parts[static_cast<size_t>(r)];
+      p.y = zeros(p.rows * C), p.mean = zeros(C), p.rstd = zeros(C), p.rm = rm0, p.rv = rv0;
+      p.dx = zeros(p.rows * C), p.dg = zeros(C), p.db = zeros(C);
+      float* xs = x.data() + p.row0 * C;
+      float* dys = dy.data() + p.row0 * C;
+      batchnorm_forward_train(view(p.y, {p.rows, C}), view(p.mean, {C}), view(p.rstd, {C}),
+                              view(p.rm, {C}), view(p.rv, {C}), TensorView(xs, {p.rows, C}),
+                              view(g, {C}), view(b, {C}), 0.1f, 1e-5f, &across);
+      batchnorm_backward_train(view(p.dx, {p.rows, C}), view(p.dg, {C}), view(p.db, {C}),
+                               TensorView(dys, {p.rows, C}), TensorView(xs, {p.rows, C}),
+                               view(g, {C}), view(p.mean, {C}), view(p.rstd, {C}), &across);
+    });
+  for (auto& t : threads) t.join();
+  for (const Part& p : parts) {
+    for (int64_t i = 0; i < p.rows * C; ++i) {
+      EXPECT_NEAR(p.y[i], y[p.row0 * C + i], 1e-5f) << i;
+      EXPECT_NEAR(p.dx[i], dx[p.row0 * C + i], 1e-5f) << i;
+    }
+    for (int64_t c = 0; c < C; ++c) {
+      EXPECT_NEAR(p.mean[c], mean[c], 1e-6f);
+      EXPECT_NEAR(p.rstd[c], rstd[c], 1e-5f);
+      EXPECT_NEAR(p.rm[c], rm[c], 1e-6f);
+      EXPECT_NEAR(p.rv[c], rv[c], 1e-5f);
+    }
+  }
+  for (int64_t c = 0; c < C; ++c) {
+    EXPECT_NEAR(parts[0].dg[c] + parts[1].dg[c], dg[c], 1e-5f);
+    EXPECT_NEAR(parts[0].db[c] + parts[1].db[c], db[c], 1e-5f);
+  }
 }
 
 TEST(BatchNorm2d, EvalModeUsesRunningStatistics) {

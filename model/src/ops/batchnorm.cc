@@ -3,6 +3,7 @@
 // map splits the rows across threads.
 #include "vlmhrl/model/ops/batchnorm.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -43,7 +44,7 @@ void apply_affine(TensorView out, TensorView inp, const float* scale, const floa
 // dy xhat in train mode (0 in eval mode, where the statistics are constants).
 void backward_rows(TensorView dinp, TensorView dweight, TensorView dbias, TensorView dout,
                    TensorView inp, TensorView weight, const float* mean, const float* rstd,
-                   bool batch_stats, BnDims d) {
+                   bool batch_stats, BnDims d, const CrossProcessSum* across = nullptr) {
   std::vector<double> sdy(static_cast<size_t>(d.C), 0.0), sdyx(static_cast<size_t>(d.C), 0.0);
   for (int64_t r = 0; r < d.M; ++r) {
     const float* x = inp.data + r * d.C;
@@ -57,12 +58,25 @@ void backward_rows(TensorView dinp, TensorView dweight, TensorView dbias, Tensor
     if (!dweight.empty()) dweight.data[c] += static_cast<float>(sdyx[c]);
     if (!dbias.empty()) dbias.data[c] += static_cast<float>(sdy[c]);
   }
+  // Shared over processes: the means over every process's rows (the parameter gradients
+  // above keep this process's part; the processes add those with the other gradients).
+  double m = static_cast<double>(d.M);
+  if (batch_stats && across != nullptr) {
+    std::vector<double> s(2 * static_cast<size_t>(d.C) + 1);
+    std::copy(sdy.begin(), sdy.end(), s.begin());
+    std::copy(sdyx.begin(), sdyx.end(), s.begin() + d.C);
+    s.back() = m;
+    (*across)(s);
+    std::copy(s.begin(), s.begin() + d.C, sdy.begin());
+    std::copy(s.begin() + d.C, s.begin() + 2 * d.C, sdyx.begin());
+    m = s.back();
+  }
   if (dinp.empty()) return;
   std::vector<float> a(static_cast<size_t>(d.C)), mdy(a.size()), mdyx(a.size());
   for (int64_t c = 0; c < d.C; ++c) {
     a[c] = (weight.empty() ? 1.0f : weight.data[c]) * rstd[c];
-    mdy[c] = batch_stats ? static_cast<float>(sdy[c] / d.M) : 0.0f;
-    mdyx[c] = batch_stats ? static_cast<float>(sdyx[c] / d.M) : 0.0f;
+    mdy[c] = batch_stats ? static_cast<float>(sdy[c] / m) : 0.0f;
+    mdyx[c] = batch_stats ? static_cast<float>(sdyx[c] / m) : 0.0f;
   }
   parallel_for(d.M, 256, [&](int64_t r0, int64_t r1) {
     for (int64_t r = r0; r < r1; ++r) {
@@ -81,7 +95,8 @@ void backward_rows(TensorView dinp, TensorView dweight, TensorView dbias, Tensor
 
 void batchnorm_forward_train(TensorView out, TensorView mean, TensorView rstd,
                              TensorView running_mean, TensorView running_var, TensorView inp,
-                             TensorView weight, TensorView bias, float momentum, float eps) {
+                             TensorView weight, TensorView bias, float momentum, float eps,
+                             const CrossProcessSum* across) {
   const char* op = "batchnorm_forward_train";
   const auto d = check_bn(op, inp, out, weight, bias);
   check_numel(op, "mean", mean, d.C);
@@ -91,16 +106,22 @@ void batchnorm_forward_train(TensorView out, TensorView mean, TensorView rstd,
     check_numel(op, "running_mean", running_mean, d.C);
     check_numel(op, "running_var", running_var, d.C);
   }
-  if (!(d.M > 1 || !running))
-    fail_arg(op, "needs more than one value per channel, got " + inp.str());
   const size_t C = static_cast<size_t>(d.C);
-  std::vector<double> sum(C, 0.0), sq(C, 0.0), mu(C);
-  batchnorm_channel_sums(sum, inp);
-  for (size_t c = 0; c < C; ++c) mu[c] = sum[c] / static_cast<double>(d.M);
+  // [C] channel sums, then the row count; with `across` both over every process.
+  std::vector<double> sum(C + 1, 0.0), sq(C, 0.0), mu(C);
+  batchnorm_channel_sums(std::span<double>(sum).first(C), inp);
+  sum[C] = static_cast<double>(d.M);
+  if (across != nullptr) (*across)(sum);
+  const auto M = static_cast<int64_t>(sum[C]);
+  if (!(M > 1 || !running))
+    fail_arg(op, "needs more than one value per channel, got " + inp.str() +
+                     (across != nullptr ? " (" + std::to_string(M) + " over the processes)" : ""));
+  for (size_t c = 0; c < C; ++c) mu[c] = sum[c] / static_cast<double>(M);
   batchnorm_channel_sq_dev(sq, inp, mu);
+  if (across != nullptr) (*across)(sq);
   std::vector<float> scale(C), shift(C);
   for (size_t c = 0; c < C; ++c) {
-    const double var = sq[c] / static_cast<double>(d.M);
+    const double var = sq[c] / static_cast<double>(M);
     const float r = static_cast<float>(1.0 / std::sqrt(var + eps));
     const float muf = static_cast<float>(mu[c]);
     mean.data[c] = muf;
@@ -108,7 +129,7 @@ void batchnorm_forward_train(TensorView out, TensorView mean, TensorView rstd,
     scale[c] = (weight.empty() ? 1.0f : weight.data[c]) * r;
     shift[c] = (bias.empty() ? 0.0f : bias.data[c]) - muf * scale[c];
   }
-  if (running) batchnorm_update_running(running_mean, running_var, mu, sq, d.M, momentum);
+  if (running) batchnorm_update_running(running_mean, running_var, mu, sq, M, momentum);
   apply_affine(out, inp, scale.data(), shift.data(), d);
 }
 
@@ -161,14 +182,14 @@ void batchnorm_update_running(TensorView running_mean, TensorView running_var,
 
 void batchnorm_backward_train(TensorView dinp, TensorView dweight, TensorView dbias,
                               TensorView dout, TensorView inp, TensorView weight, TensorView mean,
-                              TensorView rstd) {
+                              TensorView rstd, const CrossProcessSum* across) {
   const char* op = "batchnorm_backward_train";
   const auto d = check_bn(op, inp, dout, weight, dbias);
   check_numel(op, "mean", mean, d.C);
   check_numel(op, "rstd", rstd, d.C);
   if (!dweight.empty()) check_numel(op, "dweight", dweight, d.C);
   if (!dinp.empty()) check_same_shape(op, "dinp", dinp, "inp", inp);
-  backward_rows(dinp, dweight, dbias, dout, inp, weight, mean.data, rstd.data, true, d);
+  backward_rows(dinp, dweight, dbias, dout, inp, weight, mean.data, rstd.data, true, d, across);
 }
 
 void batchnorm_forward_eval(TensorView out, TensorView inp, TensorView weight, TensorView bias,

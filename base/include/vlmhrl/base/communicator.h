@@ -34,6 +34,11 @@ class Communicator {
 // A communicator of one process (process_group.h gives MPI's world under mpirun).
 std::shared_ptr<Communicator> single_process();
 
+// Throws std::runtime_error on every rank when some rank's `value` (a checksum of its training
+// state) differs from rank 0's; `what` names the state and the moment ("hrl trainer: the
+// training state at iteration 12"). A collective.
+void require_same_everywhere(Communicator& comm, uint64_t value, const std::string& what);
+
 // Every rank's values of trivially copyable T, concatenated in rank order.
 template <class T>
 std::vector<T> all_gather_values(Communicator& comm, std::span<const T> mine) {

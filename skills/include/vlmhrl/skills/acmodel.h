@@ -17,6 +17,7 @@
 #include <cstdint>
 #include <vector>
 
+#include "vlmhrl/model/ops/batchnorm.h"
 #include "vlmhrl/model/params.h"
 
 namespace vlmhrl::skills {
@@ -110,6 +111,9 @@ class ACModel {
   // head only (used during imitation, where the value loss on 20x returns would otherwise
   // dominate the shared trunk's gradient). Default true (PPO: the full model).
   void set_critic_trunk_gradient(bool on) { critic_trunk_gradient_ = on; }
+  // Train-mode BatchNorm over the rows of every process of a data-parallel run (null: this
+  // process's rows alone); every process must then run the same forwards and backwards.
+  void set_cross_process_sum(const model::CrossProcessSum* across) { across_ = across; }
   bool critic_trunk_gradient() const { return critic_trunk_gradient_; }
 
  private:
@@ -149,6 +153,7 @@ class ACModel {
   LinIds actor0_, actor2_, critic0_, critic2_;
 
   bool critic_trunk_gradient_ = true;
+  const model::CrossProcessSum* across_ = nullptr;
   std::array<std::vector<float>, 6> packed_;  // [128,3,3,128] conv weights as the product reads
   // Scratch (grow-only).
   std::vector<float> cols_, dpacked_;

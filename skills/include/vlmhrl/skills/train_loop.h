@@ -16,8 +16,10 @@
 #include <cstdint>
 #include <filesystem>
 #include <functional>
+#include <memory>
 #include <string>
 
+#include "vlmhrl/base/communicator.h"
 #include "vlmhrl/skills/evaluate.h"
 #include "vlmhrl/skills/trainer.h"
 
@@ -65,6 +67,11 @@ struct TrainJob {
   // returns kTrainingCancelled (re-running it continues).
   std::function<void(const TrainProgress&)> on_progress;
   const std::atomic<bool>* cancel = nullptr;
+  // The processes training this job together (null: this one alone; Trainer says how the
+  // work is split). Every process runs run_training with the same job; process 0 alone
+  // writes the files and prints; a checksum of the training state is compared at every
+  // checkpoint.
+  std::shared_ptr<base::Communicator> comm;
 };
 
 inline constexpr int kTrainingCancelled = 1;

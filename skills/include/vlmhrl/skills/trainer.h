@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "vlmhrl/base/communicator.h"
 #include "vlmhrl/env/env.h"
 #include "vlmhrl/env/expert.h"
 #include "vlmhrl/env/levels.h"
@@ -96,7 +97,12 @@ struct UpdateStats {
 class Trainer {
  public:
   // model and vocab are used in place (the vocabulary grows with new mission words).
-  Trainer(const TrainConfig& config, ACModel& model, Vocab& vocab);
+  // comm: the processes of a data-parallel run (null: this one alone). Every process
+  // collects the same batch (the collection is cheap next to the optimisation and stays
+  // bit-identical, vocabulary growth included); each minibatch's sequences are split over the
+  // processes with BatchNorm over all of them, and the gradients are added before each step.
+  Trainer(const TrainConfig& config, ACModel& model, Vocab& vocab,
+          std::shared_ptr<base::Communicator> comm = nullptr);
   ~Trainer();
 
   // One collection plus one optimisation phase.
@@ -128,6 +134,7 @@ class Trainer {
   void reset_env(int p);
 
   TrainConfig config_;
+  std::shared_ptr<base::Communicator> comm_;
   ACModel& model_;
   Vocab& vocab_;
   model::Adam adam_;

@@ -1,5 +1,5 @@
-// P threads of one test process as a base::Communicator, so that the data-parallel trainers
-// run without MPI: each thread holds one rank; every collective meets at a barrier, and sums
+// P threads of one test process as a base::Communicator, so that data-parallel code runs in
+// tests without MPI: each thread holds one rank; every collective meets at a barrier, and sums
 // add the ranks' buffers in rank order as the MPI communicator does.
 #pragma once
 
@@ -14,7 +14,7 @@
 
 #include "vlmhrl/base/communicator.h"
 
-namespace vlmhrl::agent::testing {
+namespace vlmhrl::testing {
 
 class ThreadGroup {
  public:
@@ -82,4 +82,4 @@ class ThreadCommunicator final : public base::Communicator {
   int rank_;
 };
 
-}  // namespace vlmhrl::agent::testing
+}  // namespace vlmhrl::testing
