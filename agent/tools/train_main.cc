@@ -234,14 +234,7 @@ int main(int argc, char** argv) {
     if (*plot)
       return run_plot(csvs, baselines, plot_out, column, label, baseline_label, title, points);
   } catch (const std::exception& e) {
-    if (comm->size() == 1) {
-      std::fprintf(stderr, "vlmhrl-train: %s\n", e.what());
-      return 1;
-    }
-    // The other processes may be waiting in a collective: end them all.
-    std::fprintf(stderr, "vlmhrl-train (process %d of %d): %s\n", comm->rank(), comm->size(),
-                 e.what());
-    comm->abort(1);
+    return base::fail(*comm, "vlmhrl-train", e);
   }
   return 1;
 }

@@ -1,5 +1,6 @@
 #include "vlmhrl/base/process_group.h"
 
+#include <cstdio>
 #include <cstdlib>
 
 #include "mpi_world.h"
@@ -16,6 +17,17 @@ bool started_by_mpi_launcher() {
 }
 
 }  // namespace
+
+int fail(Communicator& comm, const std::string& program, const std::exception& error) {
+  if (comm.size() == 1) {
+    std::fprintf(stderr, "%s: %s\n", program.c_str(), error.what());
+    return 1;
+  }
+  std::fprintf(stderr, "%s (process %d of %d): %s\n", program.c_str(), comm.rank(), comm.size(),
+               error.what());
+  comm.abort(1);
+  return 1;  // abort() does not return
+}
 
 std::shared_ptr<Communicator> process_group(int* argc, char*** argv) {
   if (mpi_built() && started_by_mpi_launcher()) return detail::mpi_world(argc, argv);

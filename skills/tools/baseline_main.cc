@@ -52,13 +52,6 @@ int main(int argc, char** argv) {
     skills::run_training(job);  // a signal stops it with its state saved: rerun to resume
     return 0;
   } catch (const std::exception& e) {
-    if (comm->size() == 1) {
-      std::fprintf(stderr, "vlmhrl-baseline: %s\n", e.what());
-      return 1;
-    }
-    // The other processes may be waiting in a collective: end them all.
-    std::fprintf(stderr, "vlmhrl-baseline (process %d of %d): %s\n", comm->rank(), comm->size(),
-                 e.what());
-    comm->abort(1);
+    return base::fail(*comm, "vlmhrl-baseline", e);
   }
 }

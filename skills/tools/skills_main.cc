@@ -196,14 +196,7 @@ int main(int argc, char** argv) {
       return 0;
     }
   } catch (const std::exception& e) {
-    if (comm->size() == 1) {
-      std::fprintf(stderr, "vlmhrl-skills: %s\n", e.what());
-      return 1;
-    }
-    // The other processes may be waiting in a collective: end them all.
-    std::fprintf(stderr, "vlmhrl-skills (process %d of %d): %s\n", comm->rank(), comm->size(),
-                 e.what());
-    comm->abort(1);
+    return base::fail(*comm, "vlmhrl-skills", e);
   }
   return 0;
 }
