@@ -4,6 +4,8 @@
 #include <stdexcept>
 #include <string>
 
+#include "vlmhrl/agent/observation_images.h"
+
 namespace vlmhrl::agent {
 
 namespace {
@@ -19,11 +21,8 @@ HrlEpisode collect_episode(model::FlamingoPolicy& policy, const model::BpeTokeni
                            const env::Level& level, uint64_t env_seed, const ActionSpace& actions,
                            SkillExecutor& executor, const RolloutConfig& config, AgentRng* rng,
                            model::Arena& arena) {
-  const model::FlamingoConfig& mc = policy.config();
-  if (mc.image_bytes() != kObservationBytes)
-    throw std::invalid_argument("collect_episode: the policy reads " +
-                                std::to_string(mc.image_bytes()) +
-                                "-byte images; the HRL loop feeds 147-byte symbolic views");
+  // The policy sees its images of the observations (RGB renderings for an RGB policy).
+  const ObservationImages images(policy.config());
   const auto& set = level.subgoals();
   if (static_cast<int>(set.size()) != actions.num_subgoals())
     throw std::invalid_argument("collect_episode: level " + std::string(level.name()) + " has " +
@@ -37,7 +36,7 @@ HrlEpisode collect_episode(model::FlamingoPolicy& policy, const model::BpeTokeni
   std::vector<uint8_t> obs0(kObservationBytes);
   env.observe(obs0.data());
   IncrementalEpisode episode(policy, tokenizer, config.history_mode, config.history_style);
-  episode.start(ep.goal, obs0.data());
+  episode.start(ep.goal, images.of(obs0).data());
   const bool abstract = config.history_mode == HistoryMode::kAbstract;
   int previous_id = -1;
   while (true) {
@@ -72,7 +71,7 @@ HrlEpisode collect_episode(model::FlamingoPolicy& policy, const model::BpeTokeni
     ep.steps.push_back(run.steps);
     ep.outcomes.push_back(run.outcome);
     ep.frames += run.steps;
-    episode.add({std::move(run.text), std::move(run.observations), run.outcome});
+    episode.add({std::move(run.text), images.of(run.observations), run.outcome});
     if (run.episode_done) break;
   }
   ep.success = ep.raw_return > 0.0;

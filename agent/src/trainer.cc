@@ -68,6 +68,8 @@ model::FlamingoConfig hrl_model_config(const HrlTrainConfig& config) {
   model::FlamingoConfig mc = model::FlamingoConfig::preset(config.lm_preset);
   mc.lm_mode = config.lm_mode;
   mc.vision.bn_mode = config.bn_mode;
+  mc.vision.input = config.observations;
+  if (config.observations == model::VisionInput::kRgb) mc.vision.rgb_size = config.rgb_size;
   mc.lm.embd_pdrop = mc.lm.resid_pdrop = mc.lm.attn_pdrop = 0.0f;
   if (config.customize_model) config.customize_model(mc);
   if (config.max_media > 0) mc.resampler.num_media_embeds = config.max_media;

@@ -60,7 +60,8 @@ int run_hrl(agent::HrlTrainConfig cfg, const std::string& history, const std::st
   if (threads > 0) model::set_num_threads(threads);
   if (cfg.out_dir.empty())
     cfg.out_dir = "out/hrl-" + cfg.level + "-" + cfg.lm_preset + "-" + lm_mode + "-" + history +
-                  "-" + cfg.skills + "-s" + std::to_string(cfg.seed);
+                  "-" + cfg.skills + (cfg.observations == model::VisionInput::kRgb ? "-rgb" : "") +
+                  "-s" + std::to_string(cfg.seed);
   cfg.comm = comm;
   agent::HrlTrainer trainer(cfg);
   const bool root = comm->is_root();
@@ -121,7 +122,8 @@ int main(int argc, char** argv) {
   app.require_subcommand(1);
 
   agent::HrlTrainConfig cfg;
-  std::string history = "abstract", lm_mode = "random-init", style = "author", bn = "running";
+  std::string history = "abstract", lm_mode = "random-init", style = "author", bn = "running",
+              observations = "symbolic";
   std::string out_dir;
   double frames = 1e6;
   int threads = 0;
@@ -157,6 +159,13 @@ int main(int argc, char** argv) {
   hrl->add_flag("--normalize-advantages", cfg.ppo.normalize_advantages,
                 "standardise each minibatch's advantages (a stability remedy; not the paper's)");
   hrl->add_option("--bn", bn, "BatchNorm: running (our default) | batch (the authors')")
+      ->capture_default_str();
+  hrl->add_option("--observations", observations,
+                  "what the policy sees: symbolic (the 7x7x3 views) | rgb (the views rendered "
+                  "as --rgb-size images; the skills still read the symbolic views)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"symbolic", "rgb"}));
+  hrl->add_option("--rgb-size", cfg.rgb_size, "side of the RGB images (a multiple of 7)")
       ->capture_default_str();
   hrl->add_option("--max-media", cfg.max_media,
                   "images a history may hold (0: the preset's; small 129, distilgpt2 16)")
@@ -223,6 +232,7 @@ int main(int argc, char** argv) {
   try {
     if (*hrl) {
       cfg.out_dir = out_dir;
+      cfg.observations = model::parse_vision_input(observations);
       return run_hrl(cfg, history, lm_mode, style, bn, frames, threads, comm);
     }
     if (*sweep) return agent::run_sweep(sweep_opts);

@@ -4,6 +4,7 @@
 // writes the CSV log and resumes.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <filesystem>
@@ -14,7 +15,9 @@
 #include <vector>
 
 #include "tiny_model.h"
+#include "vlmhrl/agent/observation_images.h"
 #include "vlmhrl/agent/trainer.h"
+#include "vlmhrl/env/env.h"
 
 namespace vlmhrl::agent {
 namespace {
@@ -230,6 +233,43 @@ TEST(HrlTrainer, IterationsAreFiniteAndMoveTheParameters) {
   EXPECT_GT(moved, 0.0);
   EXPECT_EQ(t.iterations(), 3);
   EXPECT_EQ(t.episodes(), 6);
+}
+
+// A policy on pixels: every observation reaches it as the agent's-eye view rendered at
+// rgb_size (ObservationImages), the rollout's log-probabilities equal the update's, and
+// training iterations stay finite.
+TEST(HrlTrainer, RgbObservationsTrainThroughTheRgbEncoder) {
+  HrlTrainConfig c = tiny_train_config();
+  c.observations = model::VisionInput::kRgb;
+  c.rgb_size = 28;
+  HrlTrainer t(c);
+  ASSERT_EQ(t.policy().config().vision.input, model::VisionInput::kRgb);
+  ASSERT_EQ(t.policy().config().image_bytes(), 28 * 28 * 3);
+  AgentRng rng(3);
+  model::Arena arena;
+  OracleSkillExecutor oracle;
+  HrlEpisode ep = collect_episode(t.policy(), t.tokenizer(), t.level(), 42, t.actions(), oracle,
+                                  c.rollout, &rng, arena);
+  ASSERT_EQ(ep.images.size(), ep.history.media.size() * 28 * 28 * 3);
+  // The first image is the rendering of the level's first observation.
+  env::Env e;
+  t.level().reset(e, 42);
+  std::vector<uint8_t> obs0(kObservationBytes);
+  e.observe(obs0.data());
+  const std::vector<uint8_t> img0 = ObservationImages(t.policy().config()).of(obs0);
+  EXPECT_TRUE(std::equal(img0.begin(), img0.end(), ep.images.begin()));
+  compute_advantages(ep, 0.99f, 0.99f);
+  model::Adam adam(t.policy().params(), model::AdamConfig{});
+  HrlPpo ppo(t.policy(), adam, PpoConfig{}, t.actions().mask());
+  HrlEpisode* batch[] = {&ep};
+  const MinibatchStats s = ppo.update_minibatch(batch);
+  for (size_t k = 0; k < ep.logp_old.size(); ++k) EXPECT_NEAR(s.logp[0][k], ep.logp_old[k], 1e-4);
+  for (int i = 0; i < 2; ++i) {
+    const IterationStats it = t.iterate();
+    EXPECT_TRUE(std::isfinite(it.update.terms.loss));
+    EXPECT_GT(it.frames, 0);
+  }
+  EXPECT_GE(t.evaluate(2).return_mean, 0.0);
 }
 
 TEST(HrlTrainer, CheckpointRoundTripGivesTheSameNextIteration) {

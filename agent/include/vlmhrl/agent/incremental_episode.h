@@ -20,8 +20,9 @@ namespace vlmhrl::agent {
 
 // A finished subgoal as the model reads it, over bytes its caller owns (a served request's
 // observations are viewed, not copied): the executed text (DropNextTo names the carried
-// object), one pointer per post-action observation (147 bytes each; an abstract history
-// needs only the first and the last), the outcome.
+// object), one pointer per post-action observation (an image of the policy's kind: 147
+// symbolic bytes, or S x S x 3 RGB bytes; an abstract history needs only the first and the
+// last), the outcome. "image_bytes" below is that size (FlamingoConfig::image_bytes).
 struct SubgoalView {
   std::string_view text;
   std::vector<const uint8_t*> observations;
@@ -39,31 +40,31 @@ struct EpisodeView {
 // The same records owning their bytes: what a cache keeps and what tools and tests build.
 struct FinishedSubgoal {
   std::string text;
-  std::vector<uint8_t> observations;  // steps * 147 bytes, the post-action observations
+  std::vector<uint8_t> observations;  // steps * image_bytes, the post-action observations
   SubgoalOutcome outcome = SubgoalOutcome::kInProgress;
   bool operator==(const FinishedSubgoal&) const = default;
   // The bytes copied out of a view, and whether this record holds exactly the view's.
-  static FinishedSubgoal of(const SubgoalView& v);
-  bool same_as(const SubgoalView& v) const;
-  SubgoalView view() const;
+  static FinishedSubgoal of(const SubgoalView& v, int64_t image_bytes = kObservationBytes);
+  bool same_as(const SubgoalView& v, int64_t image_bytes = kObservationBytes) const;
+  SubgoalView view(int64_t image_bytes = kObservationBytes) const;
 };
 
 struct EpisodeRecord {
   std::string goal;
-  std::vector<uint8_t> initial_observation;  // 147 bytes
+  std::vector<uint8_t> initial_observation;  // image_bytes
   std::vector<FinishedSubgoal> subgoals;
-  // Throws std::invalid_argument for observations that are not 147 bytes each.
-  EpisodeView view() const;
+  // Throws std::invalid_argument for observations that are not image_bytes each.
+  EpisodeView view(int64_t image_bytes = kObservationBytes) const;
 };
 
 // Primitive steps of a finished subgoal: one post-action observation each.
-int steps_of(const FinishedSubgoal& s);
+int steps_of(const FinishedSubgoal& s, int64_t image_bytes = kObservationBytes);
 
 // The images of a history in attachment order: o_0, then each subgoal's selected
 // post-action observations (MediaRef), appended to `out`.
 void gather_images(const std::vector<MediaRef>& media, size_t begin, size_t end,
                    const uint8_t* initial_observation, std::span<const SubgoalView> subgoals,
-                   std::vector<uint8_t>& out);
+                   std::vector<uint8_t>& out, int64_t image_bytes = kObservationBytes);
 
 // What the model can still take after a history: its token and image capacity minus what the
 // history holds (negative when the history is beyond it).
@@ -78,7 +79,7 @@ class IncrementalEpisode {
                      HistoryMode mode, HistoryStyle style);
 
   // Forgets everything and starts the history with the goal and the first observation
-  // (147 bytes, copied).
+  // (image_bytes of the policy, copied). Observations are the policy's images throughout.
   void start(std::string goal, const uint8_t* initial_observation);
   // Appends a finished subgoal to the history (the model reads it at the next decision).
   void add(FinishedSubgoal subgoal);
@@ -105,6 +106,7 @@ class IncrementalEpisode {
   void refresh_views();
 
   const model::FlamingoPolicy& policy_;
+  int64_t image_bytes_;
   HistoryBuilder builder_;
   model::FlamingoEpisodeState state_;
   std::string goal_;

@@ -34,8 +34,9 @@ struct RolloutConfig {
 struct HrlEpisode {
   uint64_t env_seed = 0;
   std::string goal;
-  TokenizedHistory history;     // the final history (decision_positions has K or K+1 entries)
-  std::vector<uint8_t> images;  // history.media.size() * 147 bytes, in attachment order
+  TokenizedHistory history;  // the final history (decision_positions has K or K+1 entries)
+  // history.media.size() images of the policy's kind (ObservationImages), in attachment order
+  std::vector<uint8_t> images;
   // Per subgoal k = 0..K-1:
   std::vector<int32_t> subgoals;  // index into the task's set
   std::vector<int32_t> actions;   // actor output (ActionSpace::action)

@@ -53,6 +53,11 @@ struct HrlTrainConfig {
   // Our default: BatchNorm on running statistics (tracked during updates), so rollout and
   // update log-probabilities agree exactly; the authors used batch statistics.
   model::BnMode bn_mode = model::BnMode::kRunningStats;
+  // What the policy sees: the symbolic views (kSymbolic) or the agent's-eye view rendered as
+  // rgb_size x rgb_size RGB images (kRgb, through the RGB vision encoder; ObservationImages).
+  // The skills read the symbolic views either way.
+  model::VisionInput observations = model::VisionInput::kSymbolic;
+  int rgb_size = 56;
   // Images an episode's history may hold (the resampler's media position embeddings); 0: the
   // preset's. An episode that would need more is cut and counted (EvalStats::capacity_hits).
   int max_media = 0;
