@@ -13,11 +13,9 @@ namespace vlmhrl::agent {
 
 namespace {
 
-void validate(const EpisodeView& h, int64_t image_bytes) {
-  if (image_bytes != kObservationBytes)
-    throw std::invalid_argument("high-level agent: the policy reads " +
-                                std::to_string(image_bytes) +
-                                "-byte images; histories carry 147-byte symbolic views");
+// The views hold pointers; their bytes are the policy's images (image_bytes each), which the
+// caller checked (the server's observation_bytes.h).
+void validate(const EpisodeView& h) {
   if (!h.initial_observation)
     throw std::invalid_argument("high-level agent: the history has no initial observation");
   for (size_t i = 0; i < h.subgoals.size(); ++i) {
@@ -70,7 +68,7 @@ model::FlamingoOutputs HighLevelAgent::forward(const EpisodeView& view, HistoryM
                                                model::Arena& arena,
                                                TokenizedHistory* tokenized) const {
   const model::FlamingoConfig& mc = policy_->config();
-  validate(view, mc.image_bytes());
+  validate(view);
   HistoryBuilder b(*tokenizer_, mode, style_);
   b.start(view.goal);
   for (const SubgoalView& s : view.subgoals)
@@ -79,7 +77,8 @@ model::FlamingoOutputs HighLevelAgent::forward(const EpisodeView& view, HistoryM
   if (tokenized) *tokenized = h;
   check_capacity(mc, h);
   std::vector<uint8_t> images;
-  gather_images(h.media, 0, h.media.size(), view.initial_observation, view.subgoals, images);
+  gather_images(h.media, 0, h.media.size(), view.initial_observation, view.subgoals, images,
+                mc.image_bytes());
   std::vector<int32_t> index(h.media.size());
   for (size_t m = 0; m < index.size(); ++m) index[m] = static_cast<int32_t>(m);
   model::FlamingoEncodePass enc;
@@ -99,13 +98,14 @@ EpisodeCache::EpisodeCache(const HighLevelAgent& agent, HistoryMode mode)
 
 ProposalResult EpisodeCache::propose(const EpisodeView& view, bool greedy, uint64_t seed,
                                      model::Arena& scratch) {
-  validate(view, agent_.policy().config().image_bytes());
+  validate(view);
+  const int64_t bytes = agent_.policy().config().image_bytes();
   const std::vector<FinishedSubgoal>& done = episode_.subgoals();
   bool hit = started_ && view.goal == episode_.goal() &&
              std::memcmp(view.initial_observation, episode_.initial_observation().data(),
-                         kObservationBytes) == 0 &&
+                         static_cast<size_t>(bytes)) == 0 &&
              view.subgoals.size() >= done.size();
-  for (size_t i = 0; hit && i < done.size(); ++i) hit = done[i].same_as(view.subgoals[i]);
+  for (size_t i = 0; hit && i < done.size(); ++i) hit = done[i].same_as(view.subgoals[i], bytes);
   if (!hit) {
     episode_.start(std::string(view.goal), view.initial_observation);
     started_ = true;

@@ -28,6 +28,11 @@ std::vector<std::string> vocabulary_texts(int outputs) {
 nlohmann::json flamingo_forward_json(std::shared_ptr<const model::FlamingoPolicy> policy,
                                      std::shared_ptr<const model::BpeTokenizer> tokenizer,
                                      const nlohmann::json& input, HistoryMode default_mode) {
+  if (policy->config().image_bytes() != kObservationBytes)
+    throw std::invalid_argument(
+        "the policy reads " + std::to_string(policy->config().vision.rgb_size) + "x" +
+        std::to_string(policy->config().vision.rgb_size) +
+        " RGB images; history JSON carries symbolic views (serve it and send images)");
   const JsonHistory h = history_from_json(input);
   const int A = policy->config().heads.num_actions;
   const std::vector<std::string> vocabulary = vocabulary_texts(A);

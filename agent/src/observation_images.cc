@@ -8,6 +8,14 @@
 
 namespace vlmhrl::agent {
 
+std::vector<uint8_t> render_view(std::span<const uint8_t> observation, int side) {
+  if (observation.size() != static_cast<size_t>(kObservationBytes) || side < 7 || side % 7 != 0)
+    throw std::invalid_argument("render_view: " + std::to_string(observation.size()) +
+                                " bytes at side " + std::to_string(side) +
+                                " (147 bytes, a positive multiple of 7)");
+  return env::render_observation(observation, side / 7).rgb;
+}
+
 ObservationImages::ObservationImages(const model::FlamingoConfig& config)
     : rgb_(config.vision.input == model::VisionInput::kRgb),
       tile_(config.vision.rgb_size / 7),

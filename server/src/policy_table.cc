@@ -16,11 +16,23 @@ PolicyPtr PolicyTable::get(const std::string& task_name) const {
 
 void PolicyTable::validate(const SubgoalPolicy& policy, const TaskSpec& task) {
   auto spec = std::make_shared<const TaskSpec>(task);
+  // The probe's first observation is of a kind the policy reads: an empty grid, or a black
+  // image of the size it states.
+  Observation first;
+  const ObservationSpec reads = policy.observations();
+  if (!reads.symbolic && reads.images) {
+    first.kind = Observation::Kind::kImage;
+    const std::uint32_t w = reads.image_width ? reads.image_width : 56;
+    const std::uint32_t h = reads.image_height ? reads.image_height : 56;
+    first.image.width = static_cast<int>(w);
+    first.image.height = static_cast<int>(h);
+    first.image.rgb.assign(static_cast<std::size_t>(w) * h * 3, 0);
+  }
   std::vector<ProposalQuery> probe(2);
   for (std::size_t i = 0; i < probe.size(); ++i) {
     probe[i].task = spec;
     probe[i].history.goal = "probe";
-    probe[i].history.initial_observation.kind = Observation::Kind::kSymbolic;
+    probe[i].history.initial_observation = first;
     probe[i].seed = 1 + i;
     probe[i].greedy = i == 1;
     probe[i].episode_key = "probe/" + std::to_string(i);

@@ -24,3 +24,12 @@ if(TARGET vlmhrl-server AND TARGET vlmhrl)
                    ${CMAKE_BINARY_DIR})
   set_tests_properties(client_readme_by_hand PROPERTIES TIMEOUT 240 RESOURCE_LOCK port_50051)
 endif()
+
+# A robot with a camera against a policy trained on pixels, through the real binaries.
+if(TARGET vlmhrl-server AND TARGET vlmhrl AND TARGET vlmhrl-agent AND TARGET vlmhrl-train)
+  add_test(NAME client_camera_robot
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/camera_robot_test.sh $<TARGET_FILE:vlmhrl-train>
+                   $<TARGET_FILE:vlmhrl-server> $<TARGET_FILE:vlmhrl> $<TARGET_FILE:vlmhrl-agent>
+           WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
+  set_tests_properties(client_camera_robot PROPERTIES TIMEOUT 240)
+endif()

@@ -38,7 +38,7 @@ EpisodeResult run_episode(Shared& s, int index, agent::EpisodeVideo* video) {
   history.set_goal(e.mission());
   uint8_t obs0[agent::kObservationBytes];
   e.observe(obs0);
-  *history.mutable_initial_observation() = robot::symbolic_observation(obs0, e.agent_dir());
+  *history.mutable_initial_observation() = robot::observation(obs0, e.agent_dir(), s.format);
   v1::EpisodeStart start;
   *start.mutable_task() = s.task;
   start.set_goal(history.goal());
@@ -103,7 +103,7 @@ EpisodeResult run_episode(Shared& s, int index, agent::EpisodeVideo* video) {
     ++res.subgoals;
 
     v1::SubgoalRecord* rec = history.add_subgoals();
-    *rec = robot::subgoal_record(seq, sg, run, start_step, e.step_count(), e.agent_dir());
+    *rec = robot::subgoal_record(seq, sg, run, start_step, e.step_count(), e.agent_dir(), s.format);
     rec->set_skill(resp.skill());
     rec->set_policy_version(resp.policy_version());
     rec->set_log_prob(resp.log_prob());

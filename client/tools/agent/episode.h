@@ -14,6 +14,7 @@
 #include "vlmhrl/agent/pretrained_skills.h"
 #include "vlmhrl/agent/skills_api.h"
 #include "vlmhrl/client/client.h"
+#include "vlmhrl/robot/records.h"
 
 namespace vlmhrl::robot_tool {
 
@@ -38,6 +39,8 @@ struct Options {
   std::string ca_file, cert_file, key_file;
   int timeout_ms = 10000;
   bool quiet = false;
+  std::string observations = "symbolic";  // symbolic | png | raw (robot::ObservationFormat)
+  int image_size = 56;
 };
 
 struct EpisodeResult {
@@ -58,6 +61,7 @@ struct Shared {
   std::string run_id;
   v1::Task task;
   v1::HistoryMode mode;
+  robot::ObservationFormat format;
   std::mutex mu;
   std::ofstream ack;
   std::vector<double> latencies_ms;

@@ -85,10 +85,11 @@ int run(const Options& o) {
   client::Client cl(co, channel);
   auto stub = v1::SubgoalService::NewStub(channel);
 
-  Shared s{o,  cl, stub.get(), *level, o.run_id.empty() ? random_run_id() : o.run_id,
-           {}, {}, {},         {},     {}};
+  Shared s{o,  cl, stub.get(), *level, o.run_id.empty() ? random_run_id() : o.run_id, {}, {},
+           {}, {}, {},         {}};
   s.task.set_name(o.task.empty() ? o.level : o.task);
   s.mode = o.history == "full" ? v1::HISTORY_MODE_FULL : v1::HISTORY_MODE_ABSTRACT;
+  s.format = robot::ObservationFormat::parse(o.observations, o.image_size);
   if (!o.ack_log.empty()) s.ack.open(o.ack_log, std::ios::app);
   if (o.skills == "pretrained") {
 #ifdef VLMHRL_HAVE_SKILLS
@@ -237,6 +238,14 @@ int main(int argc, char** argv) {
   app.add_option("--cert", o.cert_file, "PEM client certificate, for a server that asks");
   app.add_option("--key", o.key_file, "PEM key of --cert");
   app.add_flag("--quiet", o.quiet, "no per-episode lines");
+  app.add_option("--observations", o.observations,
+                 "what the robot sends: symbolic (the 7x7x3 views) | png | raw (the views "
+                 "rendered as --image-size RGB images, as a camera robot sends its frames)")
+      ->capture_default_str()
+      ->check(CLI::IsMember({"symbolic", "png", "raw"}));
+  app.add_option("--image-size", o.image_size,
+                 "side of the images for png and raw (the server's ObservationSpec)")
+      ->capture_default_str();
   CLI11_PARSE(app, argc, argv);
   try {
     return run(o);

@@ -7,6 +7,7 @@
 #include "vlmhrl/agent/model_api.h"
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/base/atomic_file.h"
+#include "vlmhrl/server_app/observation_bytes.h"
 #include "vlmhrl/server_app/subgoal_text.h"
 
 namespace vlmhrl::server_app {
@@ -40,25 +41,19 @@ agent::SubgoalOutcome to_agent(server::SubgoalStatus s) {
   return agent::SubgoalOutcome::kInProgress;
 }
 
-const uint8_t* symbolic(const server::Observation& o, const std::string& where) {
-  if (o.kind != server::Observation::Kind::kSymbolic) {
-    throw std::invalid_argument(where +
-                                ": this task's policy reads BabyAI symbolic observations "
-                                "(SymbolicObservation, 147 bytes), not images (GetServerInfo "
-                                "lists what each task's policy reads)");
-  }
-  return o.grid.data();
-}
-
 // The model's view of a validated history, over the request's own bytes (nothing is copied);
-// throws std::invalid_argument for what the model cannot read (images, a subgoal without
-// observations). An abstract history reads only each subgoal's first and last observation,
-// so only those are viewed (the same view as a client that sends only those two). The view
-// lives as long as `h`.
-agent::EpisodeView to_view(const server::EpisodeHistory& h, agent::HistoryMode mode) {
+// throws std::invalid_argument for what the model cannot read (observations of the wrong
+// kind or size, a subgoal without observations). An abstract history reads only each subgoal's
+// first and last observation, so only those are viewed (the same view as a client that sends only
+// those two). The view lives as long as `h`.
+agent::EpisodeView to_view(const server::EpisodeHistory& h, agent::HistoryMode mode,
+                           const agent::FlamingoConfig& mc) {
+  const auto bytes = [&mc](const server::Observation& o, const std::string& where) {
+    return observation_bytes(o, mc, where);
+  };
   agent::EpisodeView v;
   v.goal = h.goal;
-  v.initial_observation = symbolic(h.initial_observation, "history.initial_observation");
+  v.initial_observation = bytes(h.initial_observation, "history.initial_observation");
   v.subgoals.reserve(h.subgoals.size());
   for (std::size_t i = 0; i < h.subgoals.size(); ++i) {
     const server::SubgoalRecord& r = h.subgoals[i];
@@ -68,13 +63,13 @@ agent::EpisodeView to_view(const server::EpisodeHistory& h, agent::HistoryMode m
     }
     agent::SubgoalView s{r.subgoal_text, {}, to_agent(r.status)};
     if (mode == agent::HistoryMode::kAbstract) {
-      s.observations.push_back(symbolic(r.observations.front(), where + ".observations"));
+      s.observations.push_back(bytes(r.observations.front(), where + ".observations"));
       if (r.observations.size() > 1)
-        s.observations.push_back(symbolic(r.observations.back(), where + ".observations"));
+        s.observations.push_back(bytes(r.observations.back(), where + ".observations"));
     } else {
       s.observations.reserve(r.observations.size());
       for (const server::Observation& o : r.observations)
-        s.observations.push_back(symbolic(o, where + ".observations"));
+        s.observations.push_back(bytes(o, where + ".observations"));
     }
     v.subgoals.push_back(std::move(s));
   }
@@ -117,15 +112,14 @@ FlamingoSubgoalPolicy::FlamingoSubgoalPolicy(std::shared_ptr<const agent::Flamin
   if (!policy_ || !tokenizer_) {
     throw std::invalid_argument("flamingo policy: a model and a tokenizer are required");
   }
-  if (policy_->config().image_bytes() != agent::kObservationBytes) {
-    throw std::invalid_argument("flamingo policy: the model reads " +
-                                std::to_string(policy_->config().image_bytes()) +
-                                "-byte images; the server serves 147-byte symbolic views");
-  }
 }
 
 std::string FlamingoSubgoalPolicy::describe() const {
   return "flamingo " + preset_ + " (" + origin_ + ", version " + std::to_string(version_) + ")";
+}
+
+server::ObservationSpec FlamingoSubgoalPolicy::observations() const {
+  return observation_spec(policy_->config());
 }
 
 server::ModelSummary FlamingoSubgoalPolicy::model() const {
@@ -271,7 +265,7 @@ server::Proposal FlamingoSubgoalPolicy::propose_one(const server::ProposalQuery&
   agent::ProposalResult r;
   try {
     const agent::HistoryMode mode = to_agent(q.history_mode);
-    const agent::EpisodeView view = to_view(q.history, mode);
+    const agent::EpisodeView view = to_view(q.history, mode, policy_->config());
     const agent::HighLevelAgent& agent = agent_for(*q.task);
     // One entry per (episode, history mode, subgoal set): the cached state depends on all
     // three. The entry belongs to this policy instance, so a newly published version starts

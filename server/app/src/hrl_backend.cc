@@ -13,6 +13,7 @@
 #include "vlmhrl/agent/rollout.h"
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/base/atomic_file.h"
+#include "vlmhrl/server_app/observation_bytes.h"
 
 namespace vlmhrl::server_app {
 namespace fs = std::filesystem;
@@ -123,12 +124,9 @@ agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
                                  const agent::FlamingoPolicy& policy,
                                  const agent::BpeTokenizer& tokenizer,
                                  const agent::ActionSpace& actions, float reward_scale) {
-  const auto symbolic = [](const server::Observation& o) {
-    if (o.kind != server::Observation::Kind::kSymbolic) {
-      throw std::invalid_argument(
-          "the episode holds camera images; the model reads symbolic views");
-    }
-    return o.grid.data();
+  const agent::FlamingoConfig& mc = policy.config();
+  const auto bytes = [&mc](const server::Observation& o) {
+    return observation_bytes(o, mc, "a reported observation");
   };
   agent::HrlEpisode ep;
   ep.goal = r.history.goal;
@@ -143,7 +141,7 @@ agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
       throw std::invalid_argument("subgoal id outside the task's set");
     }
     agent::SubgoalView view;
-    for (const server::Observation& o : rec.observations) view.observations.push_back(symbolic(o));
+    for (const server::Observation& o : rec.observations) view.observations.push_back(bytes(o));
     const int steps = static_cast<int>(rec.observations.size());
     const agent::SubgoalOutcome outcome =
         rec.status == server::SubgoalStatus::kSuccess   ? agent::SubgoalOutcome::kSuccess
@@ -164,10 +162,9 @@ agent::HrlEpisode to_hrl_episode(const server::ReportedEpisode& r,
   }
   if (ep.subgoals.empty()) throw std::invalid_argument("no subgoals");
   ep.history = builder.history();
-  const agent::FlamingoConfig& mc = policy.config();
   agent::check_capacity(mc, ep.history);
   agent::gather_images(ep.history.media, 0, ep.history.media.size(),
-                       symbolic(r.history.initial_observation), views, ep.images);
+                       bytes(r.history.initial_observation), views, ep.images, mc.image_bytes());
   ep.success = ep.raw_return > 0.0;
   return ep;
 }
@@ -187,11 +184,19 @@ server::TrainResult HrlTrainingBackend::run_reported(const server::TrainConfig& 
   agent::HrlTrainConfig c;
   c.lm_preset = config.lm_preset;
   c.lm_mode = to_model(config.lm_mode);
-  std::shared_ptr<agent::FlamingoPolicy> policy(
-      agent::FlamingoPolicy::create(agent::hrl_model_config(c), "", config.seed));
   const fs::path dir = config.checkpoint_dir;
   fs::create_directories(dir);
   const fs::path latest = dir / "policy.safetensors";
+  // What the weights it starts from read (a policy trained on pixels learns from images).
+  const fs::path from = fs::exists(latest) ? latest : fs::path(config.init_checkpoint);
+  if (!from.empty()) {
+    const agent::FlamingoConfig fc =
+        agent::FlamingoPolicy::config_from_checkpoint(agent::SafetensorsFile::open(from));
+    c.observations = fc.vision.input;
+    c.rgb_size = fc.vision.rgb_size;
+  }
+  std::shared_ptr<agent::FlamingoPolicy> policy(
+      agent::FlamingoPolicy::create(agent::hrl_model_config(c), "", config.seed));
   std::string start = "fresh weights (seed " + std::to_string(config.seed) + ")";
   if (fs::exists(latest)) {
     policy->load(agent::SafetensorsFile::open(latest));

@@ -7,7 +7,9 @@
 #include <thread>
 
 #include "../test_support.h"
+#include "vlmhrl/agent/observation_images.h"
 #include "vlmhrl/agent/skill_executor.h"
+#include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/server/policy_table.h"
 #include "vlmhrl/server/task_registry.h"
@@ -140,6 +142,71 @@ TEST(FlamingoPolicy, CachedAnswersEqualStatelessAnswers) {
   EXPECT_EQ(hits, checked - 4);
   EXPECT_EQ(plain.cache_stats().entries, 0U);
   EXPECT_GT(plain.cache_stats().bypassed, 0U);
+}
+
+// A policy trained on pixels serves histories of RGB images at its size (the wire's
+// EncodedImage, decoded): cached answers equal stateless ones, GetServerInfo says what it
+// reads, and symbolic views or images of another size are refused naming what it reads.
+server::Observation image_of(const server::Observation& symbolic,
+                             const agent::ObservationImages& im, int side) {
+  server::Observation o;
+  o.kind = server::Observation::Kind::kImage;
+  o.image.width = o.image.height = side;
+  o.image.rgb = im.of(symbolic.grid);
+  return o;
+}
+
+EpisodeHistory as_images(const EpisodeHistory& h, const agent::ObservationImages& im, int side) {
+  EpisodeHistory out = h;
+  out.initial_observation = image_of(h.initial_observation, im, side);
+  for (server::SubgoalRecord& r : out.subgoals)
+    for (server::Observation& o : r.observations) o = image_of(o, im, side);
+  return out;
+}
+
+TEST(FlamingoPolicy, AnRgbPolicyServesImagesOfItsSize) {
+  agent::HrlTrainConfig c;
+  c.observations = agent::VisionInput::kRgb;
+  c.rgb_size = 56;
+  const std::shared_ptr<const model::FlamingoPolicy> rgb(
+      model::FlamingoPolicy::create(agent::hrl_model_config(c), "", 7));
+  const agent::ObservationImages im(rgb->config());
+  EpisodeCacheOptions on;
+  on.max_episodes = 4;
+  EpisodeCacheOptions off;
+  off.max_bytes = 0;
+  FlamingoSubgoalPolicy cached(rgb, shared_tokenizer(), 2, "small", "test", on);
+  FlamingoSubgoalPolicy plain(rgb, shared_tokenizer(), 2, "small", "test", off);
+  const server::ObservationSpec spec = cached.observations();
+  EXPECT_FALSE(spec.symbolic);
+  EXPECT_TRUE(spec.images);
+  EXPECT_EQ(spec.image_width, 56u);
+  EXPECT_EQ(spec.image_height, 56u);
+  const std::string level = "DiscoverHiddenBallBlueBoxR2";
+  EpisodeHistory h;
+  for (uint64_t seed = 11; seed < 60 && h.subgoals.size() < 3; ++seed) h = simulate(level, seed, 4);
+  ASSERT_GE(h.subgoals.size(), 3U);
+  const EpisodeHistory pixels = as_images(h, im, 56);
+  int hits = 0;
+  for (size_t n = 0; n <= pixels.subgoals.size(); ++n) {
+    const auto a = cached.propose_batch({query(level, prefix(pixels, n), "rgb", true, 1)})[0];
+    const auto b = plain.propose_batch({query(level, prefix(pixels, n), "rgb", true, 1)})[0];
+    expect_same(a, b, "n=" + std::to_string(n));
+    hits += a.cache_hit ? 1 : 0;
+  }
+  EXPECT_EQ(hits, static_cast<int>(pixels.subgoals.size()));
+  const auto symbolic = cached.propose_batch({query(level, h, "", true, 1)})[0];
+  EXPECT_NE(symbolic.rejected.find("56x56 RGB images"), std::string::npos) << symbolic.rejected;
+  EpisodeHistory small = pixels;
+  small.subgoals[1].observations.back().image.width = 28;
+  small.subgoals[1].observations.back().image.height = 28;
+  small.subgoals[1].observations.back().image.rgb.resize(28 * 28 * 3);
+  const auto wrong = cached.propose_batch({query(level, small, "", true, 1)})[0];
+  EXPECT_NE(wrong.rejected.find("an image of 28x28"), std::string::npos) << wrong.rejected;
+  // The symbolic policy refuses the images, naming what it reads.
+  FlamingoSubgoalPolicy grid(shared_model(), shared_tokenizer(), 1, "small", "test", on);
+  const auto refused = grid.propose_batch({query(level, pixels, "", true, 1)})[0];
+  EXPECT_NE(refused.rejected.find("symbolic observations"), std::string::npos) << refused.rejected;
 }
 
 // An abstract history reads each subgoal's first and last observation only: a client that

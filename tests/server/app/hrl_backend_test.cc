@@ -9,7 +9,9 @@
 #include <thread>
 
 #include "../test_support.h"
+#include "vlmhrl/agent/observation_images.h"
 #include "vlmhrl/agent/skill_executor.h"
+#include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/env/levels.h"
 #include "vlmhrl/server/job_manager.h"
 #include "vlmhrl/server/policy_table.h"
@@ -27,11 +29,21 @@ std::shared_ptr<const model::BpeTokenizer> tokenizer() {
   return t;
 }
 
-server::ServerComponents components() {
+// An untrained small policy that reads 56x56 RGB images.
+std::shared_ptr<const model::FlamingoPolicy> untrained_rgb() {
+  agent::HrlTrainConfig c;
+  c.observations = agent::VisionInput::kRgb;
+  c.rgb_size = 56;
+  return std::shared_ptr<const model::FlamingoPolicy>(
+      model::FlamingoPolicy::create(agent::hrl_model_config(c), "", 1));
+}
+
+server::ServerComponents components(bool rgb = false) {
   server::ServerComponents c;
-  c.make_policy = [](std::uint64_t version) -> server::PolicyPtr {
-    return std::make_shared<FlamingoSubgoalPolicy>(make_untrained_flamingo("small", 1), tokenizer(),
-                                                   version, "small", "untrained");
+  c.make_policy = [rgb](std::uint64_t version) -> server::PolicyPtr {
+    return std::make_shared<FlamingoSubgoalPolicy>(
+        rgb ? untrained_rgb() : make_untrained_flamingo("small", 1), tokenizer(), version, "small",
+        "untrained");
   };
   c.backends[server::TrainTarget::kHighLevel] = std::make_shared<HrlTrainingBackend>(tokenizer());
   c.unavailable[server::TrainTarget::kSkill] = "not served yet: no skill backend";
@@ -126,10 +138,24 @@ v1::Observation obs_proto(const uint8_t* bytes) {
   return o;
 }
 
+// What a robot with a camera sends: the view rendered at 56x56, as raw RGB bytes.
+v1::Observation image_proto(const uint8_t* bytes) {
+  static const agent::ObservationImages images(untrained_rgb()->config());
+  const std::vector<uint8_t> rgb = images.of(std::span<const uint8_t>(bytes, 147));
+  v1::Observation o;
+  v1::EncodedImage* im = o.mutable_image();
+  im->set_data(reinterpret_cast<const char*>(rgb.data()), rgb.size());
+  im->set_encoding(v1::IMAGE_ENCODING_RAW_RGB);
+  im->set_width(56);
+  im->set_height(56);
+  return o;
+}
+
 // One episode played as vlmhrl-agent plays it: propose, run the oracle skill, report.
 // Returns the number of reports acknowledged.
 int play_episode(Running& r, const std::string& run_id, const std::string& episode_id,
-                 std::uint64_t seed, bool training) {
+                 std::uint64_t seed, bool training,
+                 v1::Observation (*make_obs)(const uint8_t*) = obs_proto) {
   auto level = env::make_level(testing::kTask);
   env::Env e;
   level->reset(e, seed);
@@ -137,7 +163,7 @@ int play_episode(Running& r, const std::string& run_id, const std::string& episo
   h.set_goal(e.mission());
   uint8_t o0[147];
   e.observe(o0);
-  *h.mutable_initial_observation() = obs_proto(o0);
+  *h.mutable_initial_observation() = make_obs(o0);
   agent::OracleSkillExecutor oracle;
   int previous = -1, acked = 0;
   double ret = 0.0;
@@ -166,7 +192,7 @@ int play_episode(Running& r, const std::string& run_id, const std::string& episo
     rec->set_subgoal_text(run.text);
     rec->set_skill(resp.skill());
     for (int k = 0; k < run.steps; ++k)
-      *rec->add_observations() = obs_proto(&run.observations[k * 147]);
+      *rec->add_observations() = make_obs(&run.observations[k * 147]);
     rec->set_status(run.outcome == agent::SubgoalOutcome::kSuccess ? v1::SUBGOAL_STATUS_SUCCESS
                     : run.outcome == agent::SubgoalOutcome::kFailure
                         ? v1::SUBGOAL_STATUS_FAILURE
@@ -255,6 +281,40 @@ TEST(HrlBackend, ReportedJobLearnsFromTheAgentsReports) {
       const auto x = a.values(id), y = b.values(id);
       ASSERT_TRUE(std::equal(x.begin(), x.end(), y.begin(), y.end())) << a.info(id).name;
     }
+  }
+  std::filesystem::remove_all(dir);
+}
+
+// A served policy that reads images learns from robots that report camera frames alone.
+TEST(HrlBackend, AReportedJobOnPixelsLearnsFromImageReports) {
+  const auto dir = testing::temp_dir("hrl-backend-reported-rgb");
+  {
+    Running r(config(dir), components(/*rgb=*/true));
+    v1::TrainRequest req = small_job(v1::EXPERIENCE_SOURCE_REPORTED);
+    grpc::ClientContext ctx;
+    set_deadline(ctx);
+    v1::TrainJob job;
+    ASSERT_TRUE(r.training->Train(&ctx, req, &job).ok());
+    for (int waited = 0;
+         waited < 100 && r.server->jobs().get(job.id())->state() != v1::JOB_STATE_RUNNING;
+         ++waited) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    for (int episodes = 0; episodes < 60; ++episodes) {
+      if (r.server->jobs().get(job.id())->state() >= v1::JOB_STATE_SUCCEEDED) break;
+      EXPECT_GT(play_episode(r, "run-rgb", "ep-" + std::to_string(episodes), 100 + episodes, true,
+                             image_proto),
+                0);
+    }
+    const v1::TrainJob done = testing::wait_job_end(r, job.id(), 60000);
+    ASSERT_EQ(done.state(), v1::JOB_STATE_SUCCEEDED) << done.error();
+    EXPECT_GE(done.progress().frames(), 150U);
+    EXPECT_GE(done.progress().policy_version(), 2U);
+    const auto trained = model::FlamingoPolicy::from_checkpoint(done.checkpoint());
+    EXPECT_EQ(trained->config().vision.input, agent::VisionInput::kRgb);
+    // The published policy still answers camera frames.
+    EXPECT_GT(play_episode(r, "run-rgb", "after", 7, false, image_proto), 0);
   }
   std::filesystem::remove_all(dir);
 }

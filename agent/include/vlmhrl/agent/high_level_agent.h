@@ -54,7 +54,7 @@ class HighLevelAgent {
                          uint64_t seed) const;
   ProposalResult propose(const EpisodeRecord& history, HistoryMode mode, bool greedy,
                          uint64_t seed) const {
-    return propose(history.view(), mode, greedy, seed);
+    return propose(history.view(policy_->config().image_bytes()), mode, greedy, seed);
   }
   // propose()'s forward without the choice: the actor row (logits and log-probabilities over
   // every actor output, the task's mask applied) and the value at the history's last decision,
@@ -89,7 +89,7 @@ class EpisodeCache {
                          model::Arena& scratch);
   ProposalResult propose(const EpisodeRecord& history, bool greedy, uint64_t seed,
                          model::Arena& scratch) {
-    return propose(history.view(), greedy, seed, scratch);
+    return propose(history.view(agent_.policy().config().image_bytes()), greedy, seed, scratch);
   }
   int cached_subgoals() const { return static_cast<int>(episode_.subgoals().size()); }
   // Bytes the cached state holds: the LM's and the images' keys/values and the history kept

@@ -83,7 +83,7 @@ class IncrementalEpisode {
   void start(std::string goal, const uint8_t* initial_observation);
   // Appends a finished subgoal to the history (the model reads it at the next decision).
   void add(FinishedSubgoal subgoal);
-  void add(const SubgoalView& subgoal) { add(FinishedSubgoal::of(subgoal)); }
+  void add(const SubgoalView& subgoal) { add(FinishedSubgoal::of(subgoal, image_bytes_)); }
   // The decision after everything added so far: runs only the tokens and images added since
   // the previous decision through the model. The outputs (the actor row with `action_mask`
   // applied, and the value) live in `arena`. Throws CapacityExceeded (capacity.h) when the

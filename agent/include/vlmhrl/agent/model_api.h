@@ -21,5 +21,6 @@ using model::FlamingoConfig;
 using model::FlamingoPolicy;
 using model::LmMode;
 using model::SafetensorsFile;
+using model::VisionInput;
 
 }  // namespace vlmhrl::agent

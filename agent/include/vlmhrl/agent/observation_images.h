@@ -13,6 +13,9 @@
 
 namespace vlmhrl::agent {
 
+// One 147-byte symbolic view as a side x side RGB image (side a multiple of 7), row-major.
+std::vector<uint8_t> render_view(std::span<const uint8_t> observation, int side);
+
 class ObservationImages {
  public:
   explicit ObservationImages(const model::FlamingoConfig& config);

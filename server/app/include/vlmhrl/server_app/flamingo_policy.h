@@ -51,8 +51,9 @@ class FlamingoSubgoalPolicy final : public server::SubgoalPolicy {
   std::uint64_t version() const override { return version_; }
   std::string describe() const override;
   server::ModelSummary model() const override;
-  // BabyAI symbolic grids only: the vision encoder embeds the 7x7x3 symbolic view.
-  server::ObservationSpec observations() const override { return {true, false, 0, 0}; }
+  // Symbolic grids (the vision encoder embeds the 7x7x3 view), or RGB images of exactly the
+  // policy's side for a policy trained on pixels (observation_bytes.h).
+  server::ObservationSpec observations() const override;
 
   CacheStats cache_stats() const override;
   void end_episode(const std::string& episode_key) const override;
