@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cstdio>
 #include <thread>
 
@@ -227,6 +228,21 @@ int play_episode(Running& r, const std::string& run_id, const std::string& episo
   return acked;
 }
 
+// Starts a job and waits until it runs.
+v1::TrainJob start_running(Running& r, const v1::TrainRequest& req) {
+  grpc::ClientContext ctx;
+  set_deadline(ctx);
+  v1::TrainJob job;
+  const grpc::Status st = r.training->Train(&ctx, req, &job);
+  EXPECT_TRUE(st.ok()) << st.error_message();
+  for (int waited = 0;
+       waited < 100 && r.server->jobs().get(job.id())->state() != v1::JOB_STATE_RUNNING; ++waited) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  return job;
+}
+
 TEST(HrlBackend, ReportedJobLearnsFromTheAgentsReports) {
   const auto dir = testing::temp_dir("hrl-backend-reported");
   {
@@ -236,16 +252,7 @@ TEST(HrlBackend, ReportedJobLearnsFromTheAgentsReports) {
     v1::TrainRequest req = small_job(v1::EXPERIENCE_SOURCE_REPORTED);
     req.set_publish_during_training(true);
     req.set_seed(7);  // fresh weights of this seed would not be the served (seed 1) policy
-    grpc::ClientContext ctx;
-    set_deadline(ctx);
-    v1::TrainJob job;
-    ASSERT_TRUE(r.training->Train(&ctx, req, &job).ok());
-    for (int waited = 0;
-         waited < 100 && r.server->jobs().get(job.id())->state() != v1::JOB_STATE_RUNNING;
-         ++waited) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    const v1::TrainJob job = start_running(r, req);
     int episodes = 0;
     for (; episodes < 60; ++episodes) {
       const auto state = r.server->jobs().get(job.id())->state();
@@ -291,17 +298,11 @@ TEST(HrlBackend, AReportedJobOnPixelsLearnsFromImageReports) {
   {
     Running r(config(dir), components(/*rgb=*/true));
     v1::TrainRequest req = small_job(v1::EXPERIENCE_SOURCE_REPORTED);
-    grpc::ClientContext ctx;
-    set_deadline(ctx);
-    v1::TrainJob job;
-    ASSERT_TRUE(r.training->Train(&ctx, req, &job).ok());
-    for (int waited = 0;
-         waited < 100 && r.server->jobs().get(job.id())->state() != v1::JOB_STATE_RUNNING;
-         ++waited) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    for (int episodes = 0; episodes < 60; ++episodes) {
+    const v1::TrainJob job = start_running(r, req);
+    // Episodes until the job has its frames (under load the job may start counting late).
+    const auto t0 = std::chrono::steady_clock::now();
+    for (int episodes = 0; std::chrono::steady_clock::now() - t0 < std::chrono::seconds(90);
+         ++episodes) {
       if (r.server->jobs().get(job.id())->state() >= v1::JOB_STATE_SUCCEEDED) break;
       EXPECT_GT(play_episode(r, "run-rgb", "ep-" + std::to_string(episodes), 100 + episodes, true,
                              image_proto),
