@@ -437,6 +437,8 @@ void HrlPpo::sum_gradients() {
 }
 
 UpdateStats HrlPpo::update(std::vector<HrlEpisode>& episodes, AgentRng& rng) {
+  if (comm_ && comm_->size() > 1)
+    throw std::logic_error("ppo: update() is one process's; with several use update_shared()");
   std::vector<int> positions(episodes.size());
   for (size_t i = 0; i < positions.size(); ++i) positions[i] = static_cast<int>(i);
   return update_shared(episodes, positions, static_cast<int>(episodes.size()), rng);

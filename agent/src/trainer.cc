@@ -1,6 +1,7 @@
 #include "vlmhrl/agent/trainer.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -204,10 +205,16 @@ uint64_t HrlTrainer::state_checksum() const {
   return h.value();
 }
 
-void HrlTrainer::check_processes_agree() {
-  base::require_same_everywhere(
-      *comm_, state_checksum(),
-      "hrl trainer: the training state at iteration " + std::to_string(iterations_));
+void HrlTrainer::check_processes_agree(const std::string& when) {
+  if (comm_->size() == 1) return;
+  base::Fnv1a h;
+  const int64_t counters[5] = {frames_, iterations_, episodes_, next_eval_frames_, capacity_hits_};
+  h.add(counters, sizeof(counters));
+  const std::array<uint64_t, 4> rng = rng_.state();
+  h.add(rng.data(), sizeof(rng));
+  const uint64_t state = state_checksum();
+  h.add(&state, sizeof(state));
+  base::require_same_everywhere(*comm_, h.value(), "hrl trainer: the training state " + when);
 }
 
 void HrlTrainer::save_checkpoint(const fs::path& dir) {
@@ -331,7 +338,7 @@ EvalStats HrlTrainer::run(const std::atomic<bool>* cancel, HrlProgressListener* 
     base::write_file_atomically(csv_path, kept);
   }
   auto checkpoint = [&]() {
-    check_processes_agree();
+    check_processes_agree("at iteration " + std::to_string(iterations_));
     if (!files) return;
     const std::string name = "iter-" + std::to_string(iterations_);
     const fs::path tmp = ckdir / (name + ".tmp"), dst = ckdir / name;
@@ -408,6 +415,10 @@ EvalStats HrlTrainer::run(const std::atomic<bool>* cancel, HrlProgressListener* 
     comm_->sum(f);
     return std::pair<bool, bool>(f[0] > 0.0, f[1] > 0.0);
   };
+  // Every process must start from the same state (a resumed run: an output folder they all
+  // see).
+  check_processes_agree("at the start (iteration " + std::to_string(iterations_) +
+                        "; is the output folder shared by every process?)");
   bool stop = agree(false).second;
   while (frames_ < config_.frames && !stop) {
     HrlProgress p;

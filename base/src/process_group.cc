@@ -1,5 +1,6 @@
 #include "vlmhrl/base/process_group.h"
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 
@@ -16,11 +17,17 @@ bool started_by_mpi_launcher() {
   return false;
 }
 
-// The launcher's process count, 0 when it does not say.
-long launched_processes() {
-  for (const char* v : {"OMPI_COMM_WORLD_SIZE", "PMI_SIZE"})
-    if (const char* n = std::getenv(v)) return std::strtol(n, nullptr, 10);
-  return 0;
+long number_in(const char* variable) {
+  const char* n = std::getenv(variable);
+  return n ? std::strtol(n, nullptr, 10) : 0;
+}
+
+// Whether the launcher started more than one process: its size says so, or this process's
+// rank is not 0 (PMIx states only the rank).
+bool several_processes() {
+  return std::max(number_in("OMPI_COMM_WORLD_SIZE"), number_in("PMI_SIZE")) > 1 ||
+         std::max({number_in("OMPI_COMM_WORLD_RANK"), number_in("PMI_RANK"),
+                   number_in("PMIX_RANK")}) > 0;
 }
 
 }  // namespace
@@ -28,13 +35,13 @@ long launched_processes() {
 std::shared_ptr<Communicator> process_group(int* argc, char*** argv) {
   if (mpi_built() && started_by_mpi_launcher()) return detail::mpi_world(argc, argv);
   // Several copies of a binary without MPI would each train the whole run into the same files.
-  if (!mpi_built() && started_by_mpi_launcher() && launched_processes() > 1) {
+  if (!mpi_built() && started_by_mpi_launcher() && several_processes()) {
     std::fprintf(
         stderr,
-        "%s: started as one of %ld processes, but built without MPI (VLMHRL_MPI=OFF): "
-        "install libopenmpi-dev and rebuild, or run it without mpirun\n",
-        argv != nullptr && *argv != nullptr && (*argv)[0] != nullptr ? (*argv)[0] : "vlmhrl",
-        launched_processes());
+        "%s: started as one of several processes, but built without MPI "
+        "(VLMHRL_MPI=OFF): install libopenmpi-dev and rebuild, or run it as one "
+        "process\n",
+        argv != nullptr && *argv != nullptr && (*argv)[0] != nullptr ? (*argv)[0] : "vlmhrl");
     std::exit(2);
   }
   return single_process();

@@ -85,6 +85,7 @@ int run_training(const TrainJob& job) {
   double wall = 0.0, best_success = -1.0, best_return = 0.0;
   int64_t best_frames = 0;
   std::string status = "training";
+  bool finished = false;
   if (fs::exists(state_path)) {
     const Metadata m = load_checkpoint(state_path, model, vocab, &trainer.adam());
     const auto frames = static_cast<int64_t>(meta_double(m, "frames", 0));
@@ -104,9 +105,22 @@ int run_training(const TrainJob& job) {
         (job.target_success > 0.0 ? best_success >= job.target_success : frames >= job.frames)) {
       if (root)
         std::fprintf(stderr, "[%s] already finished: %s\n", job.name.c_str(), final_path.c_str());
-      return 0;
+      finished = true;
     }
   }
+  // Every process must have resumed the same state (an output folder they all see).
+  if (comm->size() > 1) {
+    base::Fnv1a h;
+    const int64_t counters[2] = {trainer.frames(), trainer.updates()};
+    h.add(counters, sizeof(counters));
+    h.add(status.data(), status.size());
+    const uint64_t state = state_checksum(model, trainer.adam());
+    h.add(&state, sizeof(state));
+    require_same_everywhere(*comm, h.value(),
+                            job.name + ": the state resumed from " + state_path.string() +
+                                " (is the output folder shared by every process?)");
+  }
+  if (finished) return 0;
   // The best confirmation so far lives in its file's metadata, so it survives restarts.
   double best_confirmed =
       fs::exists(confirmed_path)
@@ -136,9 +150,10 @@ int run_training(const TrainJob& job) {
     return m;
   };
   auto save_state = [&]() {
-    require_same_everywhere(
-        *comm, state_checksum(model, trainer.adam()),
-        job.name + ": the training state at update " + std::to_string(trainer.updates()));
+    if (comm->size() > 1)
+      require_same_everywhere(
+          *comm, state_checksum(model, trainer.adam()),
+          job.name + ": the training state at update " + std::to_string(trainer.updates()));
     if (!root) return;
     Metadata m = base_meta();
     m["status"] = status;

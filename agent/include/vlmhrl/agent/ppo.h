@@ -143,6 +143,7 @@ class HrlPpo {
   // process alone.
   MinibatchStats update_minibatch(std::span<HrlEpisode* const> episodes);
   // K epochs over the episodes: shuffle (rng), split into floor(N/M) minibatches, step each.
+  // One process's: throws std::logic_error when built with several processes.
   UpdateStats update(std::vector<HrlEpisode>& episodes, AgentRng& rng);
   // The same over an iteration's `total` episodes spread over the processes: `mine` holds this
   // process's, mine[i] at position positions[i] of the iteration, and every process calls it

@@ -169,8 +169,9 @@ class HrlTrainer {
       const std::filesystem::path& scratch_file);
 
  private:
-  // Compares state_checksum() over the processes; throws on every process when they differ.
-  void check_processes_agree();
+  // Compares the counters, the generator and state_checksum() over the processes; throws on
+  // every process, naming `when`, when they differ.
+  void check_processes_agree(const std::string& when);
 
   HrlTrainConfig config_;
   std::shared_ptr<base::Communicator> comm_;
