@@ -71,7 +71,10 @@ HrlEpisode collect_episode(model::FlamingoPolicy& policy, const model::BpeTokeni
     ep.steps.push_back(run.steps);
     ep.outcomes.push_back(run.outcome);
     ep.frames += run.steps;
-    episode.add({std::move(run.text), images.of(run.observations), run.outcome});
+    // A symbolic policy reads the observations themselves: no copy.
+    episode.add({std::move(run.text),
+                 images.renders() ? images.of(run.observations) : std::move(run.observations),
+                 run.outcome});
     if (run.episode_done) break;
   }
   ep.success = ep.raw_return > 0.0;

@@ -20,6 +20,8 @@ class ObservationImages {
  public:
   explicit ObservationImages(const model::FlamingoConfig& config);
   int64_t image_bytes() const { return image_bytes_; }
+  // Whether of() renders (an RGB policy); otherwise the observations are the images.
+  bool renders() const { return rgb_; }
   // n * 147 bytes of observations -> n * image_bytes() bytes of images.
   std::vector<uint8_t> of(std::span<const uint8_t> observations) const;
 
