@@ -6,6 +6,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "task_json.h"
 #include "vlmhrl/server/task_registry.h"
 
 namespace vlmhrl::server {
@@ -132,33 +133,41 @@ void apply_config_json(const std::string& json_text, ServerConfig& c) {
     } else if (key == "log_level") {
       read_string(v, key, c.log_level);
     } else if (key == "tasks") {
-      if (!v.is_object()) {
-        throw std::invalid_argument("config.tasks: expected an object of task name -> subgoals");
+      c.tasks = tasks_from_json(v, "config.tasks");
+    } else if (key == "task_files") {
+      if (!v.is_array()) throw std::invalid_argument("config.task_files: expected a list of paths");
+      c.task_files.clear();
+      for (std::size_t i = 0; i < v.size(); ++i) {
+        c.task_files.emplace_back();
+        read_string(v[i], key + "[" + std::to_string(i) + "]", c.task_files.back());
       }
-      std::vector<TaskSpec> tasks;
-      for (const auto& [name, list] : v.items()) {
-        const std::string where = "config.tasks." + name;
-        if (!list.is_array()) throw std::invalid_argument(where + ": expected a list");
-        TaskSpec t;
-        t.name = name;
-        for (std::size_t i = 0; i < list.size(); ++i) {
-          const json& e = list[i];
-          const std::string at = where + "[" + std::to_string(i) + "]";
-          if (!e.is_object() || !e.contains("text") || !e.contains("skill") || e.size() != 2) {
-            throw std::invalid_argument(at + ": expected {\"text\": ..., \"skill\": ...}");
-          }
-          SubgoalSpec s;
-          read_string(e["text"], at.substr(7) + ".text", s.text);
-          read_string(e["skill"], at.substr(7) + ".skill", s.skill);
-          t.subgoals.push_back(std::move(s));
-        }
-        tasks.push_back(std::move(t));
-      }
-      c.tasks = std::move(tasks);
     } else {
       throw std::invalid_argument("config: unknown key \"" + key + "\"");
     }
   }
+}
+
+std::vector<TaskSpec> load_task_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw std::invalid_argument("task file " + path + ": cannot read it");
+  json j;
+  try {
+    j = json::parse(in);
+  } catch (const json::exception& e) {
+    throw std::invalid_argument("task file " + path + ": not valid JSON: " + e.what());
+  }
+  if (!j.is_object() || !j.contains("tasks") || j.size() != 1) {
+    throw std::invalid_argument("task file " + path + ": expected {\"tasks\": {...}}");
+  }
+  return tasks_from_json(j["tasks"], path + ": tasks");
+}
+
+std::vector<TaskSpec> resolved_tasks(const ServerConfig& config) {
+  std::vector<TaskSpec> all = config.tasks;
+  for (const std::string& f : config.task_files) {
+    for (TaskSpec& t : load_task_file(f)) all.push_back(std::move(t));
+  }
+  return all;
 }
 
 void apply_config_file(const std::string& path, ServerConfig& config) {
@@ -207,13 +216,8 @@ std::string config_to_json(const ServerConfig& c) {
   j["max_train_jobs"] = c.max_train_jobs;
   j["shutdown_grace_ms"] = c.shutdown_grace_ms;
   j["log_level"] = c.log_level;
-  json tasks = json::object();
-  for (const TaskSpec& t : c.tasks) {
-    json list = json::array();
-    for (const SubgoalSpec& s : t.subgoals) list.push_back({{"text", s.text}, {"skill", s.skill}});
-    tasks[t.name] = list;
-  }
-  j["tasks"] = tasks;
+  j["tasks"] = tasks_to_json(c.tasks);
+  j["task_files"] = c.task_files;
   return j.dump(2);
 }
 
@@ -268,7 +272,7 @@ void validate_config(const ServerConfig& c) {
               c.log_level == "warn" || c.log_level == "error" || c.log_level == "critical" ||
               c.log_level == "off",
           "log_level: \"" + c.log_level + "\" is not a spdlog level");
-  TaskRegistry check(c.tasks);  // throws on inconsistent task sets
+  TaskRegistry check(resolved_tasks(c));  // throws on inconsistent task sets
   (void)check;
 }
 

@@ -304,6 +304,34 @@ HistoryMode history_mode_from_proto(const std::string& field, int mode, HistoryM
   }
 }
 
+v1::HistoryMode history_mode_to_proto(HistoryMode mode) {
+  return mode == HistoryMode::kFull ? v1::HISTORY_MODE_FULL : v1::HISTORY_MODE_ABSTRACT;
+}
+
+HistoryMode task_history_mode(const std::string& field, int mode, const TaskSpec& task,
+                              HistoryMode fallback) {
+  if (!task.history_mode) return history_mode_from_proto(field, mode, fallback);
+  const HistoryMode declared = *task.history_mode;
+  const HistoryMode asked = history_mode_from_proto(field, mode, declared);
+  if (asked != declared) {
+    const auto name = [](HistoryMode m) { return m == HistoryMode::kFull ? "FULL" : "ABSTRACT"; };
+    throw_invalid(field + ": task " + task.name + " is declared with history mode " +
+                  name(declared) + " (its policy reads that), not " + name(asked));
+  }
+  return declared;
+}
+
+void check_goal(const std::string& field, const std::string& goal, const TaskSpec& task) {
+  if (task.goals.empty() ||
+      std::find(task.goals.begin(), task.goals.end(), goal) != task.goals.end()) {
+    return;
+  }
+  std::string goals;
+  for (const std::string& g : task.goals) goals += (goals.empty() ? "\"" : ", \"") + g + "\"";
+  throw_invalid(field + ": \"" + goal + "\" is not a goal of task " + task.name +
+                " (its goals: " + goals + ")");
+}
+
 std::uint64_t derive_seed(const std::string& run_id, const std::string& episode_id,
                           std::uint32_t subgoal_seq) {
   std::uint64_t h = fnv1a(run_id);
@@ -322,7 +350,7 @@ ProposalQuery proposal_query_from_proto(const v1::ProposeSubgoalRequest& req,
   if (!req.has_task()) throw_invalid("task: must be set (name or custom)");
   ProposalQuery q;
   q.task = resolve_task("task", req.task(), registry, limits);
-  q.history_mode = history_mode_from_proto("history_mode", req.history_mode(), default_mode);
+  q.history_mode = task_history_mode("history_mode", req.history_mode(), *q.task, default_mode);
   if (!req.has_history()) throw_invalid("history: must be set");
   const v1::History& h = req.history();
   if (static_cast<std::uint32_t>(h.subgoals_size()) > limits.max_history_subgoals) {
@@ -334,6 +362,7 @@ ProposalQuery proposal_query_from_proto(const v1::ProposeSubgoalRequest& req,
                   std::to_string(h.subgoals_size()) + " subgoals");
   }
   validate_text("history.goal", h.goal(), limits, true);
+  check_goal("history.goal", h.goal(), *q.task);
   if (!h.has_initial_observation()) throw_invalid("history.initial_observation: must be set");
   std::size_t total_obs = 1;
   for (const auto& r : h.subgoals()) total_obs += static_cast<std::size_t>(r.observations_size());
@@ -397,10 +426,11 @@ ValidatedReport validate_report(const v1::ReportSubgoalResultRequest& req,
     if (!s.has_task()) throw_invalid("start.task: must be set (name or custom)");
     out.task = resolve_task("start.task", s.task(), registry, limits);
     validate_text("start.goal", s.goal(), limits, true);
+    check_goal("start.goal", s.goal(), *out.task);
     if (!s.has_initial_observation()) throw_invalid("start.initial_observation: must be set");
     observation_from_proto("start.initial_observation", s.initial_observation(), limits);
     out.history_mode =
-        history_mode_from_proto("start.history_mode", s.history_mode(), default_mode);
+        task_history_mode("start.history_mode", s.history_mode(), *out.task, default_mode);
   } else {
     if (!episode_task) throw_not_found("episode_id: unknown episode");
     out.task = std::move(episode_task);
@@ -457,6 +487,22 @@ TrainConfig train_config_from_proto(v1::TrainRequest& r, const TaskRegistry& reg
                       "\" (levels: " + task_names(registry) + ")");
     }
     if (!r.skill().empty()) throw_invalid("skill: only for SKILL");
+    if (c.task->declared() && c.target != TrainTarget::kHighLevel) {
+      throw_precondition("target: task " + c.task->name +
+                         " is declared by its robots and has no simulator here: only its "
+                         "HIGH_LEVEL policy trains, from their reports");
+    }
+    if (c.task->declared() && r.source() != v1::EXPERIENCE_SOURCE_REPORTED) {
+      throw_precondition("source: task " + c.task->name +
+                         " is declared by its robots and has no simulator here: train it with "
+                         "source REPORTED (from the episodes its robots report)");
+    }
+    if (c.task->declared() && !r.lm_preset().empty() &&
+        r.lm_preset() != c.task->own_model->preset) {
+      throw_invalid("lm_preset: task " + c.task->name + " is declared with the " +
+                    c.task->own_model->preset + " model, not " + r.lm_preset());
+    }
+    if (c.task->declared()) r.set_lm_preset(c.task->own_model->preset);
   }
   switch (r.source()) {
     case v1::EXPERIENCE_SOURCE_UNSPECIFIED:
@@ -492,9 +538,10 @@ TrainConfig train_config_from_proto(v1::TrainRequest& r, const TaskRegistry& reg
     throw_invalid("lm_preset: \"" + r.lm_preset() + "\" is not \"small\" or \"distilgpt2\"");
   }
   c.lm_preset = r.lm_preset();
-  c.history_mode = history_mode_from_proto("history_mode", r.history_mode(), default_mode);
-  r.set_history_mode(c.history_mode == HistoryMode::kFull ? v1::HISTORY_MODE_FULL
-                                                          : v1::HISTORY_MODE_ABSTRACT);
+  c.history_mode = c.task
+                       ? task_history_mode("history_mode", r.history_mode(), *c.task, default_mode)
+                       : history_mode_from_proto("history_mode", r.history_mode(), default_mode);
+  r.set_history_mode(history_mode_to_proto(c.history_mode));
   if (!std::isfinite(r.lr()) || r.lr() < 0.0F || r.lr() > 1.0F) {
     throw_invalid("lr: must be in [0, 1]");
   }

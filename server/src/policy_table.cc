@@ -10,6 +10,9 @@ PolicyPtr PolicyTable::get(const std::string& task_name) const {
   if (!task_name.empty()) {
     auto it = per_task_.find(task_name);
     if (it != per_task_.end()) return it->second;
+    // A declared task is served by its own policy only (the default's actor has no outputs
+    // for its subgoals).
+    if (const auto task = registry_.find(task_name); task && task->declared()) return nullptr;
   }
   return default_;
 }
@@ -83,7 +86,9 @@ void PolicyTable::publish(const std::string& task_name, PolicyPtr policy) {
   if (!policy) throw std::invalid_argument("publish: null policy");
   // Load and validate outside the lock: serving goes on with the old policy meanwhile.
   if (task_name.empty()) {
-    for (const auto& task : registry_.tasks()) validate(*policy, *task);
+    for (const auto& task : registry_.tasks()) {
+      if (!task->declared()) validate(*policy, *task);
+    }
   } else {
     auto task = registry_.find(task_name);
     if (!task) throw std::invalid_argument("publish: unknown task " + task_name);

@@ -22,20 +22,34 @@
 namespace vlmhrl::server {
 namespace {
 
-// The version of the initial default policy. Versions are never reused, so a new policy gets
-// one above every version the database has seen; the same policy as at the last start (same
-// identity) keeps the version it had, so a restart alone never makes reports look stale.
-std::uint64_t initial_policy_version(Store& store, const ServerConfig& config,
-                                     const ServerComponents& components) {
+// The version of a policy the server builds at start. Versions are never reused, so a new
+// policy gets one above every version the database has seen; the same policy as at the last
+// start (same identity) keeps the version it had, so a restart alone never makes reports look
+// stale. An empty identity: a fresh version.
+std::uint64_t version_of_identity(Store& store, const std::string& identity) {
   const std::uint64_t fresh = store.get_counter("max_policy_version") + 1;
-  std::string identity = components.initial_policy_identity;
-  if (!components.policy && config.policy == "uniform-random") identity = "uniform-random";
-  if (components.policy || identity.empty()) return fresh;
+  if (identity.empty()) return fresh;
   const std::string key = "initial_policy_version:" + identity;
   const std::uint64_t known = store.get_counter(key);
   if (known != 0) return known;
   store.set_counter(key, fresh);
   return fresh;
+}
+
+std::uint64_t initial_policy_version(Store& store, const ServerConfig& config,
+                                     const ServerComponents& components) {
+  std::string identity = components.initial_policy_identity;
+  if (!components.policy && config.policy == "uniform-random") identity = "uniform-random";
+  return version_of_identity(store, components.policy ? "" : identity);
+}
+
+// What a declared task's fresh policy is built from: a change gives it a new version.
+std::string declared_identity(const TaskSpec& t) {
+  const TaskModelSpec& m = *t.own_model;
+  std::string id = "task " + t.name + " preset=" + m.preset + " seed=" + std::to_string(m.seed) +
+                   (m.rgb ? " rgb=" + std::to_string(m.image_size) : " symbolic") + " subgoals=";
+  for (const SubgoalSpec& s : t.subgoals) id += s.text + '\x1f';
+  return id;
 }
 
 std::string read_pem(const char* field, const std::string& path) {
@@ -91,7 +105,7 @@ struct Server::Impl {
   Impl(ServerConfig c, ServerComponents comp)
       : config((validate_config(c), std::move(c))),
         components(std::move(comp)),
-        registry(config.tasks),
+        registry(resolved_tasks(config)),
         metrics(config.metrics_listen),
         store(config.db_path),
         policies(registry),
@@ -146,10 +160,21 @@ Server::Server(ServerConfig config, ServerComponents components)
         "config.policy: \"flamingo\" needs the Flamingo adapter (server/app/), which this "
         "program does not link (ServerComponents::make_policy)");
   }
-  if (initial) {
-    m.policies.publish("", initial);
+  const auto serve = [&m](const std::string& task, const PolicyPtr& policy) {
+    m.policies.publish(task, policy);
     m.store.set_counter("max_policy_version",
-                        std::max(m.store.get_counter("max_policy_version"), initial->version()));
+                        std::max(m.store.get_counter("max_policy_version"), policy->version()));
+  };
+  if (initial) serve("", initial);
+  for (const auto& task : m.registry.tasks()) {
+    if (!task->declared()) continue;
+    if (!m.components.make_task_policy) {
+      throw std::invalid_argument("tasks." + task->name +
+                                  ": a declared task is served by a model of its own, which this "
+                                  "program does not link (ServerComponents::make_task_policy)");
+    }
+    serve(task->name, m.components.make_task_policy(
+                          *task, version_of_identity(m.store, declared_identity(*task))));
   }
   for (const auto& [target, backend] : m.components.backends) {
     m.jobs.register_backend(target, backend);

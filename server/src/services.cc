@@ -389,6 +389,23 @@ grpc::Status SubgoalServiceImpl::StreamedGetServerInfo(
                      });
 }
 
+void SubgoalServiceImpl::model_info(const PolicyPtr& policy, HistoryMode mode,
+                                    v1::ModelInfo* m) const {
+  const ModelSummary summary = policy ? policy->model() : ModelSummary{};
+  m->set_preset(summary.preset);
+  m->set_parameters(summary.parameters);
+  if (!summary.preset.empty()) {
+    m->set_lm_mode(summary.lm_mode == LmMode::kTuneAll     ? v1::LM_MODE_TUNE_ALL
+                   : summary.lm_mode == LmMode::kFrozenAll ? v1::LM_MODE_FROZEN_ALL
+                                                           : v1::LM_MODE_RANDOM_INIT);
+  }
+  m->set_max_tokens(summary.max_tokens);
+  m->set_history_mode(history_mode_to_proto(mode));
+  m->set_max_images(summary.max_images != 0
+                        ? std::min(summary.max_images, s_.config.max_observations)
+                        : s_.config.max_observations);
+}
+
 void SubgoalServiceImpl::server_info(v1::ServerInfo* info) const {
   info->set_version(s_.version);
   info->set_source_revision(s_.source_revision);
@@ -403,6 +420,11 @@ void SubgoalServiceImpl::server_info(v1::ServerInfo* info) const {
       sg->set_skill(task->subgoals[i].skill);
     }
     t->set_policy_version(s_.policies.version(task->name));
+    t->set_declared(task->declared());
+    for (const std::string& g : task->goals) t->add_goals(g);
+    if (task->history_mode) t->set_history_mode(history_mode_to_proto(*task->history_mode));
+    model_info(s_.policies.get(task->name),
+               task->history_mode.value_or(s_.config.default_history_mode), t->mutable_model());
     if (const PolicyPtr policy = s_.policies.get(task->name)) {
       const ObservationSpec o = policy->observations();
       v1::ObservationSpec* spec = t->mutable_observations();
@@ -427,23 +449,7 @@ void SubgoalServiceImpl::server_info(v1::ServerInfo* info) const {
       k->set_checkpoint(d.checkpoint);
     }
   }
-  v1::ModelInfo* m = info->mutable_model();
-  PolicyPtr policy = s_.policies.get("");
-  const ModelSummary summary = policy ? policy->model() : ModelSummary{};
-  m->set_preset(summary.preset);
-  m->set_parameters(summary.parameters);
-  if (!summary.preset.empty()) {
-    m->set_lm_mode(summary.lm_mode == LmMode::kTuneAll     ? v1::LM_MODE_TUNE_ALL
-                   : summary.lm_mode == LmMode::kFrozenAll ? v1::LM_MODE_FROZEN_ALL
-                                                           : v1::LM_MODE_RANDOM_INIT);
-  }
-  m->set_max_tokens(summary.max_tokens);
-  m->set_history_mode(s_.config.default_history_mode == HistoryMode::kFull
-                          ? v1::HISTORY_MODE_FULL
-                          : v1::HISTORY_MODE_ABSTRACT);
-  m->set_max_images(summary.max_images != 0
-                        ? std::min(summary.max_images, s_.config.max_observations)
-                        : s_.config.max_observations);
+  model_info(s_.policies.get(""), s_.config.default_history_mode, info->mutable_model());
   v1::Limits* l = info->mutable_limits();
   l->set_max_receive_message_bytes(s_.config.max_receive_message_bytes);
   l->set_max_send_message_bytes(s_.config.max_send_message_bytes);

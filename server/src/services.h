@@ -85,6 +85,8 @@ class SubgoalServiceImpl final : public SubgoalServiceBase {
   grpc::Status report(const v1::ReportSubgoalResultRequest& req,
                       v1::ReportSubgoalResultResponse* resp);
   void server_info(v1::ServerInfo* info) const;
+  // What GetServerInfo says of the model behind `policy` (null: none) read in `mode`.
+  void model_info(const PolicyPtr& policy, HistoryMode mode, v1::ModelInfo* m) const;
   grpc::Status run_skill(grpc::ServerContext* context,
                          grpc::ServerReaderWriter<grpc::ByteBuffer, grpc::ByteBuffer>* stream);
   ServiceState& s_;

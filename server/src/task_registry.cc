@@ -1,5 +1,6 @@
 #include "vlmhrl/server/task_registry.h"
 
+#include <set>
 #include <stdexcept>
 
 namespace vlmhrl::server {
@@ -10,10 +11,30 @@ TaskRegistry::TaskRegistry(const std::vector<TaskSpec>& tasks) {
     if (t.subgoals.empty()) {
       throw std::invalid_argument("tasks." + t.name + ": empty subgoal set");
     }
+    std::set<std::string> texts;
     for (const SubgoalSpec& s : t.subgoals) {
       if (s.text.empty() || s.skill.empty()) {
         throw std::invalid_argument("tasks." + t.name + ": a subgoal has an empty text or skill");
       }
+      if (!t.declared()) continue;
+      // A declared task's subgoal is its actor output: a repeated text would be two outputs
+      // no proposal could tell apart.
+      if (!texts.insert(s.text).second) {
+        throw std::invalid_argument("tasks." + t.name + ": subgoal \"" + s.text + "\" repeats");
+      }
+    }
+    std::set<std::string> goals;
+    for (const std::string& g : t.goals) {
+      if (g.empty() || !goals.insert(g).second) {
+        throw std::invalid_argument("tasks." + t.name + ": goal \"" + g + "\" is empty or repeats");
+      }
+    }
+    if (t.declared() && !t.history_mode) {
+      throw std::invalid_argument("tasks." + t.name + ": a declared task names its history mode");
+    }
+    // A declared task's subgoals are the robot's, not the server's vocabulary.
+    for (std::size_t i = 0; !t.declared() && i < t.subgoals.size(); ++i) {
+      const SubgoalSpec& s = t.subgoals[i];
       auto [it, inserted] = vocabulary_.emplace(s.text, s.skill);
       if (!inserted && it->second != s.skill) {
         throw std::invalid_argument("tasks." + t.name + ": subgoal \"" + s.text +

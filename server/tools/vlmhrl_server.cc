@@ -15,6 +15,7 @@
 #include <fstream>
 #include <iostream>
 #include <optional>
+#include <vector>
 
 #include "vlmhrl/server/config.h"
 #include "vlmhrl/server/server.h"
@@ -28,6 +29,7 @@
 #include "vlmhrl/server_app/skill_backend.h"
 #include "vlmhrl/server_app/skill_library_runner.h"
 #include "vlmhrl/server_app/subgoal_text.h"
+#include "vlmhrl/server_app/task_policy.h"
 #endif
 
 namespace {
@@ -71,6 +73,10 @@ vlmhrl::server::ServerComponents make_components(const vlmhrl::server::ServerCon
           c.model_preset, "untrained, seed " + std::to_string(c.model_seed), cache);
     };
   }
+  comp.make_task_policy = [tokenizer, cache](const vlmhrl::server::TaskSpec& task,
+                                             std::uint64_t version) {
+    return app::make_task_policy(task, version, tokenizer, cache);
+  };
   app::HrlBackendOptions hrl;
   hrl.skills = skills;
   hrl.skills_dir = skills_dir;
@@ -186,6 +192,10 @@ int main(int argc, char** argv) {
       "retry hint of RESOURCE_EXHAUSTED answers, milliseconds (default 1000)");
   add(app, "--shutdown-grace-ms", grace, "how long a shutdown drains in-flight calls");
   add(app, "--log-level", log_level, "trace, debug, info, warn, error, critical or off");
+  std::vector<std::string> task_files;
+  app.add_option("--task-file", task_files,
+                 "a task file declaring robots' own tasks ({\"tasks\": {...}}, docs/robots.md); "
+                 "repeatable, added to the config's task_files");
   std::optional<std::string> address_file;
   add(app, "--address-file", address_file,
       "once listening, write the address a local client dials (host:port) to this file; "
@@ -250,6 +260,7 @@ int main(int argc, char** argv) {
     if (pushback) c.retry_pushback_ms = *pushback;
     if (grace) c.shutdown_grace_ms = *grace;
     if (log_level) c.log_level = *log_level;
+    c.task_files.insert(c.task_files.end(), task_files.begin(), task_files.end());
     vlmhrl::server::validate_config(c);
     if (!address_file) {
       if (const char* env = std::getenv("VLMHRL_ADDRESS_FILE"); env && *env) address_file = env;

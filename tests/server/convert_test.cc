@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <fstream>
 #include <functional>
 #include <limits>
 #include <opencv2/core.hpp>
@@ -610,6 +611,91 @@ TEST(Config, JsonFileOverridesDefaultsAndRoundTrips) {
   rejects(R"({"tasks": {"T": [{"text": "x"}]}})", "tasks.T[0]");
   rejects("[1, 2]", "object");
   rejects("{not json", "JSON");
+}
+
+TEST(Config, TaskFilesDeclareRobotTasksWithTheirOwnModel) {
+  const auto dir = testing::temp_dir("task-file");
+  const auto file = dir / "tasks.json";
+  std::ofstream(file) << R"({"tasks": {"Fetch": {
+      "goals": ["bring the mug"], "history_mode": "full", "observations": "rgb",
+      "image_size": 84, "model_seed": 9,
+      "subgoals": [{"text": "go to the kitchen", "skill": "Navigate"},
+                   {"text": "go to the red ball", "skill": "Navigate"}]}}})";
+  ServerConfig c = default_config();
+  c.tasks = {{"Tiny", {{"go to the red ball", "GoTo"}}}};
+  apply_config_json(R"({"task_files": [")" + file.string() + R"("]})", c);
+  const std::vector<TaskSpec> all = resolved_tasks(c);
+  ASSERT_EQ(all.size(), 2U);
+  const TaskSpec& t = all[1];
+  EXPECT_EQ(t.name, "Fetch");
+  ASSERT_TRUE(t.declared());
+  EXPECT_EQ(t.goals, std::vector<std::string>{"bring the mug"});
+  EXPECT_EQ(t.history_mode, HistoryMode::kFull);
+  EXPECT_TRUE(t.own_model->rgb);
+  EXPECT_EQ(t.own_model->image_size, 84U);
+  EXPECT_EQ(t.own_model->preset, "small");
+  EXPECT_EQ(t.own_model->seed, 9U);
+  EXPECT_NO_THROW(validate_config(c));
+  // A declared task's texts are its own: the same text may name another skill elsewhere, and
+  // custom lists do not draw on them.
+  const TaskRegistry registry(all);
+  EXPECT_EQ(registry.skill_of("go to the red ball"), "GoTo");
+  EXPECT_FALSE(registry.skill_of("go to the kitchen"));
+  EXPECT_FALSE(registry.has_skill("Navigate"));
+
+  // The printed configuration reads back to the same tasks (a declaration inline here).
+  ServerConfig inline_decl = default_config();
+  inline_decl.tasks = all;
+  ServerConfig again = default_config();
+  apply_config_json(config_to_json(inline_decl), again);
+  ASSERT_EQ(again.tasks.size(), 2U);
+  const TaskSpec& back = again.tasks[0];  // JSON objects print in name order
+  EXPECT_EQ(back.name, "Fetch");
+  ASSERT_TRUE(back.declared());
+  EXPECT_EQ(back.own_model->image_size, 84U);
+  EXPECT_EQ(back.goals, t.goals);
+  EXPECT_EQ(back.history_mode, HistoryMode::kFull);
+
+  auto rejects = [&dir](const std::string& tasks, const char* what) {
+    const auto bad = dir / "bad.json";
+    std::ofstream(bad) << tasks;
+    try {
+      const TaskRegistry r(load_task_file(bad.string()));
+      ADD_FAILURE() << "accepted " << tasks;
+    } catch (const std::invalid_argument& e) {
+      EXPECT_NE(std::string(e.what()).find(what), std::string::npos) << e.what();
+    }
+  };
+  const std::string sub = R"("subgoals": [{"text": "a", "skill": "A"}])";
+  rejects(R"({"tasks": {"T": {)" + sub + R"(, "observations": "symbolic"}}})", "T.history_mode");
+  rejects(R"({"tasks": {"T": {)" + sub + R"(, "history_mode": "full"}}})", "T.observations");
+  rejects(R"({"tasks": {"T": {)" + sub + R"(, "history_mode": "full", "observations": "lidar"}}})",
+          "\"lidar\" is not");
+  rejects(R"({"tasks": {"T": {)" + sub +
+              R"(, "history_mode": "full", "observations": "rgb", "image_size": 50}}})",
+          "T.image_size");
+  rejects(R"({"tasks": {"T": {)" + sub +
+              R"(, "history_mode": "full", "observations": "symbolic", "image_size": 56}}})",
+          "only for");
+  rejects(R"({"tasks": {"T": {)" + sub +
+              R"(, "history_mode": "full", "observations": "symbolic", "colour": 1}}})",
+          "T.colour");
+  rejects(R"({"tasks": {"T": {"subgoals": [{"text": "a", "skill": "A"},
+                                          {"text": "a", "skill": "B"}],
+                              "history_mode": "full", "observations": "symbolic"}}})",
+          "repeats");
+  rejects(R"({"tasks": {"T": {)" + sub +
+              R"(, "history_mode": "full", "observations": "symbolic", "goals": ["g", "g"]}}})",
+          "repeats");
+  rejects(R"({"task": {}})", "expected {\"tasks\"");
+  rejects("{oops", "not valid JSON");
+  try {
+    load_task_file((dir / "missing.json").string());
+    ADD_FAILURE() << "read a missing file";
+  } catch (const std::invalid_argument& e) {
+    EXPECT_NE(std::string(e.what()).find("missing.json: cannot read"), std::string::npos);
+  }
+  std::filesystem::remove_all(dir);
 }
 
 }  // namespace

@@ -14,6 +14,7 @@
 #include "vlmhrl/agent/trainer.h"
 #include "vlmhrl/base/atomic_file.h"
 #include "vlmhrl/server_app/observation_bytes.h"
+#include "vlmhrl/server_app/task_policy.h"
 
 namespace vlmhrl::server_app {
 namespace fs = std::filesystem;
@@ -187,17 +188,19 @@ server::TrainResult HrlTrainingBackend::run_reported(const server::TrainConfig& 
   const fs::path dir = config.checkpoint_dir;
   fs::create_directories(dir);
   const fs::path latest = dir / "policy.safetensors";
-  // What the weights it starts from read (a policy trained on pixels learns from images).
+  // The model is the one of the weights it starts from (a policy trained on pixels learns from
+  // images; a declared task's actor has one output per subgoal); fresh weights are the task's
+  // model (a declared task's own, else the trainer's for the preset).
   const fs::path from = fs::exists(latest) ? latest : fs::path(config.init_checkpoint);
-  if (!from.empty()) {
-    const agent::FlamingoConfig fc =
-        agent::FlamingoPolicy::config_from_checkpoint(agent::SafetensorsFile::open(from));
-    c.observations = fc.vision.input;
-    c.rgb_size = fc.vision.rgb_size;
-  }
-  std::shared_ptr<agent::FlamingoPolicy> policy(
-      agent::FlamingoPolicy::create(agent::hrl_model_config(c), "", config.seed));
-  std::string start = "fresh weights (seed " + std::to_string(config.seed) + ")";
+  const agent::FlamingoConfig fc =
+      !from.empty()
+          ? agent::FlamingoPolicy::config_from_checkpoint(agent::SafetensorsFile::open(from))
+      : config.task->declared() ? task_model_config(*config.task)
+                                : agent::hrl_model_config(c);
+  const std::uint64_t seed =
+      config.task->declared() && from.empty() ? config.task->own_model->seed : config.seed;
+  std::shared_ptr<agent::FlamingoPolicy> policy(agent::FlamingoPolicy::create(fc, "", seed));
+  std::string start = "fresh weights (seed " + std::to_string(seed) + ")";
   if (fs::exists(latest)) {
     policy->load(agent::SafetensorsFile::open(latest));
     start = "its own checkpoint " + latest.string() + " (optimizer state restarts)";
@@ -351,6 +354,11 @@ server::TrainResult HrlTrainingBackend::run(const server::TrainConfig& config,
   if (config.checkpoint_dir.empty()) throw std::invalid_argument("hrl backend: no checkpoint_dir");
   if (config.source == server::ExperienceSource::kReported)
     return run_reported(config, sink, cancel);
+  if (config.task && config.task->declared()) {
+    throw std::runtime_error("task " + config.task->name +
+                             " is declared by its robots: no simulator plays it here (source "
+                             "REPORTED learns from their reports)");
+  }
   // The trainer learns the level's own subgoal set; the job's task must be that set.
   const auto level = agent::make_level(config.level);
   if (!level->subgoals().empty() && config.task) {

@@ -81,6 +81,9 @@ struct ServerConfig {
 
   // Tasks and their subgoal sets; default: the three testing levels.
   std::vector<TaskSpec> tasks;
+  // Files declaring more tasks ({"tasks": {...}}, read at start; docs/robots.md): a robot
+  // team's own goals, subgoals, observations and history mode, each served by its own policy.
+  std::vector<std::string> task_files;
 };
 
 // Defaults, without tasks: the generic server knows no environment; the vlmhrl-server binary
@@ -88,10 +91,15 @@ struct ServerConfig {
 ServerConfig default_config();
 
 // Applies the keys of a JSON object (same names as the fields; "tasks" maps a task name to
-// a list of {"text", "skill"}) over `config`. Throws std::invalid_argument naming the key
-// on an unknown key or a value of the wrong type or range.
+// a list of {"text", "skill"} or to a task declaration, docs/robots.md) over `config`. Throws
+// std::invalid_argument naming the key on an unknown key or a value of the wrong type or range.
 void apply_config_json(const std::string& json_text, ServerConfig& config);
 void apply_config_file(const std::string& path, ServerConfig& config);
+
+// The tasks of a task file; throws std::invalid_argument naming the file and the key.
+std::vector<TaskSpec> load_task_file(const std::string& path);
+// config.tasks followed by the tasks of config.task_files, in order (what the server serves).
+std::vector<TaskSpec> resolved_tasks(const ServerConfig& config);
 
 // The resolved configuration as pretty JSON, the admin token redacted.
 std::string config_to_json(const ServerConfig& config);

@@ -65,6 +65,13 @@ SubgoalRecord record_from_proto(const std::string& field, const v1::SubgoalRecor
                                 const ValidationLimits& limits);
 
 HistoryMode history_mode_from_proto(const std::string& field, int mode, HistoryMode fallback);
+v1::HistoryMode history_mode_to_proto(HistoryMode mode);
+// The history mode of a request on `task`: a declared task's own (a request naming the other
+// is INVALID_ARGUMENT), else the request's or `fallback`.
+HistoryMode task_history_mode(const std::string& field, int mode, const TaskSpec& task,
+                              HistoryMode fallback);
+// INVALID_ARGUMENT naming the task's goals when `goal` is not one of them (none declared: any).
+void check_goal(const std::string& field, const std::string& goal, const TaskSpec& task);
 
 // A ProposeSubgoalRequest checked and translated; seed 0 is replaced by derive_seed.
 ProposalQuery proposal_query_from_proto(const v1::ProposeSubgoalRequest& request,

@@ -20,10 +20,12 @@ class PolicyTable {
  public:
   explicit PolicyTable(const TaskRegistry& registry) : registry_(registry) {}
 
-  // The policy serving `task_name` ("" or a custom task: the default), or null.
+  // The policy serving `task_name` ("" or a custom list: the default; a declared task: only
+  // its own), or null.
   PolicyPtr get(const std::string& task_name) const;
 
-  // Validates then swaps in `policy` for `task_name` ("" = default). Throws
+  // Validates then swaps in `policy` for `task_name` ("" = default, probed on every task but
+  // the declared ones). Throws
   // std::invalid_argument when the policy is null, its version does not exceed the slot's
   // current version, or it fails the probe (wrong sizes, non-finite or unnormalised probs,
   // wrong version stamp, an exception).

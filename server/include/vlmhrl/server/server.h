@@ -27,6 +27,10 @@ struct ServerComponents {
   // the initial default policy, which must carry `version` (above every version the
   // database has seen, so versions are never reused across restarts).
   std::function<PolicyPtr(std::uint64_t version)> make_policy;
+  // Builds the fresh policy of a declared task (TaskSpec::own_model), which must carry
+  // `version`; required when the configuration declares a task. A trained policy of the task
+  // that a finished job published replaces it at start.
+  std::function<PolicyPtr(const TaskSpec& task, std::uint64_t version)> make_task_policy;
   // What make_policy builds, as a string that differs whenever the weights may (a checkpoint's
   // digest, a fresh model's preset and seed). A restart with the same identity serves the
   // same version as before; empty: a fresh version at every start.

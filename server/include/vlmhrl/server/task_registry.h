@@ -14,8 +14,9 @@ namespace vlmhrl::server {
 
 class TaskRegistry {
  public:
-  // Throws std::invalid_argument on an empty or duplicate name, an empty subgoal set, or
-  // one text mapped to two different skills.
+  // Throws std::invalid_argument on an empty or duplicate name, an empty subgoal set, one
+  // text mapped to two different skills, or a declared task with a repeated subgoal or goal.
+  // Declared tasks' subgoals stay out of the vocabulary (skill_of, has_skill).
   explicit TaskRegistry(const std::vector<TaskSpec>& tasks);
 
   // The named task, or null.

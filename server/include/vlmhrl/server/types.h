@@ -8,6 +8,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -71,10 +72,28 @@ struct SubgoalSpec {
   std::string skill;  // e.g. "OpenBox"
 };
 
+// The policy of its own a declared task is served by (task_json.h): what it reads and the
+// model it starts as. Its actor has one output per subgoal of the task.
+struct TaskModelSpec {
+  bool rgb = false;               // RGB camera images; false: 7x7x3 symbolic views
+  std::uint32_t image_size = 56;  // rgb: side of the square images it reads, a multiple of 7
+  std::string preset = "small";   // "small" or "distilgpt2"
+  std::uint64_t seed = 1;         // of its fresh weights
+};
+
 // A subgoal set a proposal chooses from: a named task, or a custom list (name empty).
+//
+// A declared task (a robot team's, from a task file) also names the goals it accepts, the
+// history mode its policy reads, and its own model. It has no simulator in the server: it is
+// trained from the robots' reports alone, and its subgoals stay out of the vocabulary custom
+// lists draw from (its texts and skills are the robot's, not the server's skill library's).
 struct TaskSpec {
   std::string name;
-  std::vector<SubgoalSpec> subgoals;  // in id order
+  std::vector<SubgoalSpec> subgoals;          // in id order
+  std::vector<std::string> goals{};           // declared: the goal texts it accepts (empty: any)
+  std::optional<HistoryMode> history_mode{};  // declared: requests and jobs read this mode
+  std::optional<TaskModelSpec> own_model{};   // set exactly for a declared task
+  bool declared() const { return own_model.has_value(); }
 };
 
 }  // namespace vlmhrl::server
