@@ -31,3 +31,7 @@ if(TARGET vlmhrl_agent)
   vlmhrl_executable(NAME vlmhrl-agent SOURCES tools/agent/main.cc tools/agent/episode.cc
                     DEPS vlmhrl_robot CLI11::CLI11)
 endif()
+
+# The example robots of docs/robots.md, written against the wire contract and gRPC alone.
+vlmhrl_executable(NAME vlmhrl-example-robot SOURCES examples/parcel_robot.cc
+                  DEPS vlmhrl_proto gRPC::grpc++)

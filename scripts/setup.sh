@@ -18,6 +18,8 @@ PACKAGES=(
   libgtest-dev libgmock-dev nlohmann-json3-dev libcli11-dev libspdlog-dev libsqlite3-dev sqlite3
   # data-parallel training across processes (optional at build time: VLMHRL_MPI)
   libopenmpi-dev openmpi-bin
+  # the Python example robot (client/examples/parcel_robot.py) and its test
+  python3-grpcio python3-protobuf
 )
 
 missing=()

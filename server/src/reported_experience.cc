@@ -21,7 +21,7 @@ std::vector<ReportedEpisode> StoreExperience::finished_since(const std::string& 
       e.episode_return = row.episode_return;
       e.finished_unix_ms = row.updated_ms;
       e.history_mode =
-          history_mode_from_proto("start.history_mode", start.history_mode(), default_mode_);
+          task_history_mode("start.history_mode", start.history_mode(), *task, default_mode_);
       e.history.goal = start.goal();
       e.history.initial_observation =
           observation_from_proto("start.initial_observation", start.initial_observation(), limits_);

@@ -33,3 +33,12 @@ if(TARGET vlmhrl-server AND TARGET vlmhrl AND TARGET vlmhrl-agent AND TARGET vlm
            WORKING_DIRECTORY ${CMAKE_SOURCE_DIR})
   set_tests_properties(client_camera_robot PROPERTIES TIMEOUT 240)
 endif()
+
+# docs/robots.md's example robots (C++ and Python) against a server with a declared task.
+if(TARGET vlmhrl-server AND TARGET vlmhrl AND TARGET vlmhrl-example-robot)
+  add_test(NAME client_example_robots
+           COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/example_robots_test.sh ${CMAKE_SOURCE_DIR}
+                   $<TARGET_FILE:vlmhrl-server> $<TARGET_FILE:vlmhrl>
+                   $<TARGET_FILE:vlmhrl-example-robot>)
+  set_tests_properties(client_example_robots PROPERTIES TIMEOUT 240)
+endif()

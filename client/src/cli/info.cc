@@ -35,6 +35,15 @@ Command add_info_command(CLI::App& app) {
                  ")";
       }
       out << "  reads " << (reads.empty() ? std::string("nothing") : reads) << "\n";
+      if (t.declared()) {
+        out << "  declared: its own model (" << t.model().preset() << ", "
+            << t.model().parameters() << " parameters), history "
+            << (t.history_mode() == v1::HISTORY_MODE_FULL ? "full" : "abstract")
+            << ", trained from reports only\n";
+        std::string goals;
+        for (const auto& g : t.goals()) goals += (goals.empty() ? "\"" : ", \"") + g + "\"";
+        out << "  goals: " << (goals.empty() ? std::string("any") : goals) << "\n";
+      }
       for (const auto& s : t.subgoals()) {
         out << "  " << s.id() << "  " << s.text() << "  (" << s.skill() << ")\n";
       }
