@@ -36,8 +36,8 @@ Command add_info_command(CLI::App& app) {
       }
       out << "  reads " << (reads.empty() ? std::string("nothing") : reads) << "\n";
       if (t.declared()) {
-        out << "  declared: its own model (" << t.model().preset() << ", "
-            << t.model().parameters() << " parameters), history "
+        out << "  declared: its own model (" << t.model().preset() << ", " << t.model().parameters()
+            << " parameters), history "
             << (t.history_mode() == v1::HISTORY_MODE_FULL ? "full" : "abstract")
             << ", trained from reports only\n";
         std::string goals;
