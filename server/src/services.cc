@@ -175,7 +175,9 @@ grpc::ServerUnaryReactor* SubgoalServiceImpl::ProposeSubgoal(grpc::CallbackServe
         switch (r.outcome) {
           case ProposalBatcher::Outcome::kOk: {
             Proposal& p = r.proposal;
-            if (p.text.empty() && s.subgoal_text && p.subgoal_id < r.query.task->subgoals.size())
+            // A declared task's subgoal texts are the robot's own: they run as declared.
+            if (p.text.empty() && s.subgoal_text && !r.query.task->declared() &&
+                p.subgoal_id < r.query.task->subgoals.size())
               p.text = s.subgoal_text(r.query.task->subgoals[p.subgoal_id], r.query.history);
             v1::ProposeSubgoalResponse response;
             proposal_to_proto(r.query, r.proposal, seq, &response);
