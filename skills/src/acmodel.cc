@@ -18,7 +18,6 @@ namespace {
 using model::TensorView;
 
 constexpr int C = kChannels;
-constexpr int K9 = 9 * kChannels;
 constexpr float kBnEps = 1e-5f;
 constexpr float kBnMomentum = 0.1f;
 
@@ -95,7 +94,8 @@ ACModel::ACModel(uint64_t seed) {
   critic2_ = add_lin("critic.2", 1, kHeadHidden);
   params_.finalize();
   buffers_.finalize();
-  for (auto& w : packed_) w.assign(static_cast<size_t>(C) * K9, 0.0f);
+  for (auto& u : winograd_) u.assign(static_cast<size_t>(16) * C * C, 0.0f);
+  for (auto& u : winograd_grad_) u.assign(static_cast<size_t>(16) * C * C, 0.0f);
   init(seed);
 }
 
@@ -133,11 +133,12 @@ void ACModel::copy_from(ACModel& other) {
 }
 
 void ACModel::params_changed() {
-  for (int k = 0; k < 6; ++k) model::conv3x3_repack_ohwi(packed(k), P(conv_[k].w));
-}
-
-TensorView ACModel::packed(int k) {
-  return TensorView(packed_[k].data(), {C, 3, 3, C});
+  for (int k = 0; k < 6; ++k) {
+    model::winograd_3x3_weight(TensorView(winograd_[k].data(), {16, C, C}), P(conv_[k].w),
+                               model::ConvLayout::kOIHW);
+    model::winograd_3x3_weight_input_grad(TensorView(winograd_grad_[k].data(), {16, C, C}),
+                                          P(conv_[k].w), model::ConvLayout::kOIHW);
+  }
 }
 
 void ACModel::linear(const LinIds& l, const float* in, float* out, int64_t rows_n, int64_t out_dim,
@@ -151,24 +152,20 @@ void ACModel::linear_back(const LinIds& l, float* din, const float* dout, const 
 }
 
 // ---- Conv2d 3x3 (docs/design/backward.md §5.12) -------------------------------------------
+// Forward and both gradients by Winograd F(2x2, 3x3) (1.72x fewer products on 7x7 maps,
+// ops/winograd.h), from the transformed weights params_changed() keeps; nothing is cached
+// between forward and backward but the layers' inputs.
 void ACModel::conv_forward(int k, const float* x, float* out, int B) {
-  const int64_t M = static_cast<int64_t>(B) * kCells;
-  grow(cols_, static_cast<size_t>(M) * K9);
-  model::conv2d_3x3_forward(image(out, B), rows(cols_, M, K9), image(x, B), packed(k),
-                            P(conv_[k].b), model::ConvLayout::kOHWI);
+  model::winograd_3x3_forward(image(out, B), image(x, B),
+                              TensorView(winograd_[k].data(), {16, C, C}), P(conv_[k].b));
 }
-// The columns are recomputed instead of cached (9x smaller caches); the weight's gradient
-// arrives in the packed layout and is reordered into the PyTorch one.
 void ACModel::conv_backward(int k, const float* x, const float* dy, float* dx, int B) {
-  const int64_t M = static_cast<int64_t>(B) * kCells;
-  grow(cols_, static_cast<size_t>(M) * K9);
-  model::im2col_3x3(rows(cols_, M, K9), image(x, B), model::ConvLayout::kOHWI);
-  const TensorView dw = G(conv_[k].w);
-  if (!dw.empty()) zero(dpacked_, static_cast<size_t>(C) * K9);
-  const TensorView dpacked = dw.empty() ? TensorView() : TensorView(dpacked_.data(), {C, 3, 3, C});
-  model::conv2d_3x3_backward(dx ? image(dx, B) : TensorView(), dpacked, G(conv_[k].b), image(dy, B),
-                             rows(cols_, M, K9), packed(k), model::ConvLayout::kOHWI);
-  model::conv3x3_add_ohwi_grad(dw, dpacked);
+  model::winograd_3x3_weight_grad(G(conv_[k].w), G(conv_[k].b), image(x, B), image(dy, B));
+  if (dx) {
+    model::winograd_3x3_forward(image(dx, B), image(dy, B),
+                                TensorView(winograd_grad_[k].data(), {16, C, C}), TensorView(),
+                                /*accumulate=*/true);
+  }
 }
 
 // ---- BatchNorm2d (docs/design/skill-network.md §1.6, docs/design/backward.md §5.10) -------

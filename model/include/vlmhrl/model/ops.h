@@ -27,3 +27,4 @@
 #include "vlmhrl/model/ops/pool.h"
 #include "vlmhrl/model/ops/ppo.h"
 #include "vlmhrl/model/ops/rnn.h"
+#include "vlmhrl/model/ops/winograd.h"

@@ -6,7 +6,8 @@
 // global max-pool, GRU, LSTM cell, linear, activations); this class only wires them. Images
 // are channel-last ([B, 49 cells, 128 channels], cell = view_x * 7 + view_y), as the ops take
 // them. The parameters keep the PyTorch shapes of the reference (conv weights [O, C, 3, 3]);
-// the packed copy of each conv weight the product reads is refreshed by params_changed().
+// the Winograd transforms of each conv weight that the forward and the input gradient read
+// are refreshed by params_changed().
 //
 // One forward call is one time step for B samples. Training unrolls R steps (BPTT) by keeping
 // one StepCache per step and calling backward() from the last step to the first, passing the
@@ -131,7 +132,6 @@ class ACModel {
   model::TensorView G(model::ParamStore::Id id) { return params_.grad(id); }
   model::TensorView Buf(model::ParamStore::Id id) { return buffers_.value(id); }
 
-  model::TensorView packed(int k);  // conv k's weight as the product reads it, [O,3,3,C]
   void conv_forward(int k, const float* x, float* out, int B);
   void conv_backward(int k, const float* x, const float* dy, float* dx, int B);
   void bn_forward(int k, const float* x, float* out, int B, bool train, StepCache& c);
@@ -154,9 +154,9 @@ class ACModel {
 
   bool critic_trunk_gradient_ = true;
   const model::CrossProcessSum* across_ = nullptr;
-  std::array<std::vector<float>, 6> packed_;  // [128,3,3,128] conv weights as the product reads
+  std::array<std::vector<float>, 6> winograd_;       // [16,128,128] their Winograd transforms
+  std::array<std::vector<float>, 6> winograd_grad_;  // [16,128,128] those of the input gradient
   // Scratch (grow-only).
-  std::vector<float> cols_, dpacked_;
   std::vector<float> dx_, dt1_, dt2_, dt3_, dt4_;
   std::vector<float> dgru_, dc_;
   std::vector<float> dpooled_, dh1_, dc1_, dmh_, dhead_, dhead2_, de_, dinemb_;
