@@ -47,6 +47,13 @@ std::vector<double> direct(const Shape& s, const std::vector<float>& x, const st
   return y;
 }
 
+// Prints the largest error relative to the outputs' scale (the figures docs/engine.md cites).
+void report(const char* what, const Shape& s, double worst, double scale) {
+  std::printf("%s N%lld %lldx%lld C%lld O%lld: %.2e of scale %.3g\n", what,
+              static_cast<long long>(s.N), static_cast<long long>(s.H), static_cast<long long>(s.W),
+              static_cast<long long>(s.C), static_cast<long long>(s.O), worst / scale, scale);
+}
+
 TEST(Winograd3x3, MatchesTheDirectConvolutionAndIm2col) {
   for (const Shape s : {Shape{3, 7, 7, 16, 24}, Shape{2, 6, 4, 5, 3}, Shape{1, 5, 9, 128, 128},
                         Shape{4, 1, 1, 8, 8}}) {
@@ -78,11 +85,8 @@ TEST(Winograd3x3, MatchesTheDirectConvolutionAndIm2col) {
           worst = std::max(worst, std::abs(y[k] - ref[k]));
           worst_im2col = std::max(worst_im2col, std::abs(im2col[k] - ref[k]));
         }
-        std::printf("N%lld %lldx%lld C%lld O%lld %s: winograd %.2e, im2col %.2e of scale %.3g\n",
-                    static_cast<long long>(s.N), static_cast<long long>(s.H),
-                    static_cast<long long>(s.W), static_cast<long long>(s.C),
-                    static_cast<long long>(s.O), layout == ConvLayout::kOIHW ? "OIHW" : "OHWI",
-                    worst / scale, worst_im2col / scale, scale);
+        report(layout == ConvLayout::kOIHW ? "forward OIHW" : "forward OHWI", s, worst, scale);
+        report("  im2col", s, worst_im2col, scale);
         // Stated tolerance: 2e-6 of the outputs' scale (float rounding of a 9C-term sum and
         // the transforms' few additions); im2col's own error is printed beside it.
         EXPECT_LE(worst, 2e-6 * scale) << "N" << s.N << " " << s.H << "x" << s.W << " C" << s.C
@@ -113,10 +117,7 @@ TEST(Winograd3x3, InputGradientMatchesIm2colsAndAccumulates) {
       scale = std::max(scale, static_cast<double>(std::abs(ref[k])));
       worst = std::max(worst, static_cast<double>(std::abs(dx[k] - ref[k])));
     }
-    std::printf("input gradient N%lld %lldx%lld C%lld O%lld: %.2e of scale %.3g\n",
-                static_cast<long long>(s.N), static_cast<long long>(s.H),
-                static_cast<long long>(s.W), static_cast<long long>(s.C),
-                static_cast<long long>(s.O), worst / scale, scale);
+    report("input gradient", s, worst, scale);
     EXPECT_LE(worst, 2e-6 * scale);
   }
 }
@@ -144,10 +145,7 @@ TEST(Winograd3x3, WeightGradientMatchesIm2colsAndAccumulates) {
     for (size_t k = 0; k < dref.size(); ++k) {
       worst_b = std::max(worst_b, static_cast<double>(std::abs(db[k] - dref[k])));
     }
-    std::printf("weight gradient N%lld %lldx%lld C%lld O%lld: %.2e of scale %.3g\n",
-                static_cast<long long>(s.N), static_cast<long long>(s.H),
-                static_cast<long long>(s.W), static_cast<long long>(s.C),
-                static_cast<long long>(s.O), worst / scale, scale);
+    report("weight gradient", s, worst, scale);
     EXPECT_LE(worst, 2e-6 * scale);
     EXPECT_LE(worst_b, 1e-4);
   }

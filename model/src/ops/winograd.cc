@@ -21,6 +21,19 @@ namespace {
 struct Blocks {
   int64_t N, H, W, C, O, bh, bw;  // bh x bw blocks of 2x2 outputs per image
   int64_t count() const { return N * bh * bw; }
+  // The S x S cells of block t whose top-left cell is (2 bi + from, 2 bj + from), in the
+  // [N,H,W,width] map at base; a cell outside the map is `outside`.
+  template <int S, class F>
+  void cells(int64_t t, int from, F* base, int64_t width, F* outside, F* (&cell)[S][S]) const {
+    const int64_t n = t / (bh * bw), bi = (t / bw) % bh, bj = t % bw;
+    for (int i = 0; i < S; ++i) {
+      for (int j = 0; j < S; ++j) {
+        const int64_t y = 2 * bi + i + from, x = 2 * bj + j + from;
+        const bool inside = y >= 0 && y < H && x >= 0 && x < W;
+        cell[i][j] = inside ? base + ((n * H + y) * W + x) * width : outside;
+      }
+    }
+  }
 };
 
 // The 3x3 kernel of (o, c) in either layout.
@@ -78,6 +91,23 @@ std::pair<int64_t, int64_t> weight_dims(const char* op, TensorView weight, ConvL
   return {weight.shape[0], weight.shape[3]};
 }
 
+// o (+)= a + b + c + d and o (+)= a - b - c + d (d: a bias, or zeros).
+template <bool Accumulate>
+inline void plus3(float* __restrict o, const float* __restrict a, const float* __restrict b,
+                  const float* __restrict c, const float* __restrict d, int64_t n) {
+  for (int64_t k = 0; k < n; ++k) {
+    const float r = a[k] + b[k] + c[k] + d[k];
+    o[k] = Accumulate ? o[k] + r : r;
+  }
+}
+template <bool Accumulate>
+inline void minus2(float* __restrict o, const float* __restrict a, const float* __restrict b,
+                   const float* __restrict c, const float* __restrict d, int64_t n) {
+  for (int64_t k = 0; k < n; ++k) {
+    const float r = a[k] - b[k] - c[k] + d[k];
+    o[k] = Accumulate ? o[k] + r : r;
+  }
+}
 inline void copy(float* __restrict o, const float* __restrict a, int64_t n) {
   for (int64_t k = 0; k < n; ++k) o[k] = a[k];
 }
@@ -111,16 +141,8 @@ void transform_input(float* v, TensorView inp, const Blocks& b, const float* pad
   const int64_t T = b.count(), C = b.C;
   parallel_for(T, 4, [&](int64_t t0, int64_t t1) {
     for (int64_t t = t0; t < t1; ++t) {
-      const int64_t n = t / (b.bh * b.bw), bi = (t / b.bw) % b.bh, bj = t % b.bw;
       const float* cell[4][4];
-      for (int i = 0; i < 4; ++i) {
-        for (int j = 0; j < 4; ++j) {
-          const int64_t y = 2 * bi + i - 1, x = 2 * bj + j - 1;
-          cell[i][j] = y >= 0 && y < b.H && x >= 0 && x < b.W
-                           ? inp.data + ((n * b.H + y) * b.W + x) * C
-                           : pad;
-        }
-      }
+      b.cells<4, const float>(t, -1, inp.data, C, pad, cell);
       // Channel-innermost passes over contiguous rows, so each line vectorises.
       float* dst = v + t * C;
       const int64_t plane = T * C;  // from one transform point to the next
@@ -160,10 +182,10 @@ void winograd_3x3_forward(TensorView out, TensorView inp, TensorView u, TensorVi
   const int64_t T = b.count();
   float* v = detail::scratch_floats(0, static_cast<size_t>(16 * T * C));
   float* m = detail::scratch_floats(1, static_cast<size_t>(16 * T * b.O));
-  // The padding reads zeros from here (and each thread drops the outputs beyond the map into
-  // its own sink), so the channel loops below run without branches and vectorise.
-  float* pad = detail::scratch_floats(2, static_cast<size_t>(C));
-  for (int64_t k = 0; k < C; ++k) pad[k] = 0.0f;
+  // The padding (and a missing bias) reads zeros from here, and each thread drops the outputs
+  // beyond the map into its own sink, so the channel loops run without branches and vectorise.
+  float* pad = detail::scratch_floats(2, static_cast<size_t>(std::max(C, b.O)));
+  for (int64_t k = 0; k < std::max(C, b.O); ++k) pad[k] = 0.0f;
 
   transform_input(v, inp, b, pad);
 
@@ -173,54 +195,32 @@ void winograd_3x3_forward(TensorView out, TensorView inp, TensorView u, TensorVi
   }
 
   // out = A^T m A (+ bias) for each block's inside outputs.
-  parallel_for(T, 4,
-               [&](int64_t t0, int64_t t1) {
-                 for (int64_t t = t0; t < t1; ++t) {
-                   const int64_t n = t / (b.bh * b.bw), bi = (t / b.bw) % b.bh, bj = t % b.bw;
-                   const float* src = m + t * b.O;
-                   const int64_t plane = T * b.O;
-                   // s = A^T p, [2][4][O], then the sink of the outputs beyond the map.
-                   float* sc = detail::scratch_floats(3, static_cast<size_t>(9 * b.O));
-                   float* sink = sc + 8 * b.O;
-                   float* dst[2][2];
-                   for (int i = 0; i < 2; ++i) {
-                     for (int j = 0; j < 2; ++j) {
-                       const int64_t y = 2 * bi + i, xx = 2 * bj + j;
-                       dst[i][j] =
-                           y < b.H && xx < b.W ? out.data + ((n * b.H + y) * b.W + xx) * b.O : sink;
-                     }
-                   }
-                   for (int j = 0; j < 4; ++j) {
-                     const float* __restrict p0 = src + (0 * 4 + j) * plane, * __restrict p1 = src + (1 * 4 + j) * plane, * __restrict p2 = src + (2 * 4 + j) * plane, * __restrict p3 = src + (3 * 4 + j) * plane;
-                     float* __restrict s0 = sc + j * b.O, * __restrict s1 = sc + (4 + j) * b.O;
-                     for (int64_t o = 0; o < b.O; ++o) {
-                       s0[o] = p0[o] + p1[o] + p2[o];
-                       s1[o] = p1[o] - p2[o] - p3[o];
-                     }
-                   }
-                   for (int i = 0; i < 2; ++i) {  // Y = s A (+ bias)
-                     const float* __restrict s0 = sc + (i * 4 + 0) * b.O, * __restrict s1 = sc + (i * 4 + 1) * b.O, * __restrict s2 = sc + (i * 4 + 2) * b.O, * __restrict s3 = sc + (i * 4 + 3) * b.O;
-                     float* __restrict y0 = dst[i][0], * __restrict y1 = dst[i][1];
-                     if (accumulate) {
-                       for (int64_t o = 0; o < b.O; ++o) {
-                         y0[o] += s0[o] + s1[o] + s2[o];
-                         y1[o] += s1[o] - s2[o] - s3[o];
-                       }
-                     } else if (bias.empty()) {
-                       for (int64_t o = 0; o < b.O; ++o) {
-                         y0[o] = s0[o] + s1[o] + s2[o];
-                         y1[o] = s1[o] - s2[o] - s3[o];
-                       }
-                     } else {
-                       const float* bo = bias.data;
-                       for (int64_t o = 0; o < b.O; ++o) {
-                         y0[o] = s0[o] + s1[o] + s2[o] + bo[o];
-                         y1[o] = s1[o] - s2[o] - s3[o] + bo[o];
-                       }
-                     }
-                   }
-                 }
-               });
+  const float* shift = bias.empty() ? pad : bias.data;  // what each output adds
+  parallel_for(T, 4, [&](int64_t t0, int64_t t1) {
+    // s = A^T p, [2][4][O], then the sink of the outputs beyond the map.
+    float* sc = detail::scratch_floats(3, static_cast<size_t>(9 * b.O));
+    const auto srow = [sc, &b](int i, int j) { return sc + (i * 4 + j) * b.O; };
+    const int64_t plane = T * b.O;
+    for (int64_t t = t0; t < t1; ++t) {
+      const float* p = m + t * b.O;
+      for (int j = 0; j < 4; ++j) {  // rows of A^T: [1,1,1,0], [0,1,-1,-1]
+        const float* pj = p + j * plane;
+        plus3<false>(srow(0, j), pj, pj + 4 * plane, pj + 8 * plane, pad, b.O);
+        minus2<false>(srow(1, j), pj + 4 * plane, pj + 8 * plane, pj + 12 * plane, pad, b.O);
+      }
+      float* dst[2][2];
+      b.cells<2, float>(t, 0, out.data, b.O, sc + 8 * b.O, dst);
+      for (int i = 0; i < 2; ++i) {  // Y = s A (+ bias)
+        if (accumulate) {
+          plus3<true>(dst[i][0], srow(i, 0), srow(i, 1), srow(i, 2), pad, b.O);
+          minus2<true>(dst[i][1], srow(i, 1), srow(i, 2), srow(i, 3), pad, b.O);
+        } else {
+          plus3<false>(dst[i][0], srow(i, 0), srow(i, 1), srow(i, 2), shift, b.O);
+          minus2<false>(dst[i][1], srow(i, 1), srow(i, 2), srow(i, 3), shift, b.O);
+        }
+      }
+    }
+  });
 }
 
 void winograd_3x3_weight_grad(TensorView dweight, TensorView dbias, TensorView inp,
@@ -251,14 +251,8 @@ void winograd_3x3_weight_grad(TensorView dweight, TensorView dbias, TensorView i
   // yh[x][t][o] = (A g A^T)[x] for block t's 2x2 output gradients g (zero beyond the map).
   parallel_for(T, 4, [&](int64_t t0, int64_t t1) {
     for (int64_t t = t0; t < t1; ++t) {
-      const int64_t n = t / (b.bh * b.bw), bi = (t / b.bw) % b.bh, bj = t % b.bw;
       const float* g[2][2];
-      for (int i = 0; i < 2; ++i) {
-        for (int j = 0; j < 2; ++j) {
-          const int64_t y = 2 * bi + i, x = 2 * bj + j;
-          g[i][j] = y < b.H && x < b.W ? dout.data + ((n * b.H + y) * b.W + x) * O : pad;
-        }
-      }
+      b.cells<2, const float>(t, 0, dout.data, O, pad, g);
       float* sc = detail::scratch_floats(3, static_cast<size_t>(8 * O));  // s = A g, [4][2][O]
       const auto srow = [sc, O](int i, int j) { return sc + (i * 2 + j) * O; };
       for (int j = 0; j < 2; ++j) {  // rows of A: [1,0], [1,1], [1,-1], [0,-1]
