@@ -1,5 +1,7 @@
 // Vision encoder (docs/design/flamingo.md §3.6): BOW (symbolic) or patch (RGB) stem, then two
-// Conv3x3 + BatchNorm2d + ReLU layers, then 49 tokens (and a Linear W -> d when W != d).
+// Conv3x3 + BatchNorm2d + ReLU layers, then 49 tokens (and a Linear W -> d when W != d). The
+// convolutions and both their gradients go through Winograd F(2x2, 3x3) (ops/winograd.h).
+#include <cstring>
 #include <stdexcept>
 
 #include "common.h"
@@ -53,6 +55,21 @@ void VisionEncoder::init(Rng& rng) {
     run_var_[k].fill(1.0f);
   }
   if (proj_ >= 0) detail::init_linear(*s_, proj_, rng);
+}
+
+std::shared_ptr<const VisionEncoder::ConvTransform> VisionEncoder::conv_transform(int k) const {
+  const int64_t W = cfg_.width;
+  const std::span<const float> w = s_->values(layer_[k].conv_w);
+  std::lock_guard lock(transforms_->mu);
+  std::shared_ptr<const ConvTransform>& t = transforms_->conv[k];
+  if (t && std::memcmp(t->weight.data(), w.data(), w.size_bytes()) == 0) return t;
+  auto fresh = std::make_shared<ConvTransform>();
+  fresh->weight.assign(w.begin(), w.end());
+  fresh->u.resize(static_cast<size_t>(16 * W * W));
+  winograd_3x3_weight(TensorView(fresh->u.data(), {16, W, W}),
+                      TensorView(fresh->weight.data(), {W, W, 3, 3}), ConvLayout::kOIHW);
+  t = std::move(fresh);
+  return t;
 }
 
 int64_t VisionEncoder::image_bytes() const {
@@ -117,16 +134,16 @@ TensorView VisionEncoder::forward(Pass& p, std::span<const uint8_t> images, int6
                    s_->value(patch_b_));
   }
   TensorView x = p.stem;
-  TensorView* cols[2] = {&p.cols1, &p.cols2};
   TensorView* conv[2] = {&p.c1, &p.c2};
   TensorView* mean[2] = {&p.bn1_mean, &p.bn2_mean};
   TensorView* rstd[2] = {&p.bn1_rstd, &p.bn2_rstd};
   TensorView* relu[2] = {&p.r1, &p.r2};
   for (int k = 0; k < 2; ++k) {
     const ConvBn& l = layer_[k];
-    *cols[k] = arena.alloc({N * kCells, W * 9});
     *conv[k] = arena.alloc({N, kGrid, kGrid, W});
-    conv2d_3x3_forward(*conv[k], *cols[k], x, s_->value(l.conv_w), s_->value(l.conv_b));
+    const std::shared_ptr<const ConvTransform> t = conv_transform(k);
+    winograd_3x3_forward(*conv[k], x, TensorView(const_cast<float*>(t->u.data()), {16, W, W}),
+                         s_->value(l.conv_b));
     *relu[k] = arena.alloc({N, kGrid, kGrid, W});
     *mean[k] = arena.alloc({W});
     *rstd[k] = arena.alloc({W});
@@ -171,7 +188,7 @@ void VisionEncoder::backward(const Pass& p, TensorView dout, Arena& arena) const
     linear_backward(TensorView(dx.data, {N, kCells, W}), s_->grad(proj_), {}, dout,
                     TensorView(p.r2.data, {N, kCells, W}), s_->value(proj_));
   }
-  const TensorView* cols[2] = {&p.cols1, &p.cols2};
+  const TensorView* input[2] = {&p.stem, &p.r1};
   const TensorView* conv[2] = {&p.c1, &p.c2};
   const TensorView* mean[2] = {&p.bn1_mean, &p.bn2_mean};
   const TensorView* rstd[2] = {&p.bn1_rstd, &p.bn2_rstd};
@@ -189,8 +206,10 @@ void VisionEncoder::backward(const Pass& p, TensorView dout, Arena& arena) const
                               s_->value(l.bn_w), *mean[k], *rstd[k], cfg_.bn_eps);
     }
     TensorView dprev = arena.alloc_zero({N, kGrid, kGrid, W});
-    conv2d_3x3_backward(dprev, s_->grad(l.conv_w), s_->grad(l.conv_b), dconv, *cols[k],
-                        s_->value(l.conv_w));
+    winograd_3x3_weight_grad(s_->grad(l.conv_w), s_->grad(l.conv_b), *input[k], dconv);
+    TensorView u = arena.alloc({16, W, W});  // once per backward: not worth a cache
+    winograd_3x3_weight_input_grad(u, s_->value(l.conv_w), ConvLayout::kOIHW);
+    winograd_3x3_forward(dprev, dconv, u, {}, /*accumulate=*/true);
     dx = dprev;
   }
   // dx is now d(stem) [N,7,7,W].

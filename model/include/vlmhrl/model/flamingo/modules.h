@@ -12,6 +12,8 @@
 #pragma once
 
 #include <cstdint>
+#include <memory>
+#include <mutex>
 #include <span>
 #include <string>
 #include <vector>
@@ -185,12 +187,12 @@ class VisionEncoder {
   struct Pass {
     int64_t N = 0;
     bool batch_stats = false;
-    std::vector<uint8_t> symbols;                  // symbolic: the images' bytes [N*147]
-    TensorView patches;                            // RGB: [N*49, P*P*3]
-    TensorView stem;                               // [N,7,7,W] (trunk input, channel-last)
-    TensorView cols1, c1, bn1_mean, bn1_rstd, r1;  // conv1 im2col, conv out, BN cache, ReLU out
-    TensorView cols2, c2, bn2_mean, bn2_rstd, r2;  // r2 [N,7,7,W] is the W-wide tokens
-    TensorView out;                                // [N,49,d]
+    std::vector<uint8_t> symbols;           // symbolic: the images' bytes [N*147]
+    TensorView patches;                     // RGB: [N*49, P*P*3]
+    TensorView stem;                        // [N,7,7,W] (trunk input, channel-last)
+    TensorView c1, bn1_mean, bn1_rstd, r1;  // conv1 out, BN cache, ReLU out (conv2's input)
+    TensorView c2, bn2_mean, bn2_rstd, r2;  // r2 [N,7,7,W] is the W-wide tokens
+    TensorView out;                         // [N,49,d]
   };
   // images: N * image_bytes. batch_stats: normalise with the batch statistics (else the
   // running statistics). update_running_stats: after the forward, move the running statistics
@@ -225,6 +227,20 @@ class VisionEncoder {
   ConvBn layer_[2];
   // Statistics, not parameters: updated by training forwards (update_running_stats).
   mutable FloatBuffer run_mean_[2], run_var_[2];
+  // The Winograd transform of conv k's weight (ops/winograd.h) with the weight it was made
+  // from. The weights change in many places (optimizer steps, loads, tests), so instead of
+  // being told, the encoder compares the weight with that copy at each forward (a fraction of
+  // the convolution's cost) and remakes the transform when they differ. Shared by concurrent
+  // forwards; a forward keeps the snapshot it took.
+  struct ConvTransform {
+    std::vector<float> weight, u;  // [W,W,3,3], [16,W,W]
+  };
+  struct TransformCache {
+    std::mutex mu;
+    std::shared_ptr<const ConvTransform> conv[2];
+  };
+  std::unique_ptr<TransformCache> transforms_ = std::make_unique<TransformCache>();
+  std::shared_ptr<const ConvTransform> conv_transform(int k) const;
 };
 
 // Actor Linear(d,h)-tanh-Linear(h,A) and critic Linear(d,h)-tanh-Linear(h,1), with biases,
