@@ -10,25 +10,14 @@ TRAIN=$1
 SERVER=$2
 CLI=$3
 AGENT=$4
-work=$(mktemp -d)
-pid=
-cleanup() { [ -n "$pid" ] && kill "$pid" 2> /dev/null || true; rm -rf "$work"; }
-trap cleanup EXIT
-fail() { echo "FAIL: $*"; [ -f "$work/server.log" ] && tail -5 "$work/server.log"; exit 1; }
+source "$(dirname "$0")/server_fixture.sh"
 
 "$TRAIN" hrl --level DiscoverHiddenBallBlueBoxR2 --skills oracle --observations rgb \
   --frames 100 --episodes 2 --minibatch 2 --epochs 1 --eval-episodes 1 --threads 1 \
   --out "$work/rgb" > "$work/train.log" 2>&1 || { cat "$work/train.log"; fail "training"; }
 [ -f "$work/rgb/policy.safetensors" ] || fail "no policy"
 
-"$SERVER" --listen 127.0.0.1:0 --metrics-listen "" --policy flamingo \
-  --model-checkpoint "$work/rgb/policy.safetensors" --db "$work/data/vlmhrl.db" \
-  --checkpoint-dir "$work/data/checkpoints" --address-file "$work/address" \
-  > "$work/server.log" 2>&1 &
-pid=$!
-for _ in $(seq 300); do [ -s "$work/address" ] && break; sleep 0.1; done
-[ -s "$work/address" ] || fail "the server did not start"
-address=$(cat "$work/address")
+start_server "$SERVER" --policy flamingo --model-checkpoint "$work/rgb/policy.safetensors"
 
 "$CLI" --server "$address" info > "$work/info.txt" 2>&1 || fail "info: $(cat "$work/info.txt")"
 grep -q "56x56" "$work/info.txt" || fail "info does not say 56x56 images: $(cat "$work/info.txt")"
@@ -50,7 +39,5 @@ if "$AGENT" --server "$address" --observations png --image-size 28 --episodes 1 
   fail "28x28 frames were served"
 fi
 grep -q "28x28" "$work/small.log" || { cat "$work/small.log"; fail "size refusal: no 28x28"; }
-kill -TERM "$pid"
-wait "$pid" || fail "server exit status $?"
-pid=
+stop_server
 echo "camera robot: PNG and raw frames served from a pixel policy; symbolic and 28x28 refused"

@@ -9,19 +9,9 @@ SRC=$1
 SERVER=$2
 CLI=$3
 ROBOT=$4
-work=$(mktemp -d)
-pid=
-cleanup() { [ -n "$pid" ] && kill "$pid" 2> /dev/null || true; [ -n "${KEEP:-}" ] || rm -rf "$work"; }
-trap cleanup EXIT
-fail() { echo "FAIL: $*"; [ -f "$work/server.log" ] && tail -5 "$work/server.log"; exit 1; }
+source "$(dirname "$0")/server_fixture.sh"
 
-"$SERVER" --listen 127.0.0.1:0 --metrics-listen "" --task-file "$SRC/client/examples/parcel-tasks.json" \
-  --db "$work/data/vlmhrl.db" --checkpoint-dir "$work/data/checkpoints" \
-  --address-file "$work/address" > "$work/server.log" 2>&1 &
-pid=$!
-for _ in $(seq 300); do [ -s "$work/address" ] && break; sleep 0.1; done
-[ -s "$work/address" ] || fail "the server did not start"
-address=$(cat "$work/address")
+start_server "$SERVER" --task-file "$SRC/client/examples/parcel-tasks.json"
 
 "$CLI" --server "$address" info > "$work/info.txt" 2>&1 || fail "info: $(cat "$work/info.txt")"
 grep -q "SortParcel" "$work/info.txt" || fail "info does not list SortParcel: $(cat "$work/info.txt")"
@@ -69,8 +59,6 @@ PYTHONPATH="$gen" "$py" "$SRC/client/examples/parcel_robot.py" --server "$addres
 grep -q "declared True, goals \['sort the parcel'\], 56x56 images" "$work/py.txt" ||
   { cat "$work/py.txt"; fail "the Python robot did not find the task"; }
 grep -q "^episodes 5, sorted right" "$work/py.txt" || { cat "$work/py.txt"; fail "Python episodes"; }
-kill -TERM "$pid"
-wait "$pid" || fail "server exit status $?"
-pid=
+stop_server
 echo "example robots: $(tail -1 "$work/robot.txt") (C++); $(tail -1 "$work/py.txt") (Python);" \
   "SortParcel $before -> $after"
