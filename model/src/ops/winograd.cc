@@ -53,10 +53,6 @@ inline void add(float* __restrict o, const float* __restrict a, const float* __r
   for (int64_t k = 0; k < n; ++k) o[k] = a[k] + b[k];
 }
 
-}  // namespace
-
-namespace {
-
 // u[x][i][j] = (G g G^T)[x] with g the kernel of pair (i, j) that kernel(i, j, r, s) reads.
 template <class Kernel>
 void transform_kernels(float* u, int64_t rows, int64_t cols, Kernel kernel) {
