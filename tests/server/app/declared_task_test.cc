@@ -83,8 +83,11 @@ grpc::Status propose(Running& r, const v1::ProposeSubgoalRequest& req,
   return r.subgoal->ProposeSubgoal(&ctx, req, resp);
 }
 
-// One scripted one-subgoal episode: the robot runs what the policy proposes and is paid
-// only for the favoured subgoal. Returns whether both calls succeeded.
+// One scripted one-subgoal episode: the robot runs what the policy proposes; the favoured
+// subgoal pays +1 and any other -1. With returns of +-1 every sample's advantage has the
+// right sign whatever the value head estimates, so the job cannot drift to another subgoal
+// while the favoured one is rarely sampled (a 0/1 reward left that to luck and timing).
+// Returns whether both calls succeeded.
 bool play(Running& r, const std::string& episode, std::uint32_t favoured) {
   const v1::ProposeSubgoalRequest req = ask(episode, /*greedy=*/false);
   v1::ProposeSubgoalResponse resp;
@@ -101,7 +104,7 @@ bool play(Running& r, const std::string& episode, std::uint32_t favoured) {
   rec->set_end_step(2);
   for (int i = 0; i < 2; ++i) *rec->add_observations() = testing::symbolic_obs();
   rec->set_status(paid ? v1::SUBGOAL_STATUS_SUCCESS : v1::SUBGOAL_STATUS_FAILURE);
-  rec->set_reward(paid ? 1.0 : 0.0);
+  rec->set_reward(paid ? 1.0 : -1.0);
   rec->set_policy_version(resp.policy_version());
   rec->set_log_prob(resp.log_prob());
   rec->set_value(resp.value());
@@ -110,7 +113,7 @@ bool play(Running& r, const std::string& episode, std::uint32_t favoured) {
   start->set_goal(kGoal);
   *start->mutable_initial_observation() = req.history().initial_observation();
   rep.set_episode_done(true);
-  rep.set_episode_return(paid ? 1.0 : 0.0);
+  rep.set_episode_return(paid ? 1.0 : -1.0);
   rep.set_training_enabled(true);
   v1::ReportSubgoalResultResponse ack;
   grpc::ClientContext ctx;
