@@ -20,3 +20,8 @@ endif()
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/gemm/avx512.cc
   ${CMAKE_CURRENT_SOURCE_DIR}/src/gemm/portable.cc PROPERTIES
   COMPILE_OPTIONS -Wno-maybe-uninitialized)
+
+# sqrt never sets errno here (its arguments are sums of squares), and with errno out of the
+# way GCC vectorises the optimizer's loops (the square root of each element's moment).
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/optim.cc PROPERTIES
+  COMPILE_OPTIONS -fno-math-errno)

@@ -21,26 +21,43 @@ Adam::StepSizes Adam::begin_step() {
   return {static_cast<float>(c.lr / bc1), static_cast<float>(std::sqrt(bc2))};
 }
 
+namespace {
+
+// One Adam step over n elements. The constants are locals and the arrays __restrict, so the
+// loop vectorises (optim.cc is compiled with -fno-math-errno for the vector sqrt); the
+// arithmetic per element is the scalar form's, operation for operation.
+enum class Decay { kNone, kDecoupled, kL2 };
+template <Decay D>
+void adam_elements(float* __restrict w, const float* __restrict g, float* __restrict m,
+                   float* __restrict v, int64_t n, const AdamConfig c, float step_size,
+                   float bc2_sqrt) {
+  const float b1 = c.beta1, a1 = 1.0f - c.beta1, b2 = c.beta2, a2 = 1.0f - c.beta2;
+  const float eps = c.eps, wd = c.weight_decay, shrink = 1.0f - c.lr * c.weight_decay;
+  for (int64_t i = 0; i < n; ++i) {
+    float gi = g[i];
+    if constexpr (D == Decay::kDecoupled) w[i] *= shrink;
+    if constexpr (D == Decay::kL2) gi += wd * w[i];
+    m[i] = b1 * m[i] + a1 * gi;
+    v[i] = b2 * v[i] + a2 * gi * gi;
+    const float denom = std::sqrt(v[i]) / bc2_sqrt + eps;
+    w[i] -= step_size * m[i] / denom;
+  }
+}
+
+}  // namespace
+
 void Adam::update(size_t offset, int64_t count, const StepSizes& s) {
   const AdamConfig& c = config_;
   float* w = store_.data() + offset;
   const float* g = store_.grads() + offset;
   float* m = m_.data() + offset;
   float* v = v_.data() + offset;
-  for (int64_t i = 0; i < count; ++i) {
-    float gi = g[i];
-    if (c.weight_decay != 0.0f) {
-      if (c.decoupled_weight_decay) {
-        w[i] *= 1.0f - c.lr * c.weight_decay;
-      } else {
-        gi += c.weight_decay * w[i];
-      }
-    }
-    m[i] = c.beta1 * m[i] + (1.0f - c.beta1) * gi;
-    v[i] = c.beta2 * v[i] + (1.0f - c.beta2) * gi * gi;
-    const float denom = std::sqrt(v[i]) / s.bc2_sqrt + c.eps;
-    w[i] -= s.step_size * m[i] / denom;
-  }
+  if (c.weight_decay == 0.0f)
+    adam_elements<Decay::kNone>(w, g, m, v, count, c, s.step_size, s.bc2_sqrt);
+  else if (c.decoupled_weight_decay)
+    adam_elements<Decay::kDecoupled>(w, g, m, v, count, c, s.step_size, s.bc2_sqrt);
+  else
+    adam_elements<Decay::kL2>(w, g, m, v, count, c, s.step_size, s.bc2_sqrt);
 }
 
 void Adam::step() {
@@ -57,12 +74,27 @@ void Adam::step_ranges(std::span<const std::pair<size_t, int64_t>> ranges) {
   for (const auto& [offset, count] : ranges) update(offset, count, s);
 }
 
+namespace {
+
+// The sum of squares of n floats in double, in 8 interleaved partial sums (element i goes to
+// sum i mod 8) added in a fixed order: the same bits for any caller, and 8 independent
+// chains instead of one, so the loop is not bound by the latency of a double add.
+double sum_of_squares(const float* __restrict g, int64_t n) {
+  double part[8] = {};
+  int64_t i = 0;
+  for (; i + 8 <= n; i += 8) {
+    for (int k = 0; k < 8; ++k) part[k] += static_cast<double>(g[i + k]) * g[i + k];
+  }
+  for (int k = 0; i < n; ++i, ++k) part[k] += static_cast<double>(g[i]) * g[i];
+  return ((part[0] + part[1]) + (part[2] + part[3])) + ((part[4] + part[5]) + (part[6] + part[7]));
+}
+
+}  // namespace
+
 double grad_norm(ParamStore& store) {
   double ss = 0.0;
   for (const ParamInfo& p : store.infos()) {
-    if (p.frozen) continue;
-    const float* g = store.grads() + p.offset;
-    for (int64_t i = 0; i < p.numel; ++i) ss += static_cast<double>(g[i]) * g[i];
+    if (!p.frozen) ss += sum_of_squares(store.grads() + p.offset, p.numel);
   }
   return std::sqrt(ss);
 }

@@ -2,6 +2,7 @@
 // the RNG and initialisers, the thread pool, GEMM, Adam, clipping and freezing.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <cstring>
@@ -370,6 +371,61 @@ TEST(AdamW, DecoupledWeightDecay) {
   ps.grad(a).data[0] = 0.0f;
   opt.step();  // zero gradient: only the decay acts
   EXPECT_NEAR(ps.value(a).data[0], 2.0 * (1 - 0.01 * 0.5), 1e-7);
+}
+
+// The vectorised step over a parameter long enough for the vector loop and its tail, in the
+// three weight-decay forms, against the formula in double.
+TEST(Adam, LongParametersMatchTheFormulaInEveryDecayForm) {
+  for (int form = 0; form < 3; ++form) {
+    ParamStore ps;
+    const auto a = ps.add("a", {1003});
+    ps.finalize();
+    Rng rng(7);
+    std::vector<double> w(1003), m(1003, 0.0), v(1003, 0.0);
+    for (int i = 0; i < 1003; ++i) w[i] = ps.value(a).data[i] = rng.normal();
+    AdamConfig cfg;
+    cfg.lr = 0.01f;
+    cfg.weight_decay = form == 0 ? 0.0f : 0.1f;
+    cfg.decoupled_weight_decay = form == 1;
+    Adam opt(ps, cfg);
+    for (int t = 1; t <= 3; ++t) {
+      for (int i = 0; i < 1003; ++i) ps.grad(a).data[i] = rng.normal();
+      std::vector<double> g(1003);
+      for (int i = 0; i < 1003; ++i) g[i] = ps.grad(a).data[i];
+      opt.step();
+      double worst = 0.0;
+      for (int i = 0; i < 1003; ++i) {
+        if (form == 1) w[i] *= 1.0 - 0.01 * 0.1;
+        if (form == 2) g[i] += 0.1 * w[i];
+        m[i] = 0.9 * m[i] + 0.1 * g[i];
+        v[i] = 0.999 * v[i] + 0.001 * g[i] * g[i];
+        const double mh = m[i] / (1 - std::pow(0.9, t));
+        w[i] -= 0.01 * mh / (std::sqrt(v[i]) / std::sqrt(1 - std::pow(0.999, t)) + 1e-5);
+        worst = std::max(worst, std::abs(ps.value(a).data[i] - w[i]));
+      }
+      EXPECT_LT(worst, 1e-5) << "form " << form << ", step " << t;
+    }
+  }
+}
+
+// The norm's partial sums (8 interleaved, in double) against a long double sum, over
+// parameters whose sizes are not multiples of 8.
+TEST(ClipGradNorm, NormOfLongGradientsMatchesALongDoubleSum) {
+  ParamStore ps;
+  const auto a = ps.add("a", {10007});
+  const auto b = ps.add("b", {5});
+  ps.finalize();
+  Rng rng(3);
+  long double ss = 0.0L;
+  for (const auto id : {a, b}) {
+    const TensorView g = ps.grad(id);
+    for (int64_t i = 0; i < g.numel(); ++i) {
+      g.data[i] = rng.normal() * (i % 2 == 0 ? 1.0f : 1e-3f);
+      ss += static_cast<long double>(g.data[i]) * g.data[i];
+    }
+  }
+  const double expected = static_cast<double>(std::sqrt(ss));
+  EXPECT_NEAR(grad_norm(ps), expected, 1e-12 * expected);
 }
 
 TEST(ClipGradNorm, ReturnsPreClipNormAndScales) {
