@@ -195,13 +195,10 @@ double SparseRowAdam::clip_grad_norm(double max_norm) {
   model::ParamStore& ps = policy_.params();
   if (dense()) return model::clip_grad_norm(ps, max_norm);
   sync();
-  // The same double accumulation in the same order as model::grad_norm, minus exact zeros.
-  double ss = 0.0;
-  for_each_range([&](size_t off, int64_t n) {
-    const float* g = ps.grads() + off;
-    for (int64_t i = 0; i < n; ++i) ss += static_cast<double>(g[i]) * g[i];
-  });
-  const double norm = std::sqrt(ss);
+  // The same partial sums as model::grad_norm, minus exact zeros: the same bits.
+  model::SquareSums ss;
+  for_each_range([&](size_t off, int64_t n) { ss.add(ps.grads(), off, n); });
+  const double norm = std::sqrt(ss.total());
   const double scale = max_norm / (norm + 1e-6);
   if (scale < 1.0) {
     const auto s = static_cast<float>(scale);

@@ -74,29 +74,31 @@ void Adam::step_ranges(std::span<const std::pair<size_t, int64_t>> ranges) {
   for (const auto& [offset, count] : ranges) update(offset, count, s);
 }
 
-namespace {
-
-// The sum of squares of n floats in double, in 8 interleaved partial sums (element i goes to
-// sum i mod 8) added in a fixed order: the same bits for any caller, and 8 independent
-// chains instead of one, so the loop is not bound by the latency of a double add.
-double sum_of_squares(const float* __restrict g, int64_t n) {
-  double part[8] = {};
+void SquareSums::add(const float* layout, size_t offset, int64_t n) {
+  const float* __restrict g = layout + offset;
   int64_t i = 0;
+  for (; i < n && (offset + static_cast<size_t>(i)) % 8 != 0; ++i)
+    part[(offset + static_cast<size_t>(i)) % 8] += static_cast<double>(g[i]) * g[i];
+  double p[8];  // a local copy, so the loop keeps them in registers
+  for (int k = 0; k < 8; ++k) p[k] = part[k];
   for (; i + 8 <= n; i += 8) {
-    for (int k = 0; k < 8; ++k) part[k] += static_cast<double>(g[i + k]) * g[i + k];
+    for (int k = 0; k < 8; ++k) p[k] += static_cast<double>(g[i + k]) * g[i + k];
   }
-  for (int k = 0; i < n; ++i, ++k) part[k] += static_cast<double>(g[i]) * g[i];
+  for (int k = 0; k < 8; ++k) part[k] = p[k];
+  for (; i < n; ++i)
+    part[(offset + static_cast<size_t>(i)) % 8] += static_cast<double>(g[i]) * g[i];
+}
+
+double SquareSums::total() const {
   return ((part[0] + part[1]) + (part[2] + part[3])) + ((part[4] + part[5]) + (part[6] + part[7]));
 }
 
-}  // namespace
-
 double grad_norm(ParamStore& store) {
-  double ss = 0.0;
+  SquareSums ss;
   for (const ParamInfo& p : store.infos()) {
-    if (!p.frozen) ss += sum_of_squares(store.grads() + p.offset, p.numel);
+    if (!p.frozen) ss.add(store.grads(), p.offset, p.numel);
   }
-  return std::sqrt(ss);
+  return std::sqrt(ss.total());
 }
 
 double clip_grad_norm(ParamStore& store, double max_norm) {

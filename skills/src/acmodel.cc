@@ -19,6 +19,8 @@ using model::TensorView;
 
 constexpr int C = kChannels;
 constexpr float kBnEps = 1e-5f;
+// Transform points of the convolutions' Winograd tile for one observation.
+constexpr int64_t kSinglePoints = model::winograd_points(model::network_winograd_tile(1));
 constexpr float kBnMomentum = 0.1f;
 
 template <class T>
@@ -94,8 +96,7 @@ ACModel::ACModel(uint64_t seed) {
   critic2_ = add_lin("critic.2", 1, kHeadHidden);
   params_.finalize();
   buffers_.finalize();
-  for (auto& u : winograd_) u.assign(static_cast<size_t>(16) * C * C, 0.0f);
-  for (auto& u : winograd_grad_) u.assign(static_cast<size_t>(16) * C * C, 0.0f);
+  for (auto& u : winograd_single_) u.assign(static_cast<size_t>(kSinglePoints) * C * C, 0.0f);
   init(seed);
 }
 
@@ -132,11 +133,28 @@ void ACModel::copy_from(ACModel& other) {
   params_changed();
 }
 
+void ACModel::set_batch_conv_tile(model::WinogradTile tile) {
+  batch_tile_ = tile;
+  params_changed();
+}
+
 void ACModel::params_changed() {
+  const int64_t points = batch_points();
   for (int k = 0; k < 6; ++k) {
-    model::winograd_3x3_weight(TensorView(winograd_[k].data(), {16, C, C}), P(conv_[k].w),
+    winograd_[k].resize(static_cast<size_t>(points) * C * C);
+    model::winograd_3x3_weight(TensorView(winograd_[k].data(), {points, C, C}), P(conv_[k].w),
                                model::ConvLayout::kOIHW);
-    model::winograd_3x3_weight_input_grad(TensorView(winograd_grad_[k].data(), {16, C, C}),
+    model::winograd_3x3_weight(TensorView(winograd_single_[k].data(), {kSinglePoints, C, C}),
+                               P(conv_[k].w), model::ConvLayout::kOIHW);
+  }
+  if (!winograd_grad_[0].empty()) make_input_grad_transforms();
+}
+
+void ACModel::make_input_grad_transforms() {
+  const int64_t points = batch_points();
+  for (int k = 0; k < 6; ++k) {
+    winograd_grad_[k].resize(static_cast<size_t>(points) * C * C);
+    model::winograd_3x3_weight_input_grad(TensorView(winograd_grad_[k].data(), {points, C, C}),
                                           P(conv_[k].w), model::ConvLayout::kOIHW);
   }
 }
@@ -152,18 +170,22 @@ void ACModel::linear_back(const LinIds& l, float* din, const float* dout, const 
 }
 
 // ---- Conv2d 3x3 (docs/design/backward.md §5.12) -------------------------------------------
-// Forward and both gradients by Winograd F(2x2, 3x3) (1.72x fewer products on 7x7 maps,
-// ops/winograd.h), from the transformed weights params_changed() keeps; nothing is cached
-// between forward and backward but the layers' inputs.
+// Forward and both gradients by Winograd F(4x4, 3x3) (3.1x fewer products on 7x7 maps; F(2x2)
+// for one observation, ops/winograd.h), from the transformed weights params_changed() keeps;
+// nothing is cached between forward and backward but the layers' inputs.
 void ACModel::conv_forward(int k, const float* x, float* out, int B) {
-  model::winograd_3x3_forward(image(out, B), image(x, B),
-                              TensorView(winograd_[k].data(), {16, C, C}), P(conv_[k].b));
+  const TensorView u = B == 1 ? TensorView(winograd_single_[k].data(), {kSinglePoints, C, C})
+                              : TensorView(winograd_[k].data(), {batch_points(), C, C});
+  model::winograd_3x3_forward(image(out, B), image(x, B), u, P(conv_[k].b));
 }
 void ACModel::conv_backward(int k, const float* x, const float* dy, float* dx, int B) {
-  model::winograd_3x3_weight_grad(G(conv_[k].w), G(conv_[k].b), image(x, B), image(dy, B));
+  model::winograd_3x3_weight_grad(G(conv_[k].w), G(conv_[k].b), image(x, B), image(dy, B),
+                                  batch_tile_);
   if (dx) {
+    if (winograd_grad_[k].empty()) make_input_grad_transforms();
     model::winograd_3x3_forward(image(dx, B), image(dy, B),
-                                TensorView(winograd_grad_[k].data(), {16, C, C}), TensorView(),
+                                TensorView(winograd_grad_[k].data(), {batch_points(), C, C}),
+                                TensorView(),
                                 /*accumulate=*/true);
   }
 }

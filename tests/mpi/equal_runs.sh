@@ -1,12 +1,14 @@
 #!/usr/bin/env bash
 # A training command on two MPI processes against the same command on one process: the same
 # episodes and evaluations (eval.csv columns equal) and the same updates up to the order of the
-# gradient additions (the loss columns 5-7 within a relative 1e-4; column 8, fps, is not
+# gradient additions (the loss columns 5-7 within 1e-3, relative above 1; column 8, fps, is not
 # compared); then
 # both stopped at SHORT frames and resumed by the same command to FULL, again equal. Keep the
 # runs short: Adam turns the rounding differences of near-zero gradients into full-size steps,
 # so after a few updates a sampled action flips and the runs part (as two runs of one
-# process would with a different summation order).
+# process would with a different summation order). The convolutions' Winograd F(4x4) weight
+# gradient rounds about 3x coarser than F(2x2)'s did: after three updates the skill network's
+# losses differed by up to 1.8e-4 on 1 and 2 processes, past the former 1e-4.
 #   equal_runs.sh MPIEXEC SHORT FULL -- PROGRAM ARGS...   (MPIEXEC empty: no MPI, skipped)
 # The command must take --frames N and --out DIR after ARGS and write DIR/eval.csv.
 set -euo pipefail
@@ -56,7 +58,7 @@ compare() {  # compare A B NAME
         if (c >= 5 && c <= 7) {
           d = x[c] - $c; if (d < 0) d = -d
           s = x[c] < 0 ? -x[c] : x[c]; if (s < 1) s = 1
-          if (d > 1e-4 * s) { print name ": row " FNR " column " c ": " x[c] " vs " $c; bad = 1 }
+          if (d > 1e-3 * s) { print name ": row " FNR " column " c ": " x[c] " vs " $c; bad = 1 }
         } else if (x[c] != $c) { print name ": row " FNR " column " c ": " x[c] " vs " $c; bad = 1 }
       }
       m = FNR

@@ -5,7 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <string>
 #include <vector>
@@ -129,6 +131,9 @@ double run_loss(ACModel& m, Fixture& f, StepCache* caches, bool train) {
 
 void check_gradients(bool train) {
   ACModel m(5);
+  // F(4x4)'s rounding, divided by the step, would be the quotients' noise: check through
+  // F(2x2); BatchTilesGiveTheSameGradients ties the F(4x4) backward to this one.
+  m.set_batch_conv_tile(model::WinogradTile::kF2x2);
   // Perturb the BatchNorm affine parameters and the running statistics away from their init
   // so every term of the BN backward is exercised.
   model::Rng rng(7);
@@ -241,6 +246,37 @@ TEST(ACModel, GradientsMatchFiniteDifferencesTrainMode) {
 }
 TEST(ACModel, GradientsMatchFiniteDifferencesEvalMode) {
   check_gradients(false);
+}
+
+// The default F(4x4) convolutions give the gradients of the F(2x2) ones (which the
+// finite-difference checks above verify) within their rounding.
+TEST(ACModel, BatchTilesGiveTheSameGradients) {
+  for (const bool train : {true, false}) {
+    std::vector<float> grads[2];
+    for (const model::WinogradTile tile :
+         {model::WinogradTile::kF2x2, model::WinogradTile::kF4x4}) {
+      ACModel m(5);
+      m.set_batch_conv_tile(tile);
+      Fixture f;
+      StepCache caches[2];
+      run_loss(m, f, caches, train);
+      m.params().zero_grad();
+      std::vector<float> dmem(Fixture::B * kMemorySize, 0.0f);
+      m.backward(caches[1], f.wl[1].data(), f.wv[1].data(), f.wm.data(), dmem.data());
+      std::vector<float> dmem0(Fixture::B * kMemorySize, 0.0f);
+      m.backward(caches[0], f.wl[0].data(), f.wv[0].data(), dmem.data(), dmem0.data());
+      grads[tile == model::WinogradTile::kF4x4].assign(m.params().grads(),
+                                                       m.params().grads() + m.params().size());
+    }
+    double scale = 0.0, worst = 0.0;
+    for (size_t i = 0; i < grads[0].size(); ++i) {
+      scale = std::max(scale, static_cast<double>(std::abs(grads[0][i])));
+      worst = std::max(worst, static_cast<double>(std::abs(grads[1][i] - grads[0][i])));
+    }
+    std::printf("%s: F(4x4) gradients within %.2e of the largest (%.3g)\n",
+                train ? "train" : "eval", worst / scale, scale);
+    EXPECT_LE(worst, 1e-4 * scale) << (train ? "train" : "eval");
+  }
 }
 
 TEST(ACModel, MaskZeroEqualsZeroMemoryAndEvalIsBatchIndependent) {

@@ -1,8 +1,11 @@
-// Winograd F(2x2, 3x3): see ops/winograd.h for the transforms.
-//   weight [O,C,3,3] -> u [16, C, O]
-//   inp [N,H,W,C] -> v [16, T, C]  (T = N * ceil(H/2) * ceil(W/2) blocks)
-//   m[x] [T, O] = v[x] u[x] for the 16 transform points x
+// Winograd F(m x m, 3x3) for m = 2 and 4: see ops/winograd.h for the transforms.
+//   weight [O,C,3,3] -> u [P, C, O]   (P = n^2 transform points, n = m + 2)
+//   inp [N,H,W,C] -> v [P, T, C]      (T = N * ceil(H/m) * ceil(W/m) blocks)
+//   m[x] [T, O] = v[x] u[x] for the P transform points x
 //   m -> out [N,H,W,O] (+ bias)
+// Every transform is a row of one of the small matrices applied to n vectors of channels:
+// `combine` does one such row over all channels at once, with its zero coefficients dropped,
+// so each line vectorises over the channels.
 #include "vlmhrl/model/ops/winograd.h"
 
 #include <algorithm>
@@ -18,23 +21,153 @@ namespace vlmhrl::model {
 
 namespace {
 
+// The transform matrices of F(m x m, 3x3) (n = m + 2 inputs per side): B^T [n,n], G [n,3],
+// A^T [m,n], and A = (A^T)^T [n,m] for the weight gradient.
+template <int M>
+struct Tile;
+
+template <>
+struct Tile<2> {
+  static constexpr int m = 2, n = 4;
+  static constexpr float BT[4][4] = {{1, 0, -1, 0}, {0, 1, 1, 0}, {0, -1, 1, 0}, {0, 1, 0, -1}};
+  static constexpr float G[4][3] = {{1, 0, 0}, {0.5f, 0.5f, 0.5f}, {0.5f, -0.5f, 0.5f}, {0, 0, 1}};
+  static constexpr float AT[2][4] = {{1, 1, 1, 0}, {0, 1, -1, -1}};
+};
+
+// Interpolation points 0, 1, -1, 2, -2 and infinity.
+template <>
+struct Tile<4> {
+  static constexpr int m = 4, n = 6;
+  static constexpr float BT[6][6] = {{4, 0, -5, 0, 1, 0},  {0, -4, -4, 1, 1, 0},
+                                     {0, 4, -4, -1, 1, 0}, {0, -2, -1, 2, 1, 0},
+                                     {0, 2, -1, -2, 1, 0}, {0, 4, 0, -5, 0, 1}};
+  static constexpr float G[6][3] = {{1.0f / 4, 0, 0},
+                                    {-1.0f / 6, -1.0f / 6, -1.0f / 6},
+                                    {-1.0f / 6, 1.0f / 6, -1.0f / 6},
+                                    {1.0f / 24, 1.0f / 12, 1.0f / 6},
+                                    {1.0f / 24, -1.0f / 12, 1.0f / 6},
+                                    {0, 0, 1}};
+  static constexpr float AT[4][6] = {
+      {1, 1, 1, 1, 1, 0}, {0, 1, -1, 2, -2, 0}, {0, 1, 1, 4, 4, 0}, {0, 1, -1, 8, -8, 1}};
+};
+
+// One row of a transform matrix, its nonzero terms only, plus an optional extra term of
+// coefficient 1 (the bias).
+constexpr int kMaxTerms = 7;
+struct Row {
+  int count = 0;
+  int index[kMaxTerms] = {};
+  float coef[kMaxTerms] = {};
+};
+template <int S>
+constexpr Row row_of(const float (&m)[S]) {
+  Row r;
+  for (int s = 0; s < S; ++s) {
+    if (m[s] != 0.0f) {
+      r.index[r.count] = s;
+      r.coef[r.count++] = m[s];
+    }
+  }
+  return r;
+}
+
+// o (+)= sum_k c[k] r[k][.] over n floats, K terms.
+template <int K, bool Accumulate>
+inline void combine_terms(float* __restrict o, const float* const (&r)[kMaxTerms],
+                          const float (&c)[kMaxTerms], int64_t n) {
+  for (int64_t i = 0; i < n; ++i) {
+    float acc = c[0] * r[0][i];
+    for (int k = 1; k < K; ++k) acc += c[k] * r[k][i];
+    o[i] = Accumulate ? o[i] + acc : acc;
+  }
+}
+
+// o (+)= the row applied to in[index] (and + extra, when given), over n floats.
+template <bool Accumulate = false>
+void combine(float* o, const Row& row, const float* const* in, int64_t n,
+             const float* extra = nullptr) {
+  const float* r[kMaxTerms];
+  float c[kMaxTerms];
+  int k = 0;
+  for (; k < row.count; ++k) {
+    r[k] = in[row.index[k]];
+    c[k] = row.coef[k];
+  }
+  if (extra != nullptr) {
+    r[k] = extra;
+    c[k++] = 1.0f;
+  }
+  switch (k) {
+    case 1:
+      return combine_terms<1, Accumulate>(o, r, c, n);
+    case 2:
+      return combine_terms<2, Accumulate>(o, r, c, n);
+    case 3:
+      return combine_terms<3, Accumulate>(o, r, c, n);
+    case 4:
+      return combine_terms<4, Accumulate>(o, r, c, n);
+    case 5:
+      return combine_terms<5, Accumulate>(o, r, c, n);
+    case 6:
+      return combine_terms<6, Accumulate>(o, r, c, n);
+    case 7:
+      return combine_terms<7, Accumulate>(o, r, c, n);
+    default:
+      throw std::logic_error("winograd: a transform row without terms");
+  }
+}
+
+// The rows of a matrix, and of its transpose, as term lists.
+template <int R, int S>
+struct Rows {
+  Row of[R];
+};
+template <int R, int S>
+constexpr Rows<R, S> rows_of(const float (&m)[R][S]) {
+  Rows<R, S> out;
+  for (int i = 0; i < R; ++i) out.of[i] = row_of(m[i]);
+  return out;
+}
+template <int R, int S>
+constexpr Rows<S, R> columns_of(const float (&m)[R][S]) {
+  Rows<S, R> out;
+  for (int j = 0; j < S; ++j) {
+    float col[R] = {};
+    for (int i = 0; i < R; ++i) col[i] = m[i][j];
+    out.of[j] = row_of(col);
+  }
+  return out;
+}
+
+// The blocks of m x m outputs of a [N,H,W,.] map.
 struct Blocks {
-  int64_t N, H, W, C, O, bh, bw;  // bh x bw blocks of 2x2 outputs per image
+  int64_t N, H, W, C, O, m, bh, bw;
   int64_t count() const { return N * bh * bw; }
-  // The S x S cells of block t whose top-left cell is (2 bi + from, 2 bj + from), in the
+  // The S x S cells of block t whose top-left cell is (m bi + from, m bj + from), in the
   // [N,H,W,width] map at base; a cell outside the map is `outside`.
   template <int S, class F>
   void cells(int64_t t, int from, F* base, int64_t width, F* outside, F* (&cell)[S][S]) const {
-    const int64_t n = t / (bh * bw), bi = (t / bw) % bh, bj = t % bw;
+    const int64_t img = t / (bh * bw), bi = (t / bw) % bh, bj = t % bw;
     for (int i = 0; i < S; ++i) {
       for (int j = 0; j < S; ++j) {
-        const int64_t y = 2 * bi + i + from, x = 2 * bj + j + from;
+        const int64_t y = m * bi + i + from, x = m * bj + j + from;
         const bool inside = y >= 0 && y < H && x >= 0 && x < W;
-        cell[i][j] = inside ? base + ((n * H + y) * W + x) * width : outside;
+        cell[i][j] = inside ? base + ((img * H + y) * W + x) * width : outside;
       }
     }
   }
 };
+
+Blocks blocks_of(TensorView inp, int64_t O, int m) {
+  return {inp.shape[0],
+          inp.shape[1],
+          inp.shape[2],
+          inp.shape[3],
+          O,
+          m,
+          (inp.shape[1] + m - 1) / m,
+          (inp.shape[2] + m - 1) / m};
+}
 
 // The 3x3 kernel of (o, c) in either layout.
 inline float kernel_at(TensorView w, ConvLayout layout, int64_t C, int64_t o, int64_t c, int u,
@@ -43,34 +176,25 @@ inline float kernel_at(TensorView w, ConvLayout layout, int64_t C, int64_t o, in
                                      : w.data[((o * 3 + u) * 3 + v) * C + c];
 }
 
-// o = a - b and o = a + b over n floats: the transforms' rows (vectorised).
-inline void sub(float* __restrict o, const float* __restrict a, const float* __restrict b,
-                int64_t n) {
-  for (int64_t k = 0; k < n; ++k) o[k] = a[k] - b[k];
-}
-inline void add(float* __restrict o, const float* __restrict a, const float* __restrict b,
-                int64_t n) {
-  for (int64_t k = 0; k < n; ++k) o[k] = a[k] + b[k];
-}
-
 // u[x][i][j] = (G g G^T)[x] with g the kernel of pair (i, j) that kernel(i, j, r, s) reads.
-template <class Kernel>
+template <int M, class Kernel>
 void transform_kernels(float* u, int64_t rows, int64_t cols, Kernel kernel) {
+  using T = Tile<M>;
+  constexpr int n = T::n;
   parallel_for(rows, 8, [&](int64_t i0, int64_t i1) {
     for (int64_t i = i0; i < i1; ++i) {
       for (int64_t j = 0; j < cols; ++j) {
-        float t[4][3];
-        for (int q = 0; q < 3; ++q) {  // t = G g
-          const float g0 = kernel(i, j, 0, q), g1 = kernel(i, j, 1, q), g2 = kernel(i, j, 2, q);
-          t[0][q] = g0;
-          t[1][q] = 0.5f * (g0 + g1 + g2);
-          t[2][q] = 0.5f * (g0 - g1 + g2);
-          t[3][q] = g2;
-        }
-        for (int p = 0; p < 4; ++p) {  // U = t G^T
-          const float r[4] = {t[p][0], 0.5f * (t[p][0] + t[p][1] + t[p][2]),
-                              0.5f * (t[p][0] - t[p][1] + t[p][2]), t[p][2]};
-          for (int q = 0; q < 4; ++q) u[((p * 4 + q) * rows + i) * cols + j] = r[q];
+        float g[3][3], t[n][3];
+        for (int r = 0; r < 3; ++r)
+          for (int q = 0; q < 3; ++q) g[r][q] = kernel(i, j, r, q);
+        for (int p = 0; p < n; ++p)  // t = G g
+          for (int q = 0; q < 3; ++q)
+            t[p][q] = T::G[p][0] * g[0][q] + T::G[p][1] * g[1][q] + T::G[p][2] * g[2][q];
+        for (int p = 0; p < n; ++p) {  // U = t G^T
+          for (int q = 0; q < n; ++q) {
+            const float r = t[p][0] * T::G[q][0] + t[p][1] * T::G[q][1] + t[p][2] * T::G[q][2];
+            u[((p * n + q) * rows + i) * cols + j] = r;
+          }
         }
       }
     }
@@ -87,78 +211,124 @@ std::pair<int64_t, int64_t> weight_dims(const char* op, TensorView weight, ConvL
   return {weight.shape[0], weight.shape[3]};
 }
 
-// o (+)= a + b + c + d and o (+)= a - b - c + d (d: a bias, or zeros).
-template <bool Accumulate>
-inline void plus3(float* __restrict o, const float* __restrict a, const float* __restrict b,
-                  const float* __restrict c, const float* __restrict d, int64_t n) {
-  for (int64_t k = 0; k < n; ++k) {
-    const float r = a[k] + b[k] + c[k] + d[k];
-    o[k] = Accumulate ? o[k] + r : r;
-  }
+// The tile whose transform has u.shape[0] points.
+int tile_of(const char* op, TensorView u) {
+  if (u.ndim >= 1 && u.shape[0] == 16) return 2;
+  if (u.ndim >= 1 && u.shape[0] == 36) return 4;
+  throw std::invalid_argument(std::string(op) + ": u has " +
+                              (u.ndim >= 1 ? std::to_string(u.shape[0]) : std::string("no")) +
+                              " transform points; F(2x2, 3x3) has 16 and F(4x4, 3x3) 36");
 }
-template <bool Accumulate>
-inline void minus2(float* __restrict o, const float* __restrict a, const float* __restrict b,
-                   const float* __restrict c, const float* __restrict d, int64_t n) {
-  for (int64_t k = 0; k < n; ++k) {
-    const float r = a[k] - b[k] - c[k] + d[k];
-    o[k] = Accumulate ? o[k] + r : r;
-  }
-}
-inline void copy(float* __restrict o, const float* __restrict a, int64_t n) {
-  for (int64_t k = 0; k < n; ++k) o[k] = a[k];
-}
-inline void neg(float* __restrict o, const float* __restrict a, int64_t n) {
-  for (int64_t k = 0; k < n; ++k) o[k] = -a[k];
+
+template <class Kernel>
+void transform_weight(const char* op, TensorView u, int64_t rows, int64_t cols, Kernel kernel) {
+  const int m = tile_of(op, u);
+  check_shape(op, "u", u, {m == 2 ? 16 : 36, rows, cols});
+  if (m == 2)
+    transform_kernels<2>(u.data, rows, cols, kernel);
+  else
+    transform_kernels<4>(u.data, rows, cols, kernel);
 }
 
 }  // namespace
 
 void winograd_3x3_weight(TensorView u, TensorView weight, ConvLayout layout) {
   const auto [O, C] = weight_dims("winograd_3x3_weight", weight, layout);
-  check_shape("winograd_3x3_weight", "u", u, {16, C, O});
-  transform_kernels(u.data, C, O, [&, C = C](int64_t c, int64_t o, int r, int q) {
+  transform_weight("winograd_3x3_weight", u, C, O, [&, C = C](int64_t c, int64_t o, int r, int q) {
     return kernel_at(weight, layout, C, o, c, r, q);
   });
 }
 
 void winograd_3x3_weight_input_grad(TensorView u, TensorView weight, ConvLayout layout) {
   const auto [O, C] = weight_dims("winograd_3x3_weight_input_grad", weight, layout);
-  check_shape("winograd_3x3_weight_input_grad", "u", u, {16, O, C});
-  transform_kernels(u.data, O, C, [&, C = C](int64_t o, int64_t c, int r, int q) {
-    return kernel_at(weight, layout, C, o, c, 2 - r, 2 - q);
-  });
+  transform_weight("winograd_3x3_weight_input_grad", u, O, C,
+                   [&, C = C](int64_t o, int64_t c, int r, int q) {
+                     return kernel_at(weight, layout, C, o, c, 2 - r, 2 - q);
+                   });
 }
 
 namespace {
 
-// v[x][t][c] = (B^T d B)[x] for block t's 4x4 inputs d of inp [N,H,W,C] (zero outside the
-// image, read from pad); v is [16, T, C].
+// v[x][t][c] = (B^T d B)[x] for block t's n x n inputs d of inp [N,H,W,C] (zero outside the
+// image, read from pad); v is [P, T, C].
+template <int M>
 void transform_input(float* v, TensorView inp, const Blocks& b, const float* pad) {
-  const int64_t T = b.count(), C = b.C;
-  parallel_for(T, 4, [&](int64_t t0, int64_t t1) {
+  using T = Tile<M>;
+  constexpr int n = T::n;
+  static constexpr Rows<n, n> bt = rows_of(T::BT);
+  const int64_t count = b.count(), C = b.C;
+  parallel_for(count, 4, [&](int64_t t0, int64_t t1) {
+    float* sc = detail::scratch_floats(3, static_cast<size_t>(n * n * C));  // s = B^T d
     for (int64_t t = t0; t < t1; ++t) {
-      const float* cell[4][4];
-      b.cells<4, const float>(t, -1, inp.data, C, pad, cell);
-      // Channel-innermost passes over contiguous rows, so each line vectorises.
-      float* dst = v + t * C;
-      const int64_t plane = T * C;  // from one transform point to the next
-      float* sc = detail::scratch_floats(3, static_cast<size_t>(16 * C));  // s = B^T d, [4][4][C]
-      const auto srow = [sc, C](int i, int j) { return sc + (i * 4 + j) * C; };
-      for (int j = 0; j < 4; ++j) {
-        sub(srow(0, j), cell[0][j], cell[2][j], C);
-        add(srow(1, j), cell[1][j], cell[2][j], C);
-        sub(srow(2, j), cell[2][j], cell[1][j], C);
-        sub(srow(3, j), cell[1][j], cell[3][j], C);
+      const float* cell[n][n];
+      b.cells<n, const float>(t, -1, inp.data, C, pad, cell);
+      const int64_t plane = count * C;  // from one transform point to the next
+      for (int j = 0; j < n; ++j) {
+        const float* col[n];
+        for (int k = 0; k < n; ++k) col[k] = cell[k][j];
+        for (int i = 0; i < n; ++i) combine(sc + (i * n + j) * C, bt.of[i], col, C);
       }
-      for (int i = 0; i < 4; ++i) {  // V = s B
-        float* vi = dst + i * 4 * plane;
-        sub(vi, srow(i, 0), srow(i, 2), C);
-        add(vi + plane, srow(i, 1), srow(i, 2), C);
-        sub(vi + 2 * plane, srow(i, 2), srow(i, 1), C);
-        sub(vi + 3 * plane, srow(i, 1), srow(i, 3), C);
+      for (int i = 0; i < n; ++i) {  // V = s B
+        const float* srow[n];
+        for (int k = 0; k < n; ++k) srow[k] = sc + (i * n + k) * C;
+        for (int j = 0; j < n; ++j) combine(v + (i * n + j) * plane + t * C, bt.of[j], srow, C);
       }
     }
   });
+}
+
+// out (+)= A^T m A (+ shift) for each block's inside outputs; m is [P, T, O].
+template <int M>
+void transform_output(TensorView out, const float* mm, const Blocks& b, const float* shift,
+                      bool accumulate) {
+  using T = Tile<M>;
+  constexpr int n = T::n;
+  static constexpr Rows<M, n> at = rows_of(T::AT);
+  const int64_t count = b.count(), O = b.O;
+  parallel_for(count, 4, [&](int64_t t0, int64_t t1) {
+    // s = A^T p, [m][n][O], then the sink of the outputs beyond the map.
+    float* sc = detail::scratch_floats(3, static_cast<size_t>((M * n + 1) * O));
+    const int64_t plane = count * O;
+    for (int64_t t = t0; t < t1; ++t) {
+      const float* p = mm + t * O;
+      for (int j = 0; j < n; ++j) {
+        const float* col[n];
+        for (int k = 0; k < n; ++k) col[k] = p + (k * n + j) * plane;
+        for (int i = 0; i < M; ++i) combine(sc + (i * n + j) * O, at.of[i], col, O);
+      }
+      float* dst[M][M];
+      b.cells<M, float>(t, 0, out.data, O, sc + M * n * O, dst);
+      for (int i = 0; i < M; ++i) {  // Y = s A (+ shift)
+        const float* srow[n];
+        for (int k = 0; k < n; ++k) srow[k] = sc + (i * n + k) * O;
+        for (int j = 0; j < M; ++j) {
+          if (accumulate)
+            combine<true>(dst[i][j], at.of[j], srow, O);
+          else
+            combine(dst[i][j], at.of[j], srow, O, shift);
+        }
+      }
+    }
+  });
+}
+
+template <int M>
+void forward_tile(TensorView out, TensorView inp, TensorView u, TensorView bias, bool accumulate) {
+  constexpr int P = Tile<M>::n * Tile<M>::n;
+  const Blocks b = blocks_of(inp, u.shape[2], M);
+  const int64_t T = b.count(), C = b.C;
+  float* v = detail::scratch_floats(0, static_cast<size_t>(P * T * C));
+  float* mm = detail::scratch_floats(1, static_cast<size_t>(P * T * b.O));
+  // The padding reads zeros from here, and each thread drops the outputs beyond the map into
+  // its own sink, so the channel loops run without branches and vectorise.
+  float* pad = detail::scratch_floats(2, static_cast<size_t>(std::max(C, b.O)));
+  std::fill(pad, pad + std::max(C, b.O), 0.0f);
+  transform_input<M>(v, inp, b, pad);
+  for (int x = 0; x < P; ++x) {
+    gemm(false, false, T, b.O, C, 1.0f, v + x * T * C, C, u.data + x * C * b.O, b.O, 0.0f,
+         mm + x * T * b.O, b.O);
+  }
+  transform_output<M>(out, mm, b, bias.empty() ? pad : bias.data, accumulate);
 }
 
 }  // namespace
@@ -167,70 +337,97 @@ void winograd_3x3_forward(TensorView out, TensorView inp, TensorView u, TensorVi
                           bool accumulate) {
   const char* op = "winograd_3x3_forward";
   check_shape(op, "inp", inp, {-1, -1, -1, -1});
-  const int64_t C = inp.shape[3];
-  check_shape(op, "u", u, {16, C, -1});
-  const Blocks b{inp.shape[0], inp.shape[1],           inp.shape[2],          C,
-                 u.shape[2],   (inp.shape[1] + 1) / 2, (inp.shape[2] + 1) / 2};
-  check_shape(op, "out", out, {b.N, b.H, b.W, b.O});
-  if (!bias.empty()) check_numel(op, "bias", bias, b.O);
+  const int m = tile_of(op, u);
+  check_shape(op, "u", u, {m == 2 ? 16 : 36, inp.shape[3], -1});
+  check_shape(op, "out", out, {inp.shape[0], inp.shape[1], inp.shape[2], u.shape[2]});
+  if (!bias.empty()) check_numel(op, "bias", bias, u.shape[2]);
   if (accumulate && !bias.empty())
     throw std::invalid_argument(std::string(op) + ": accumulate takes no bias");
-  const int64_t T = b.count();
-  float* v = detail::scratch_floats(0, static_cast<size_t>(16 * T * C));
-  float* m = detail::scratch_floats(1, static_cast<size_t>(16 * T * b.O));
-  // The padding (and a missing bias) reads zeros from here, and each thread drops the outputs
-  // beyond the map into its own sink, so the channel loops run without branches and vectorise.
-  float* pad = detail::scratch_floats(2, static_cast<size_t>(std::max(C, b.O)));
-  for (int64_t k = 0; k < std::max(C, b.O); ++k) pad[k] = 0.0f;
+  if (m == 2)
+    forward_tile<2>(out, inp, u, bias, accumulate);
+  else
+    forward_tile<4>(out, inp, u, bias, accumulate);
+}
 
-  transform_input(v, inp, b, pad);
+namespace {
 
-  for (int x = 0; x < 16; ++x) {
-    gemm(false, false, T, b.O, C, 1.0f, v + x * T * C, C, u.data + x * C * b.O, b.O, 0.0f,
-         m + x * T * b.O, b.O);
+template <int M>
+void weight_grad_tile(TensorView dweight, TensorView inp, TensorView dout) {
+  using T = Tile<M>;
+  constexpr int n = T::n, P = n * n;
+  static constexpr Rows<n, M> a = columns_of(T::AT);  // the rows of A [n, m]
+  const Blocks b = blocks_of(inp, dout.shape[3], M);
+  const int64_t C = b.C, O = b.O, count = b.count();
+  float* v = detail::scratch_floats(0, static_cast<size_t>(P * count * C));
+  float* yh = detail::scratch_floats(1, static_cast<size_t>(P * count * O));
+  float* pad = detail::scratch_floats(2, static_cast<size_t>(std::max(C, O)));
+  std::fill(pad, pad + std::max(C, O), 0.0f);
+  transform_input<M>(v, inp, b, pad);
+
+  // yh[x][t][o] = (A g A^T)[x] for block t's m x m output gradients g (zero beyond the map).
+  parallel_for(count, 4, [&](int64_t t0, int64_t t1) {
+    float* sc = detail::scratch_floats(3, static_cast<size_t>(n * M * O));  // s = A g, [n][m]
+    const int64_t plane = count * O;
+    for (int64_t t = t0; t < t1; ++t) {
+      const float* g[M][M];
+      b.cells<M, const float>(t, 0, dout.data, O, pad, g);
+      for (int j = 0; j < M; ++j) {
+        const float* col[M];
+        for (int k = 0; k < M; ++k) col[k] = g[k][j];
+        for (int i = 0; i < n; ++i) combine(sc + (i * M + j) * O, a.of[i], col, O);
+      }
+      for (int i = 0; i < n; ++i) {  // (s A^T)
+        const float* srow[M];
+        for (int k = 0; k < M; ++k) srow[k] = sc + (i * M + k) * O;
+        for (int j = 0; j < n; ++j) combine(yh + (i * n + j) * plane + t * O, a.of[j], srow, O);
+      }
+    }
+  });
+
+  // du[x] [C, O] = v[x]^T yh[x]: the gradient of the transformed weight, summed over blocks.
+  float* du = detail::scratch_floats(3, static_cast<size_t>(P * C * O));
+  for (int x = 0; x < P; ++x) {
+    gemm(true, false, C, O, count, 1.0f, v + x * count * C, C, yh + x * count * O, O, 0.0f,
+         du + x * C * O, O);
   }
 
-  // out = A^T m A (+ bias) for each block's inside outputs.
-  const float* shift = bias.empty() ? pad : bias.data;  // what each output adds
-  parallel_for(T, 4, [&](int64_t t0, int64_t t1) {
-    // s = A^T p, [2][4][O], then the sink of the outputs beyond the map.
-    float* sc = detail::scratch_floats(3, static_cast<size_t>(9 * b.O));
-    const auto srow = [sc, &b](int i, int j) { return sc + (i * 4 + j) * b.O; };
-    const int64_t plane = T * b.O;
-    for (int64_t t = t0; t < t1; ++t) {
-      const float* p = m + t * b.O;
-      for (int j = 0; j < 4; ++j) {  // rows of A^T: [1,1,1,0], [0,1,-1,-1]
-        const float* pj = p + j * plane;
-        plus3<false>(srow(0, j), pj, pj + 4 * plane, pj + 8 * plane, pad, b.O);
-        minus2<false>(srow(1, j), pj + 4 * plane, pj + 8 * plane, pj + 12 * plane, pad, b.O);
-      }
-      float* dst[2][2];
-      b.cells<2, float>(t, 0, out.data, b.O, sc + 8 * b.O, dst);
-      for (int i = 0; i < 2; ++i) {  // Y = s A (+ bias)
-        if (accumulate) {
-          plus3<true>(dst[i][0], srow(i, 0), srow(i, 1), srow(i, 2), pad, b.O);
-          minus2<true>(dst[i][1], srow(i, 1), srow(i, 2), srow(i, 3), pad, b.O);
-        } else {
-          plus3<false>(dst[i][0], srow(i, 0), srow(i, 1), srow(i, 2), shift, b.O);
-          minus2<false>(dst[i][1], srow(i, 1), srow(i, 2), srow(i, 3), shift, b.O);
+  // dweight[o][c] += G^T du G (the weight transform's transpose).
+  parallel_for(O, 8, [&](int64_t o0, int64_t o1) {
+    for (int64_t o = o0; o < o1; ++o) {
+      for (int64_t c = 0; c < C; ++c) {
+        float t[3][n];
+        for (int q = 0; q < n; ++q) {  // t = G^T mm
+          for (int r = 0; r < 3; ++r) {
+            float acc = 0.0f;
+            for (int p = 0; p < n; ++p) acc += T::G[p][r] * du[((p * n + q) * C + c) * O + o];
+            t[r][q] = acc;
+          }
+        }
+        float* dw = dweight.data + (o * C + c) * 9;
+        for (int r = 0; r < 3; ++r) {  // dg = t G
+          for (int s = 0; s < 3; ++s) {
+            float acc = 0.0f;
+            for (int q = 0; q < n; ++q) acc += t[r][q] * T::G[q][s];
+            dw[r * 3 + s] += acc;
+          }
         }
       }
     }
   });
 }
 
-void winograd_3x3_weight_grad(TensorView dweight, TensorView dbias, TensorView inp,
-                              TensorView dout) {
+}  // namespace
+
+void winograd_3x3_weight_grad(TensorView dweight, TensorView dbias, TensorView inp, TensorView dout,
+                              WinogradTile tile) {
   const char* op = "winograd_3x3_weight_grad";
   check_shape(op, "inp", inp, {-1, -1, -1, -1});
   check_shape(op, "dout", dout, {inp.shape[0], inp.shape[1], inp.shape[2], -1});
-  const Blocks b{inp.shape[0],  inp.shape[1],           inp.shape[2],          inp.shape[3],
-                 dout.shape[3], (inp.shape[1] + 1) / 2, (inp.shape[2] + 1) / 2};
-  const int64_t C = b.C, O = b.O, T = b.count();
+  const int64_t C = inp.shape[3], O = dout.shape[3];
   if (!dweight.empty()) check_shape(op, "dweight", dweight, {O, C, 3, 3});
   if (!dbias.empty()) {
     check_numel(op, "dbias", dbias, O);
-    const int64_t rows = b.N * b.H * b.W;
+    const int64_t rows = inp.shape[0] * inp.shape[1] * inp.shape[2];
     for (int64_t r = 0; r < rows; ++r) {
       const float* __restrict g = dout.data + r * O;
       float* __restrict db = dbias.data;
@@ -238,64 +435,10 @@ void winograd_3x3_weight_grad(TensorView dweight, TensorView dbias, TensorView i
     }
   }
   if (dweight.empty()) return;
-  float* v = detail::scratch_floats(0, static_cast<size_t>(16 * T * C));
-  float* yh = detail::scratch_floats(1, static_cast<size_t>(16 * T * O));
-  float* pad = detail::scratch_floats(2, static_cast<size_t>(std::max(C, O)));
-  for (int64_t k = 0; k < std::max(C, O); ++k) pad[k] = 0.0f;
-  transform_input(v, inp, b, pad);
-
-  // yh[x][t][o] = (A g A^T)[x] for block t's 2x2 output gradients g (zero beyond the map).
-  parallel_for(T, 4, [&](int64_t t0, int64_t t1) {
-    for (int64_t t = t0; t < t1; ++t) {
-      const float* g[2][2];
-      b.cells<2, const float>(t, 0, dout.data, O, pad, g);
-      float* sc = detail::scratch_floats(3, static_cast<size_t>(8 * O));  // s = A g, [4][2][O]
-      const auto srow = [sc, O](int i, int j) { return sc + (i * 2 + j) * O; };
-      for (int j = 0; j < 2; ++j) {  // rows of A: [1,0], [1,1], [1,-1], [0,-1]
-        copy(srow(0, j), g[0][j], O);
-        add(srow(1, j), g[0][j], g[1][j], O);
-        sub(srow(2, j), g[0][j], g[1][j], O);
-        neg(srow(3, j), g[1][j], O);
-      }
-      const int64_t plane = T * O;
-      float* dst = yh + t * O;
-      for (int i = 0; i < 4; ++i) {  // (s A^T)
-        float* yi = dst + i * 4 * plane;
-        copy(yi, srow(i, 0), O);
-        add(yi + plane, srow(i, 0), srow(i, 1), O);
-        sub(yi + 2 * plane, srow(i, 0), srow(i, 1), O);
-        neg(yi + 3 * plane, srow(i, 1), O);
-      }
-    }
-  });
-
-  // du[x] [C, O] = v[x]^T yh[x]: the gradient of the transformed weight, summed over blocks.
-  float* du = detail::scratch_floats(3, static_cast<size_t>(16 * C * O));
-  for (int x = 0; x < 16; ++x) {
-    gemm(true, false, C, O, T, 1.0f, v + x * T * C, C, yh + x * T * O, O, 0.0f, du + x * C * O, O);
-  }
-
-  // dweight[o][c] += G^T du G (the weight transform's transpose).
-  parallel_for(O, 8, [&](int64_t o0, int64_t o1) {
-    for (int64_t o = o0; o < o1; ++o) {
-      for (int64_t c = 0; c < C; ++c) {
-        float mm[4][4], t[3][4];
-        for (int p = 0; p < 4; ++p)
-          for (int q = 0; q < 4; ++q) mm[p][q] = du[((p * 4 + q) * C + c) * O + o];
-        for (int q = 0; q < 4; ++q) {  // t = G^T mm
-          t[0][q] = mm[0][q] + 0.5f * (mm[1][q] + mm[2][q]);
-          t[1][q] = 0.5f * (mm[1][q] - mm[2][q]);
-          t[2][q] = 0.5f * (mm[1][q] + mm[2][q]) + mm[3][q];
-        }
-        float* dw = dweight.data + (o * C + c) * 9;
-        for (int r = 0; r < 3; ++r) {  // dg = t G
-          dw[r * 3 + 0] += t[r][0] + 0.5f * (t[r][1] + t[r][2]);
-          dw[r * 3 + 1] += 0.5f * (t[r][1] - t[r][2]);
-          dw[r * 3 + 2] += 0.5f * (t[r][1] + t[r][2]) + t[r][3];
-        }
-      }
-    }
-  });
+  if (tile == WinogradTile::kF2x2)
+    weight_grad_tile<2>(dweight, inp, dout);
+  else
+    weight_grad_tile<4>(dweight, inp, dout);
 }
 
 }  // namespace vlmhrl::model

@@ -2,6 +2,7 @@
 // global gradient-norm clipping. Frozen parameters are skipped by both.
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <span>
 #include <utility>
@@ -54,7 +55,18 @@ class Adam {
   int64_t t_ = 0;
 };
 
-// sqrt of the sum of squared gradients of all trainable parameters (accumulated in double).
+// A sum of squares over ranges of the parameter layout, in double, in 8 partial sums by
+// position (the element at layout offset j goes to sum j mod 8) combined in a fixed order.
+// Eight independent chains instead of one, so it is not bound by the latency of a double add;
+// and any ranges visited in layout order that cover every nonzero give the same bits (adding
+// an exact zero changes no partial sum), which the sparse-row optimizer relies on.
+struct SquareSums {
+  double part[8] = {};
+  void add(const float* layout, size_t offset, int64_t n);
+  double total() const;
+};
+
+// sqrt of the sum of squared gradients of all trainable parameters (SquareSums).
 double grad_norm(ParamStore& store);
 // Global clipping (docs/design/skill-ppo.md §2.7): if max_norm/(norm+1e-6) < 1, every trainable
 // gradient is scaled by that factor. Returns the pre-clip norm.

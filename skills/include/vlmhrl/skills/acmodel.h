@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "vlmhrl/model/ops/batchnorm.h"
+#include "vlmhrl/model/ops/winograd.h"
 #include "vlmhrl/model/params.h"
 
 namespace vlmhrl::skills {
@@ -98,6 +99,10 @@ class ACModel {
   // Must be called after parameters change other than through the trainer's optimiser
   // (which calls it): initialisation, loading, finite-difference perturbation.
   void params_changed();
+  // The Winograd tile of the convolutions on batches (default F(4x4), ops/winograd.h). F(2x2)
+  // rounds about 10x less: finite-difference checks, whose quotients divide the loss's
+  // rounding by the step, need it.
+  void set_batch_conv_tile(model::WinogradTile tile);
 
   // One step. train = BatchNorm on batch statistics, updating the running statistics
   // (momentum 0.1); otherwise running statistics.
@@ -154,8 +159,13 @@ class ACModel {
 
   bool critic_trunk_gradient_ = true;
   const model::CrossProcessSum* across_ = nullptr;
-  std::array<std::vector<float>, 6> winograd_;       // [16,128,128] their Winograd transforms
-  std::array<std::vector<float>, 6> winograd_grad_;  // [16,128,128] those of the input gradient
+  // The convolutions' Winograd transforms: F(4x4) [36,128,128] for batches, F(2x2)
+  // [16,128,128] for one observation (ops/winograd.h, network_winograd_tile), and F(4x4) ones
+  // of the input gradient, made at the first backward (a model that only acts has none).
+  std::array<std::vector<float>, 6> winograd_, winograd_single_, winograd_grad_;
+  model::WinogradTile batch_tile_ = model::kNetworkWinogradTile;
+  int64_t batch_points() const { return model::winograd_points(batch_tile_); }
+  void make_input_grad_transforms();
   // Scratch (grow-only).
   std::vector<float> dx_, dt1_, dt2_, dt3_, dt4_;
   std::vector<float> dgru_, dc_;

@@ -233,7 +233,9 @@ class VisionEncoder {
   // the convolution's cost) and remakes the transform when they differ. Shared by concurrent
   // forwards; a forward keeps the snapshot it took.
   struct ConvTransform {
-    std::vector<float> weight, u;  // [W,W,3,3], [16,W,W]
+    // [W,W,3,3]; its Winograd transforms for batches [36,W,W] and for one image [16,W,W]
+    // (ops/winograd.h, network_winograd_tile).
+    std::vector<float> weight, u, u_single;
   };
   struct TransformCache {
     std::mutex mu;
