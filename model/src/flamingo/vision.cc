@@ -1,6 +1,7 @@
 // Vision encoder (docs/design/flamingo.md §3.6): BOW (symbolic) or patch (RGB) stem, then two
 // Conv3x3 + BatchNorm2d + ReLU layers, then 49 tokens (and a Linear W -> d when W != d). The
-// convolutions and both their gradients go through Winograd F(4x4, 3x3) (ops/winograd.h).
+// convolutions and both their gradients go through Winograd F(4x4, 3x3) or F(2x2, 3x3)
+// (ops/winograd.h, network_winograd_tile).
 #include <cstring>
 #include <stdexcept>
 
@@ -10,9 +11,6 @@ namespace vlmhrl::model::flamingo {
 
 namespace {
 constexpr int64_t kGrid = 7, kCells = 49;
-// Transform points of the convolutions' Winograd tiles: for batches, for one image.
-constexpr int64_t kPoints = winograd_points(kNetworkWinogradTile);
-constexpr int64_t kSinglePoints = winograd_points(network_winograd_tile(1));
 }  // namespace
 
 void VisionEncoder::register_params(ParamStore& store, const std::string& prefix, int64_t d,
@@ -68,12 +66,16 @@ std::shared_ptr<const VisionEncoder::ConvTransform> VisionEncoder::conv_transfor
   if (t && std::memcmp(t->weight.data(), w.data(), w.size_bytes()) == 0) return t;
   auto fresh = std::make_shared<ConvTransform>();
   fresh->weight.assign(w.begin(), w.end());
-  fresh->u.resize(static_cast<size_t>(kPoints * W * W));
-  fresh->u_single.resize(static_cast<size_t>(kSinglePoints * W * W));
   const TensorView weight(fresh->weight.data(), {W, W, 3, 3});
-  winograd_3x3_weight(TensorView(fresh->u.data(), {kPoints, W, W}), weight, ConvLayout::kOIHW);
-  winograd_3x3_weight(TensorView(fresh->u_single.data(), {kSinglePoints, W, W}), weight,
-                      ConvLayout::kOIHW);
+  // The tiles this width uses: one image's, and a batch's.
+  for (const int64_t images : {1, 2}) {
+    const WinogradTile tile = network_winograd_tile(images, W);
+    std::vector<float>& u = fresh->u[static_cast<int>(tile)];
+    if (!u.empty()) continue;
+    u.resize(static_cast<size_t>(winograd_points(tile) * W * W));
+    winograd_3x3_weight(TensorView(u.data(), {winograd_points(tile), W, W}), weight,
+                        ConvLayout::kOIHW);
+  }
   t = std::move(fresh);
   return t;
 }
@@ -148,9 +150,9 @@ TensorView VisionEncoder::forward(Pass& p, std::span<const uint8_t> images, int6
     const ConvBn& l = layer_[k];
     *conv[k] = arena.alloc({N, kGrid, kGrid, W});
     const std::shared_ptr<const ConvTransform> t = conv_transform(k);
-    const TensorView u =
-        N == 1 ? TensorView(const_cast<float*>(t->u_single.data()), {kSinglePoints, W, W})
-               : TensorView(const_cast<float*>(t->u.data()), {kPoints, W, W});
+    const WinogradTile tile = network_winograd_tile(N, W);
+    const TensorView u(const_cast<float*>(t->u[static_cast<int>(tile)].data()),
+                       {winograd_points(tile), W, W});
     winograd_3x3_forward(*conv[k], x, u, s_->value(l.conv_b));
     *relu[k] = arena.alloc({N, kGrid, kGrid, W});
     *mean[k] = arena.alloc({W});
@@ -214,9 +216,10 @@ void VisionEncoder::backward(const Pass& p, TensorView dout, Arena& arena) const
                               s_->value(l.bn_w), *mean[k], *rstd[k], cfg_.bn_eps);
     }
     TensorView dprev = arena.alloc_zero({N, kGrid, kGrid, W});
-    winograd_3x3_weight_grad(s_->grad(l.conv_w), s_->grad(l.conv_b), *input[k], dconv,
-                             kNetworkWinogradTile);
-    TensorView u = arena.alloc({kPoints, W, W});  // once per backward: not worth a cache
+    const WinogradTile tile = network_winograd_tile(N, W);
+    winograd_3x3_weight_grad(s_->grad(l.conv_w), s_->grad(l.conv_b), *input[k], dconv, tile);
+    // Once per backward: not worth a cache.
+    TensorView u = arena.alloc({winograd_points(tile), W, W});
     winograd_3x3_weight_input_grad(u, s_->value(l.conv_w), ConvLayout::kOIHW);
     winograd_3x3_forward(dprev, dconv, u, {}, /*accumulate=*/true);
     dx = dprev;

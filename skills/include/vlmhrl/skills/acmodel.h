@@ -163,7 +163,7 @@ class ACModel {
   // [16,128,128] for one observation (ops/winograd.h, network_winograd_tile), and F(4x4) ones
   // of the input gradient, made at the first backward (a model that only acts has none).
   std::array<std::vector<float>, 6> winograd_, winograd_single_, winograd_grad_;
-  model::WinogradTile batch_tile_ = model::kNetworkWinogradTile;
+  model::WinogradTile batch_tile_ = model::network_winograd_tile(2, kChannels);
   int64_t batch_points() const { return model::winograd_points(batch_tile_); }
   void make_input_grad_transforms();
   // Scratch (grow-only).

@@ -233,9 +233,10 @@ class VisionEncoder {
   // the convolution's cost) and remakes the transform when they differ. Shared by concurrent
   // forwards; a forward keeps the snapshot it took.
   struct ConvTransform {
-    // [W,W,3,3]; its Winograd transforms for batches [36,W,W] and for one image [16,W,W]
-    // (ops/winograd.h, network_winograd_tile).
-    std::vector<float> weight, u, u_single;
+    std::vector<float> weight;  // [W,W,3,3]
+    // Its Winograd transforms [P,W,W] by WinogradTile, for the tiles this width uses
+    // (network_winograd_tile: one image's and a batch's); the others are empty.
+    std::vector<float> u[2];
   };
   struct TransformCache {
     std::mutex mu;

@@ -23,19 +23,23 @@
 
 namespace vlmhrl::model {
 
-enum class WinogradTile { kF2x2, kF4x4 };
+enum class WinogradTile { kF2x2 = 0, kF4x4 = 1 };
 // The transform points of a tile: 16 or 36 (the first dimension of its u).
 constexpr int64_t winograd_points(WinogradTile t) {
   return t == WinogradTile::kF2x2 ? 16 : 36;
 }
 // The tile both networks' convolutions use (skills/, the Flamingo vision trunk) on a batch of
-// `images` 7x7 maps: F(4x4) has 1.78x fewer products, but a single map (a robot's step, a new
-// image of a served proposal) is bound by reading the transformed weight, which F(4x4) makes
-// 2.25x larger (36 points against 16): there F(2x2) is faster (55 against 59 us for a 128x128
-// kernel set on one Zen 5 core; from 2 maps on F(4x4) is, 68 against 112).
-inline constexpr WinogradTile kNetworkWinogradTile = WinogradTile::kF4x4;
-constexpr WinogradTile network_winograd_tile(int64_t images) {
-  return images == 1 ? WinogradTile::kF2x2 : kNetworkWinogradTile;
+// `images` 7x7 maps of `channels` channels: F(4x4) has 1.78x fewer products, but
+// - a single map (a robot's step, a new image of a served proposal) is bound by reading the
+//   transformed weight, which F(4x4) makes 2.25x larger (36 points against 16): there F(2x2)
+//   is faster (55 against 59 us for a 128x128 kernel set on one Zen 5 core; from 2 maps on
+//   F(4x4) is, 68 against 112);
+// - its transform is 4x the weight (F(2x2)'s 1.8x): past 256 channels (the 768 of the
+//   distilgpt2 preset's trunk: 85 MB a layer) F(2x2) keeps the memory where it was.
+inline constexpr int64_t kWinogradF4MaxChannels = 256;
+constexpr WinogradTile network_winograd_tile(int64_t images, int64_t channels) {
+  return images == 1 || channels > kWinogradF4MaxChannels ? WinogradTile::kF2x2
+                                                          : WinogradTile::kF4x4;
 }
 
 // u [P, C, O] (P = 16 or 36 points: the tile) = the transform of weight ([O,C,3,3] or [O,3,3,C] as
