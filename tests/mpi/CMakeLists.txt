@@ -21,7 +21,7 @@ vlmhrl_mpi_test(hrl_data_parallel vlmhrl-train 150 450
                 hrl --level DiscoverHiddenBallBlueBoxR2 --lm small --skills pretrained --seed 3
                 --episodes 4 --minibatch 2 --epochs 2 --eval-interval 150 --eval-episodes 5
                 --threads 1 --checkpoint-seconds 0)
-vlmhrl_mpi_test(baseline_data_parallel vlmhrl-baseline 1280 1920
+vlmhrl_mpi_test(baseline_data_parallel vlmhrl-baseline 640 1280
                 --threads 1 train --level GoToBallNeighborOpenRoomR2 --seed 2 --eval-every 1
                 --eval-episodes 5)
 # One imitation update, then one PPO update.

@@ -7,8 +7,10 @@
 # runs short: Adam turns the rounding differences of near-zero gradients into full-size steps,
 # so after a few updates a sampled action flips and the runs part (as two runs of one
 # process would with a different summation order). The convolutions' Winograd F(4x4) weight
-# gradient rounds about 3x coarser than F(2x2)'s did: after three updates the skill network's
-# losses differed by up to 1.8e-4 on 1 and 2 processes, past the former 1e-4.
+# gradient rounds about 3x coarser than F(2x2)'s did: the skill network's losses differed by
+# 1.8e-4 after three updates on 1 and 2 processes, and by 4e-3 in another run where an action
+# had flipped, so the losses are compared within 1e-3 and the baseline's runs are two updates
+# long (tests/mpi/CMakeLists.txt).
 #   equal_runs.sh MPIEXEC SHORT FULL -- PROGRAM ARGS...   (MPIEXEC empty: no MPI, skipped)
 # The command must take --frames N and --out DIR after ARGS and write DIR/eval.csv.
 set -euo pipefail

@@ -177,25 +177,36 @@ inline float kernel_at(TensorView w, ConvLayout layout, int64_t C, int64_t o, in
 }
 
 // u[x][i][j] = (G g G^T)[x] with g the kernel of pair (i, j) that kernel(i, j, r, s) reads.
+// The kernels are first laid out as 9 planes [rows, cols] (one per kernel tap), so both
+// products with G are combinations of whole planes and vectorise: t[p][s] = sum_r G[p][r]
+// g[r][s] (n x 3 planes), U[p][q] = sum_s t[p][s] G[q][s].
 template <int M, class Kernel>
 void transform_kernels(float* u, int64_t rows, int64_t cols, Kernel kernel) {
   using T = Tile<M>;
   constexpr int n = T::n;
+  static constexpr Rows<n, 3> g_rows = rows_of(T::G);
+  const int64_t plane = rows * cols;
+  float* taps = detail::scratch_floats(0, static_cast<size_t>(9 * plane));
   parallel_for(rows, 8, [&](int64_t i0, int64_t i1) {
-    for (int64_t i = i0; i < i1; ++i) {
-      for (int64_t j = 0; j < cols; ++j) {
-        float g[3][3], t[n][3];
+    for (int64_t i = i0; i < i1; ++i)
+      for (int64_t j = 0; j < cols; ++j)
         for (int r = 0; r < 3; ++r)
-          for (int q = 0; q < 3; ++q) g[r][q] = kernel(i, j, r, q);
-        for (int p = 0; p < n; ++p)  // t = G g
-          for (int q = 0; q < 3; ++q)
-            t[p][q] = T::G[p][0] * g[0][q] + T::G[p][1] * g[1][q] + T::G[p][2] * g[2][q];
-        for (int p = 0; p < n; ++p) {  // U = t G^T
-          for (int q = 0; q < n; ++q) {
-            const float r = t[p][0] * T::G[q][0] + t[p][1] * T::G[q][1] + t[p][2] * T::G[q][2];
-            u[((p * n + q) * rows + i) * cols + j] = r;
-          }
-        }
+          for (int q = 0; q < 3; ++q) taps[(r * 3 + q) * plane + i * cols + j] = kernel(i, j, r, q);
+  });
+  constexpr int64_t kChunk = 1024;  // elements of a plane per task: t stays in L1/L2
+  parallel_for((plane + kChunk - 1) / kChunk, 1, [&](int64_t c0, int64_t c1) {
+    float* t = detail::scratch_floats(3, static_cast<size_t>(n * 3 * kChunk));
+    for (int64_t chunk = c0; chunk < c1; ++chunk) {
+      const int64_t e0 = chunk * kChunk, len = std::min(kChunk, plane - e0);
+      for (int s = 0; s < 3; ++s) {  // t = G g
+        const float* col[3] = {taps + s * plane + e0, taps + (3 + s) * plane + e0,
+                               taps + (6 + s) * plane + e0};
+        for (int p = 0; p < n; ++p) combine(t + (p * 3 + s) * kChunk, g_rows.of[p], col, len);
+      }
+      for (int p = 0; p < n; ++p) {  // U = t G^T
+        const float* trow[3] = {t + p * 3 * kChunk, t + (p * 3 + 1) * kChunk,
+                                t + (p * 3 + 2) * kChunk};
+        for (int q = 0; q < n; ++q) combine(u + (p * n + q) * plane + e0, g_rows.of[q], trow, len);
       }
     }
   });
@@ -391,28 +402,35 @@ void weight_grad_tile(TensorView dweight, TensorView inp, TensorView dout) {
          du + x * C * O, O);
   }
 
-  // dweight[o][c] += G^T du G (the weight transform's transpose).
-  parallel_for(O, 8, [&](int64_t o0, int64_t o1) {
-    for (int64_t o = o0; o < o1; ++o) {
-      for (int64_t c = 0; c < C; ++c) {
-        float t[3][n];
-        for (int q = 0; q < n; ++q) {  // t = G^T mm
-          for (int r = 0; r < 3; ++r) {
-            float acc = 0.0f;
-            for (int p = 0; p < n; ++p) acc += T::G[p][r] * du[((p * n + q) * C + c) * O + o];
-            t[r][q] = acc;
-          }
-        }
-        float* dw = dweight.data + (o * C + c) * 9;
-        for (int r = 0; r < 3; ++r) {  // dg = t G
-          for (int s = 0; s < 3; ++s) {
-            float acc = 0.0f;
-            for (int q = 0; q < n; ++q) acc += t[r][q] * T::G[q][s];
-            dw[r * 3 + s] += acc;
-          }
-        }
+  // dweight[o][c] += G^T du G (the weight transform's transpose), over whole [C, O] planes as
+  // in transform_kernels: t[r][q] = sum_p G[p][r] du[p][q] (3 x n), dg[r][s] = sum_q t[r][q]
+  // G[q][s] (9 taps), then added into dweight's [O, C, 3, 3] layout.
+  static constexpr Rows<3, n> gt = columns_of(T::G);  // the rows of G^T
+  const int64_t plane = C * O;
+  float* taps = detail::scratch_floats(0, static_cast<size_t>(9 * plane));  // v is spent
+  constexpr int64_t kChunk = 1024;
+  parallel_for((plane + kChunk - 1) / kChunk, 1, [&](int64_t c0, int64_t c1) {
+    float* t = detail::scratch_floats(2, static_cast<size_t>(3 * n * kChunk));  // pad is spent
+    for (int64_t chunk = c0; chunk < c1; ++chunk) {
+      const int64_t e0 = chunk * kChunk, len = std::min(kChunk, plane - e0);
+      for (int q = 0; q < n; ++q) {  // t = G^T du
+        const float* col[n];
+        for (int k = 0; k < n; ++k) col[k] = du + (k * n + q) * plane + e0;
+        for (int r = 0; r < 3; ++r) combine(t + (r * n + q) * kChunk, gt.of[r], col, len);
+      }
+      for (int r = 0; r < 3; ++r) {  // dg = t G
+        const float* trow[n];
+        for (int k = 0; k < n; ++k) trow[k] = t + (r * n + k) * kChunk;
+        for (int q = 0; q < 3; ++q) combine(taps + (r * 3 + q) * plane + e0, gt.of[q], trow, len);
       }
     }
+  });
+  parallel_for(O, 8, [&](int64_t o0, int64_t o1) {
+    for (int64_t o = o0; o < o1; ++o)
+      for (int64_t c = 0; c < C; ++c) {
+        float* dw = dweight.data + (o * C + c) * 9;
+        for (int k = 0; k < 9; ++k) dw[k] += taps[k * plane + c * O + o];
+      }
   });
 }
 
