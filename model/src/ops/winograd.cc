@@ -9,6 +9,7 @@
 #include "vlmhrl/model/ops/winograd.h"
 
 #include <algorithm>
+#include <array>
 #include <stdexcept>
 #include <string>
 #include <utility>
@@ -82,6 +83,12 @@ inline void combine_terms(float* __restrict o, const float* const (&r)[kMaxTerms
   }
 }
 
+// combine_terms for K = 1 .. kMaxTerms, by K - 1.
+template <bool Accumulate, size_t... K>
+constexpr auto term_kernels(std::index_sequence<K...>) {
+  return std::array{&combine_terms<static_cast<int>(K) + 1, Accumulate>...};
+}
+
 // o (+)= the row applied to in[index] (and + extra, when given), over n floats.
 template <bool Accumulate = false>
 void combine(float* o, const Row& row, const float* const* in, int64_t n,
@@ -97,24 +104,10 @@ void combine(float* o, const Row& row, const float* const* in, int64_t n,
     r[k] = extra;
     c[k++] = 1.0f;
   }
-  switch (k) {
-    case 1:
-      return combine_terms<1, Accumulate>(o, r, c, n);
-    case 2:
-      return combine_terms<2, Accumulate>(o, r, c, n);
-    case 3:
-      return combine_terms<3, Accumulate>(o, r, c, n);
-    case 4:
-      return combine_terms<4, Accumulate>(o, r, c, n);
-    case 5:
-      return combine_terms<5, Accumulate>(o, r, c, n);
-    case 6:
-      return combine_terms<6, Accumulate>(o, r, c, n);
-    case 7:
-      return combine_terms<7, Accumulate>(o, r, c, n);
-    default:
-      throw std::logic_error("winograd: a transform row without terms");
-  }
+  if (k == 0) throw std::logic_error("winograd: a transform row without terms");
+  static constexpr auto kernels =
+      term_kernels<Accumulate>(std::make_index_sequence<static_cast<size_t>(kMaxTerms)>());
+  kernels[static_cast<size_t>(k - 1)](o, r, c, n);
 }
 
 // The rows of a matrix, and of its transpose, as term lists.
