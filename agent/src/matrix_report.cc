@@ -138,7 +138,8 @@ std::string verdict(int measured, int seeded, int holds, const std::string& not_
   if (seeded == 0)
     return "No verdict yet: measured on " + std::to_string(measured) +
            " level(s), but with fewer than two seeds a side.";
-  return std::string(holds == seeded ? "Reproduced" : "Not reproduced") + " on " +
+  // "Not reproduced on 2 of 3" read as failing on two: name what holds.
+  return std::string(holds == seeded ? "Reproduced" : "Not reproduced") + ": it holds on " +
          std::to_string(holds) + " of " + std::to_string(seeded) +
          " level(s) with two or more seeds a side.";
 }
