@@ -19,9 +19,9 @@ using model::TensorView;
 
 constexpr int C = kChannels;
 constexpr float kBnEps = 1e-5f;
+constexpr float kBnMomentum = 0.1f;
 // Transform points of the convolutions' Winograd tile for one observation.
 constexpr int64_t kSinglePoints = model::winograd_points(model::network_winograd_tile(1, C));
-constexpr float kBnMomentum = 0.1f;
 
 template <class T>
 void grow(std::vector<T>& v, size_t n) {
