@@ -23,13 +23,13 @@ namespace vlmhrl::model {
 namespace {
 
 // The transform matrices of F(m x m, 3x3) (n = m + 2 inputs per side): B^T [n,n], G [n,3],
-// A^T [m,n], and A = (A^T)^T [n,m] for the weight gradient.
+// A^T [m,n] (the weight gradient uses A and G^T, read as their columns).
 template <int M>
 struct Tile;
 
 template <>
 struct Tile<2> {
-  static constexpr int m = 2, n = 4;
+  static constexpr int n = 4;
   static constexpr float BT[4][4] = {{1, 0, -1, 0}, {0, 1, 1, 0}, {0, -1, 1, 0}, {0, 1, 0, -1}};
   static constexpr float G[4][3] = {{1, 0, 0}, {0.5f, 0.5f, 0.5f}, {0.5f, -0.5f, 0.5f}, {0, 0, 1}};
   static constexpr float AT[2][4] = {{1, 1, 1, 0}, {0, 1, -1, -1}};
@@ -38,7 +38,7 @@ struct Tile<2> {
 // Interpolation points 0, 1, -1, 2, -2 and infinity.
 template <>
 struct Tile<4> {
-  static constexpr int m = 4, n = 6;
+  static constexpr int n = 6;
   static constexpr float BT[6][6] = {{4, 0, -5, 0, 1, 0},  {0, -4, -4, 1, 1, 0},
                                      {0, 4, -4, -1, 1, 0}, {0, -2, -1, 2, 1, 0},
                                      {0, 2, -1, -2, 1, 0}, {0, 4, 0, -5, 0, 1}};
@@ -111,19 +111,19 @@ void combine(float* o, const Row& row, const float* const* in, int64_t n,
 }
 
 // The rows of a matrix, and of its transpose, as term lists.
-template <int R, int S>
+template <int R>
 struct Rows {
   Row of[R];
 };
 template <int R, int S>
-constexpr Rows<R, S> rows_of(const float (&m)[R][S]) {
-  Rows<R, S> out;
+constexpr Rows<R> rows_of(const float (&m)[R][S]) {
+  Rows<R> out;
   for (int i = 0; i < R; ++i) out.of[i] = row_of(m[i]);
   return out;
 }
 template <int R, int S>
-constexpr Rows<S, R> columns_of(const float (&m)[R][S]) {
-  Rows<S, R> out;
+constexpr Rows<S> columns_of(const float (&m)[R][S]) {
+  Rows<S> out;
   for (int j = 0; j < S; ++j) {
     float col[R] = {};
     for (int i = 0; i < R; ++i) col[i] = m[i][j];
@@ -177,7 +177,7 @@ template <int M, class Kernel>
 void transform_kernels(float* u, int64_t rows, int64_t cols, Kernel kernel) {
   using T = Tile<M>;
   constexpr int n = T::n;
-  static constexpr Rows<n, 3> g_rows = rows_of(T::G);
+  static constexpr auto g_rows = rows_of(T::G);
   const int64_t plane = rows * cols;
   float* taps = detail::scratch_floats(0, static_cast<size_t>(9 * plane));
   parallel_for(rows, 8, [&](int64_t i0, int64_t i1) {
@@ -259,7 +259,7 @@ template <int M>
 void transform_input(float* v, TensorView inp, const Blocks& b, const float* pad) {
   using T = Tile<M>;
   constexpr int n = T::n;
-  static constexpr Rows<n, n> bt = rows_of(T::BT);
+  static constexpr auto bt = rows_of(T::BT);
   const int64_t count = b.count(), C = b.C;
   parallel_for(count, 4, [&](int64_t t0, int64_t t1) {
     float* sc = detail::scratch_floats(3, static_cast<size_t>(n * n * C));  // s = B^T d
@@ -287,7 +287,7 @@ void transform_output(TensorView out, const float* mm, const Blocks& b, const fl
                       bool accumulate) {
   using T = Tile<M>;
   constexpr int n = T::n;
-  static constexpr Rows<M, n> at = rows_of(T::AT);
+  static constexpr auto at = rows_of(T::AT);
   const int64_t count = b.count(), O = b.O;
   parallel_for(count, 4, [&](int64_t t0, int64_t t1) {
     // s = A^T p, [m][n][O], then the sink of the outputs beyond the map.
@@ -359,7 +359,7 @@ template <int M>
 void weight_grad_tile(TensorView dweight, TensorView inp, TensorView dout) {
   using T = Tile<M>;
   constexpr int n = T::n, P = n * n;
-  static constexpr Rows<n, M> a = columns_of(T::AT);  // the rows of A [n, m]
+  static constexpr auto a = columns_of(T::AT);  // the rows of A [n, m]
   const Blocks b = blocks_of(inp, dout.shape[3], M);
   const int64_t C = b.C, O = b.O, count = b.count();
   float* v = detail::scratch_floats(0, static_cast<size_t>(P * count * C));
@@ -398,7 +398,7 @@ void weight_grad_tile(TensorView dweight, TensorView inp, TensorView dout) {
   // dweight[o][c] += G^T du G (the weight transform's transpose), over whole [C, O] planes as
   // in transform_kernels: t[r][q] = sum_p G[p][r] du[p][q] (3 x n), dg[r][s] = sum_q t[r][q]
   // G[q][s] (9 taps), then added into dweight's [O, C, 3, 3] layout.
-  static constexpr Rows<3, n> gt = columns_of(T::G);  // the rows of G^T
+  static constexpr auto gt = columns_of(T::G);  // the rows of G^T
   const int64_t plane = C * O;
   float* taps = detail::scratch_floats(0, static_cast<size_t>(9 * plane));  // v is spent
   constexpr int64_t kChunk = 1024;
