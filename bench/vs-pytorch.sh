@@ -8,8 +8,15 @@
 # ratio (above 1: we are faster).
 #   bench/vs-pytorch.sh [ROUNDS]          (default 2; about 4 minutes per round)
 # Environment: BUILD (default build), YARDSTICK (the yardstick's folder), BUDGET (seconds of
-# timing per PyTorch workload, default 3), MIN_TIME (ours, default 2). Quiet the machine first:
+# timing per PyTorch workload, default 3), MIN_TIME (ours, default 2), TORCH_ISA (default
+# native; avx2 holds PyTorch to AVX2 on an AVX-512 host, see below). Quiet the machine first:
 # other processes on the same cores make both sides slower, not equally.
+#
+# TORCH_ISA=avx2 stands in for an AVX2-only host: run it with BUILD pointing at a
+# -DVLMHRL_NATIVE=OFF build (our AVX2 kernels). PyTorch then runs the yardstick's `haswell`
+# variant (OpenBLAS's AVX2 kernels), oneDNN's convolutions are held to AVX2
+# (ONEDNN_MAX_CPU_ISA), and glibc malloc keeps freed memory (GLIBC_TUNABLES) in place of the
+# jemalloc preload, which that variant drops: measured within 5% of jemalloc on the PPO rows.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROUNDS=${1:-2}
@@ -17,6 +24,16 @@ BUILD=${BUILD:-build}
 YARDSTICK=${YARDSTICK:-../shared/bench/pytorch-yardstick}
 BUDGET=${BUDGET:-3}
 MIN_TIME=${MIN_TIME:-2}
+TORCH_ISA=${TORCH_ISA:-native}
+case "$TORCH_ISA" in
+  native) variant=jemalloc; torch_env=() ;;
+  avx2)
+    variant=haswell
+    torch_env=(ONEDNN_MAX_CPU_ISA=AVX2
+      GLIBC_TUNABLES=glibc.malloc.mmap_threshold=33554432:glibc.malloc.trim_threshold=4294967296:glibc.malloc.top_pad=268435456)
+    ;;
+  *) echo "vs-pytorch: TORCH_ISA is native or avx2, not $TORCH_ISA" >&2; exit 1 ;;
+esac
 for b in "$BUILD/bench/vlmhrl-bench-hrl" "$BUILD/bench/vlmhrl-bench-skill"; do
   [ -x "$b" ] || { echo "vs-pytorch: $b is missing (make build)" >&2; exit 1; }
 done
@@ -31,9 +48,11 @@ mkdir -p "$work/yardstick" && cp -r "$YARDSTICK"/. "$work/yardstick/"
 CPU=$(lscpu | sed -n 's/^Model name: *//p' | head -1)
 ISA=$(grep -qw avx512f /proc/cpuinfo && echo "AVX-512" || (grep -qw avx2 /proc/cpuinfo && echo "AVX2" || echo "no AVX2"))
 echo "host: $CPU ($ISA), $(nproc) cores; load before: $(cut -d' ' -f1-3 /proc/loadavg)"
+echo "PyTorch: variant $variant ${torch_env[*]}; ours: $BUILD"
 for r in $(seq 1 "$ROUNDS"); do
   echo "round $r/$ROUNDS: PyTorch" >&2
-  /usr/bin/python3 "$work/yardstick/torch_ref.py" --threads 1 --variants jemalloc --lm small \
+  env "${torch_env[@]}" /usr/bin/python3 "$work/yardstick/torch_ref.py" --threads 1 \
+    --variants "$variant" --lm small \
     --latents 16 --perceiver-depth 1 --subgoals 84 --max-wait 0 --budget "$BUDGET" \
     > "$work/torch-$r.txt" 2> "$work/torch-$r.err" ||
     { tail -20 "$work/torch-$r.err"; exit 1; }

@@ -25,3 +25,11 @@ set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/gemm/avx512.cc
 # way GCC vectorises the optimizer's loops (the square root of each element's moment).
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/optim.cc PROPERTIES
   COMPILE_OPTIONS -fno-math-errno)
+
+# The activations' loops clamp before their polynomials (ops/transcendental.h), and GCC
+# specialises the polynomial's first steps into the clamp's branch. Without AVX-512's masks
+# it then needs to execute those steps on every lane, which IEEE traps forbid, and left the
+# GELU scalar on x86-64-v3 (a fifth of an HL forward). Nothing here enables traps, and the
+# values are the same: the flag only lets the loops vectorise.
+set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/src/ops/activation.cc PROPERTIES
+  COMPILE_OPTIONS -fno-trapping-math)
