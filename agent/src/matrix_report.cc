@@ -8,6 +8,7 @@
 #include <sstream>
 #include <stdexcept>
 
+#include "vlmhrl/agent/run_stability.h"
 #include "vlmhrl/base/atomic_file.h"
 
 namespace vlmhrl::agent {
@@ -517,6 +518,36 @@ std::vector<fs::path> write_matrix_report(const ReportOptions& o) {
        << verdict(measured, seeded, at_least,
                   "no level has both abstract and full runs at a common checkpoint.")
        << detail << "\n";
+  }
+
+  // ---- stability ----
+  md << "\n## Stability\n\nFalls of the greedy evaluation, the stability item's measure: an "
+        "evaluation has fallen when its return is below "
+     << fmt("%.0f", 100 * kFallFraction)
+     << "% of the best return before it in the same run, once that best reached "
+     << fmt("%.1f", kFallFloor)
+     << "; consecutive fallen evaluations are one fall. Summed over the seeds; the lowest "
+        "return is the worst seed's after its best first reached that floor, over the seeds "
+        "that reached it (their number in brackets). The paper's setting is `hrl-abstract-runbn`; "
+        "`-advnorm` and `-reward1` are the remedies run "
+        "beside it.\n\n| level | config | seeds | evaluations | falls | evaluations fallen | "
+        "lowest return after the floor |\n|---|---|---|---|---|---|---|\n";
+  for (const auto& [level, by] : results) {
+    for (const auto& [config, runs] : by) {
+      int evaluations = 0, falls = 0, fallen = 0, reached = 0;
+      double worst = 1e300;
+      for (const MatrixRun& r : runs) {
+        const RunStability st = run_stability(r.ret);
+        evaluations += st.evaluations;
+        falls += st.falls;
+        fallen += st.fallen_evaluations;
+        if (st.reached_floor) worst = std::min(worst, st.worst_after_floor), ++reached;
+      }
+      md << "| " << level << " | " << config << " | " << runs.size() << " | " << evaluations
+         << " | " << falls << " | " << fallen << " | "
+         << (reached > 0 ? fmt("%.3f", worst) + " (" + std::to_string(reached) + ")" : "-")
+         << " |\n";
+    }
   }
 
   const std::string text = md.str();

@@ -1,0 +1,30 @@
+#include "vlmhrl/agent/run_stability.h"
+
+#include <algorithm>
+#include <cstddef>
+
+namespace vlmhrl::agent {
+
+RunStability run_stability(const Polyline& ret) {
+  RunStability s;
+  s.evaluations = static_cast<int>(ret.y.size());
+  double best = 0.0;
+  bool fallen = false;
+  for (double y : ret.y) {
+    if (s.reached_floor) {
+      s.worst_after_floor = std::min(s.worst_after_floor, y);
+      const bool below = y < kFallFraction * best;
+      if (below) ++s.fallen_evaluations;
+      if (below && !fallen) ++s.falls;
+      fallen = below;
+    }
+    best = std::max(best, y);
+    if (!s.reached_floor && best >= kFallFloor) {
+      s.reached_floor = true;
+      s.worst_after_floor = y;
+    }
+  }
+  return s;
+}
+
+}  // namespace vlmhrl::agent
