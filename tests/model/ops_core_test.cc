@@ -214,8 +214,8 @@ std::vector<double> naive_causal(const std::vector<float>& qkv, int64_t B, int64
   return out;
 }
 
-TEST(CausalAttention, MatchesNaiveAndFiniteDifferences) {
-  const int64_t B = 2, T = 5, NH = 2, hd = 4, C = NH * hd;
+void causal_attention_case(int64_t B, int64_t T) {
+  const int64_t NH = 2, hd = 4, C = NH * hd;
   auto qkv = random_vector(B * T * 3 * C, 41, -1.5f, 1.5f), dy = random_vector(B * T * C, 42);
   auto y = zeros(B * T * C), att = zeros(B * NH * T * T);
   auto forward = [&] {
@@ -241,6 +241,15 @@ TEST(CausalAttention, MatchesNaiveAndFiniteDifferences) {
   causal_attention_backward(view(dqkv, {B, T, 3 * C}), view(dy, {B, T, C}),
                             view(qkv, {B, T, 3 * C}), view(att, {B, NH, T, T}), NH);
   EXPECT_GRADCHECK(gradcheck("causal attention dqkv", forward, qkv, dqkv));
+}
+
+TEST(CausalAttention, MatchesNaiveAndFiniteDifferences) {
+  causal_attention_case(2, 5);
+}
+
+// 150 tokens: three key blocks of 64, each product skipping the rows before its block.
+TEST(CausalAttention, KeyBlocksMatchNaiveAndFiniteDifferences) {
+  causal_attention_case(1, 150);
 }
 
 // Rows long enough that the softmax's exponentials run in full vectors (fastmath::exp),

@@ -125,13 +125,33 @@ TEST(LstmCell, MatchesEquationsAndFiniteDifferences) {
   EXPECT_GRADCHECK(gradcheck("lstm db_hh", forward, bhh, dbhh));
 }
 
-void cross_attention_case(bool masked, bool only_immediate) {
-  // Two histories of T tokens over M media of P tokens each, 2 heads of 3.
-  const int64_t B = 2, T = 6, M = 3, P = 2, Tk = M * P, NH = 2, hd = 3, C = NH * hd;
+// Two histories of T tokens over M media of P tokens each (media locations ml, T per history).
+struct MediaCase {
+  int64_t T, M, P;
+  std::vector<uint8_t> ml;
+};
+
+// Small: row 0 has tau = 0 1 1 2 2 2, row 1 tau = 0 0 1 1 2 3.
+MediaCase small_media_case() {
+  return {6, 3, 2, {0, 1, 0, 1, 0, 0, 0, 0, 1, 0, 1, 1}};
+}
+
+// Long enough (128 keys, 24 tokens) that an all-previous mask runs as a prefix mask in key
+// blocks: the second block of 64 keys is needed from the image seen at token 13 on.
+MediaCase blocked_media_case() {
+  MediaCase c{24, 8, 16, std::vector<uint8_t>(48, 0)};
+  for (int64_t b = 0; b < 2; ++b)
+    for (int64_t t = 1 + b; t < c.T && t < 1 + b + 3 * c.M; t += 3) c.ml[b * c.T + t] = 1;
+  return c;
+}
+
+void cross_attention_case(bool masked, bool only_immediate,
+                          const MediaCase& mc = small_media_case()) {
+  // 2 heads of 3.
+  const int64_t B = 2, T = mc.T, M = mc.M, P = mc.P, Tk = M * P, NH = 2, hd = 3, C = NH * hd;
   auto q = random_vector(B * T * C, 31), kv = random_vector(B * Tk * 2 * C, 32),
        dy = random_vector(B * T * C, 33);
-  std::vector<uint8_t> ml = {0, 1, 0, 1, 0, 0,   // row 0: tau = 0 1 1 2 2 2
-                             0, 0, 1, 0, 1, 1};  // row 1: tau = 0 0 1 1 2 3
+  const std::vector<uint8_t>& ml = mc.ml;
   std::vector<int32_t> kb(B * T), ke(B * T);
   if (masked) {  // the Flamingo mask's ranges, history by history
     for (int64_t b = 0; b < B; ++b) {
@@ -177,16 +197,18 @@ void cross_attention_case(bool masked, bool only_immediate) {
       }
     }
   }
-  if (masked) {  // tau = 0 rows: exactly zero output
-    for (int64_t e = 0; e < C; ++e) EXPECT_EQ(y[e], 0.0f);
-    for (int64_t e = 0; e < C; ++e) EXPECT_EQ(y[(T + 1) * C + e], 0.0f);
+  auto no_keys = [&](int64_t row) { return masked && kb[row] == ke[row]; };  // tau = 0
+  for (int64_t row = 0; row < B * T; ++row) {
+    if (!no_keys(row)) continue;
+    for (int64_t e = 0; e < C; ++e) EXPECT_EQ(y[row * C + e], 0.0f);  // exactly zero output
   }
   auto dq = zeros(q.size()), dkv = zeros(kv.size());
   cross_attention_backward(view(dq, {B, T, C}), view(dkv, {B, Tk, 2 * C}), view(dy, {B, T, C}),
                            view(q, {B, T, C}), view(kv, {B, Tk, 2 * C}), view(att, {B, NH, T, Tk}),
                            NH, sb, se);
-  if (masked) {
-    for (int64_t e = 0; e < C; ++e) EXPECT_EQ(dq[e], 0.0f);  // no gradient through tau = 0
+  for (int64_t row = 0; row < B * T; ++row) {
+    if (!no_keys(row)) continue;
+    for (int64_t e = 0; e < C; ++e) EXPECT_EQ(dq[row * C + e], 0.0f);  // no gradient there
   }
   EXPECT_GRADCHECK(gradcheck("cross attention dq", forward, q, dq));
   EXPECT_GRADCHECK(gradcheck("cross attention dkv", forward, kv, dkv));
@@ -200,6 +222,12 @@ TEST(CrossAttention, MediaMaskAllPrevious) {
 }
 TEST(CrossAttention, MediaMaskOnlyImmediate) {
   cross_attention_case(true, true);
+}
+TEST(CrossAttention, MediaMaskAllPreviousInKeyBlocks) {
+  cross_attention_case(true, false, blocked_media_case());
+}
+TEST(CrossAttention, MediaMaskOnlyImmediateLong) {
+  cross_attention_case(true, true, blocked_media_case());
 }
 
 }  // namespace

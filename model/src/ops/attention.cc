@@ -8,9 +8,11 @@
 //            dK += s dS^T Q.
 #include "vlmhrl/model/ops/attention.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <string>
+#include <vector>
 
 #include "../scratch.h"
 #include "vlmhrl/model/gemm.h"
@@ -57,34 +59,100 @@ float* head(const Operand& o, int64_t b, int64_t h, int64_t hd) {
   return o.p + b * o.bs + h * hd;
 }
 
+// row[lo, hi) = softmax of itself, 0 elsewhere in [0, Tk); an empty range gives a zero row.
+void softmax_in_range(float* row, int64_t lo, int64_t hi, int64_t Tk) {
+  if (hi <= lo) {
+    std::memset(row, 0, sizeof(float) * static_cast<size_t>(Tk));
+    return;
+  }
+  float m = row[lo];
+  for (int64_t s = lo + 1; s < hi; ++s) m = std::max(m, row[s]);
+  // The exponentials vectorise (fastmath::exp, within 2 ulp); the sum keeps its order.
+  for (int64_t s = lo; s < hi; ++s) row[s] = fastmath::exp(row[s] - m);
+  float sum = 0.0f;
+  for (int64_t s = lo; s < hi; ++s) sum += row[s];
+  const float inv = 1.0f / sum;
+  for (int64_t s = 0; s < lo; ++s) row[s] = 0.0f;
+  for (int64_t s = lo; s < hi; ++s) row[s] *= inv;
+  for (int64_t s = hi; s < Tk; ++s) row[s] = 0.0f;
+}
+
+// In place over one row of dP: dS = P (dP - rowsum(dP P)) on [lo, hi), 0 elsewhere.
+void softmax_backward_row(float* ds, const float* p, int64_t lo, int64_t hi, int64_t Tk) {
+  float dot = 0.0f;
+  for (int64_t s = lo; s < hi; ++s) dot += ds[s] * p[s];
+  for (int64_t s = 0; s < lo; ++s) ds[s] = 0.0f;
+  for (int64_t s = lo; s < hi; ++s) ds[s] = p[s] * (ds[s] - dot);
+  for (int64_t s = std::max(hi, lo); s < Tk; ++s) ds[s] = 0.0f;
+}
+
+// Prefix masks: every row's keys are [0, hi_t) with hi_t never decreasing down the rows (causal
+// attention over a whole sequence; Flamingo's media mask when a token sees every earlier
+// image). Key block j is then needed only from row row0[j] on, and the products skip the
+// block's earlier rows. Taken where that saves at least a quarter of the work (a training
+// history: about half; an incremental step, whose rows all see most keys, stays dense).
+constexpr int64_t kKeyBlock = 64;
+
+struct KeyBlocks {
+  std::vector<int64_t> row0;  // per key block of kKeyBlock keys: the first row that needs it
+  int64_t count = 0;          // blocks needed by some row
+};
+
+bool prefix_key_blocks(const Attn& a, int64_t b, KeyBlocks& kb) {
+  if (a.mask == Mask::kAll) return false;
+  const int64_t nblk = (a.Tk + kKeyBlock - 1) / kKeyBlock;
+  kb.row0.assign(static_cast<size_t>(nblk), a.Tq);
+  int64_t prev = 0, j = 0, work = 0;
+  for (int64_t t = 0; t < a.Tq; ++t) {
+    int64_t lo, hi;
+    a.range(b, t, lo, hi);
+    if (hi <= lo) hi = lo = 0;
+    if (lo != 0 || hi < prev) return false;
+    prev = hi;
+    for (; j < nblk && j * kKeyBlock < hi; ++j) kb.row0[static_cast<size_t>(j)] = t;
+  }
+  kb.count = j;
+  for (int64_t i = 0; i < j; ++i) work += a.Tq - kb.row0[static_cast<size_t>(i)];
+  return 4 * work <= 3 * nblk * a.Tq;
+}
+
 void attn_forward(const Attn& a, Operand q, Operand k, Operand v, Operand o) {
   parallel_for(a.B * a.NH, 1, [&](int64_t i0, int64_t i1) {
+    KeyBlocks kb;
     for (int64_t i = i0; i < i1; ++i) {
       const int64_t b = i / a.NH, h = i % a.NH;
       float* P = a.att + i * a.Tq * a.Tk;
-      gemm(false, true, a.Tq, a.Tk, a.hd, a.scale, head(q, b, h, a.hd), q.ld, head(k, b, h, a.hd),
-           k.ld, 0.0f, P, a.Tk);
-      for (int64_t t = 0; t < a.Tq; ++t) {
-        float* row = P + t * a.Tk;
+      const float* Q = head(q, b, h, a.hd);
+      const float* K = head(k, b, h, a.hd);
+      const float* V = head(v, b, h, a.hd);
+      float* O = head(o, b, h, a.hd);
+      const bool blocked = prefix_key_blocks(a, b, kb);
+      if (blocked) {
+        for (int64_t j = 0; j < kb.count; ++j) {
+          const int64_t r = kb.row0[static_cast<size_t>(j)], k0 = j * kKeyBlock;
+          gemm(false, true, a.Tq - r, std::min(kKeyBlock, a.Tk - k0), a.hd, a.scale, Q + r * q.ld,
+               q.ld, K + k0 * k.ld, k.ld, 0.0f, P + r * a.Tk + k0, a.Tk);
+        }
+      } else {
+        gemm(false, true, a.Tq, a.Tk, a.hd, a.scale, Q, q.ld, K, k.ld, 0.0f, P, a.Tk);
+      }
+      for (int64_t t = 0; t < a.Tq; ++t) {  // also zeroes the entries the blocks skipped
         int64_t lo, hi;
         a.range(b, t, lo, hi);
-        if (hi <= lo) {
-          std::memset(row, 0, sizeof(float) * static_cast<size_t>(a.Tk));
-          continue;
-        }
-        float m = row[lo];
-        for (int64_t s = lo + 1; s < hi; ++s) m = std::max(m, row[s]);
-        // The exponentials vectorise (fastmath::exp, within 2 ulp); the sum keeps its order.
-        for (int64_t s = lo; s < hi; ++s) row[s] = fastmath::exp(row[s] - m);
-        float sum = 0.0f;
-        for (int64_t s = lo; s < hi; ++s) sum += row[s];
-        const float inv = 1.0f / sum;
-        for (int64_t s = 0; s < lo; ++s) row[s] = 0.0f;
-        for (int64_t s = lo; s < hi; ++s) row[s] *= inv;
-        for (int64_t s = hi; s < a.Tk; ++s) row[s] = 0.0f;
+        softmax_in_range(P + t * a.Tk, lo, hi, a.Tk);
       }
-      gemm(false, false, a.Tq, a.hd, a.Tk, 1.0f, P, a.Tk, head(v, b, h, a.hd), v.ld, 0.0f,
-           head(o, b, h, a.hd), o.ld);
+      if (!blocked) {
+        gemm(false, false, a.Tq, a.hd, a.Tk, 1.0f, P, a.Tk, V, v.ld, 0.0f, O, o.ld);
+        continue;
+      }
+      const int64_t first = kb.count > 0 ? kb.row0[0] : a.Tq;  // rows before see no key
+      for (int64_t t = 0; t < first; ++t)
+        std::memset(O + t * o.ld, 0, sizeof(float) * static_cast<size_t>(a.hd));
+      for (int64_t j = 0; j < kb.count; ++j) {
+        const int64_t r = kb.row0[static_cast<size_t>(j)], k0 = j * kKeyBlock;
+        gemm(false, false, a.Tq - r, a.hd, std::min(kKeyBlock, a.Tk - k0), 1.0f, P + r * a.Tk + k0,
+             a.Tk, V + k0 * v.ld, v.ld, j == 0 ? 0.0f : 1.0f, O + r * o.ld, o.ld);
+      }
     }
   });
 }
@@ -93,35 +161,53 @@ void attn_backward(const Attn& a, Operand q, Operand k, Operand v, Operand dout,
                    Operand dk, Operand dv) {
   parallel_for(a.B * a.NH, 1, [&](int64_t i0, int64_t i1) {
     float* dS = detail::scratch_floats(1, static_cast<size_t>(a.Tq * a.Tk));
+    KeyBlocks kb;
     for (int64_t i = i0; i < i1; ++i) {
       const int64_t b = i / a.NH, h = i % a.NH;
       const float* P = a.att + i * a.Tq * a.Tk;
       const float* dO = head(dout, b, h, a.hd);
-      if (dv.p) {
-        gemm(true, false, a.Tk, a.hd, a.Tq, 1.0f, P, a.Tk, dO, dout.ld, 1.0f, head(dv, b, h, a.hd),
-             dv.ld);
+      const float* Q = head(q, b, h, a.hd);
+      const float* K = head(k, b, h, a.hd);
+      const float* V = head(v, b, h, a.hd);
+      float* dQ = dq.p ? head(dq, b, h, a.hd) : nullptr;
+      float* dK = dk.p ? head(dk, b, h, a.hd) : nullptr;
+      float* dV = dv.p ? head(dv, b, h, a.hd) : nullptr;
+      // Each product over key block j covers rows [r, Tq) of it; one pass covers everything
+      // (r = 0, the whole key range) where the mask is not a prefix mask.
+      const bool blocked = prefix_key_blocks(a, b, kb);
+      const int64_t nblk = blocked ? kb.count : 1;
+      auto block = [&](int64_t j, int64_t& r, int64_t& k0, int64_t& n) {
+        r = blocked ? kb.row0[static_cast<size_t>(j)] : 0;
+        k0 = blocked ? j * kKeyBlock : 0;
+        n = blocked ? std::min(kKeyBlock, a.Tk - k0) : a.Tk;
+      };
+      int64_t r, k0, n;
+      for (int64_t j = 0; dV && j < nblk; ++j) {
+        block(j, r, k0, n);
+        gemm(true, false, n, a.hd, a.Tq - r, 1.0f, P + r * a.Tk + k0, a.Tk, dO + r * dout.ld,
+             dout.ld, 1.0f, dV + k0 * dv.ld, dv.ld);
       }
-      if (!dq.p && !dk.p) continue;
-      gemm(false, true, a.Tq, a.Tk, a.hd, 1.0f, dO, dout.ld, head(v, b, h, a.hd), v.ld, 0.0f, dS,
-           a.Tk);
-      for (int64_t t = 0; t < a.Tq; ++t) {
-        float* row = dS + t * a.Tk;
-        const float* p = P + t * a.Tk;
+      if (!dQ && !dK) continue;
+      for (int64_t j = 0; j < nblk; ++j) {
+        block(j, r, k0, n);
+        gemm(false, true, a.Tq - r, n, a.hd, 1.0f, dO + r * dout.ld, dout.ld, V + k0 * v.ld, v.ld,
+             0.0f, dS + r * a.Tk + k0, a.Tk);
+      }
+      for (int64_t t = 0; t < a.Tq; ++t) {  // reads only the row's range, which was computed
         int64_t lo, hi;
         a.range(b, t, lo, hi);
-        float dot = 0.0f;
-        for (int64_t s = lo; s < hi; ++s) dot += row[s] * p[s];
-        for (int64_t s = 0; s < lo; ++s) row[s] = 0.0f;
-        for (int64_t s = lo; s < hi; ++s) row[s] = p[s] * (row[s] - dot);
-        for (int64_t s = std::max(hi, lo); s < a.Tk; ++s) row[s] = 0.0f;
+        softmax_backward_row(dS + t * a.Tk, P + t * a.Tk, lo, hi, a.Tk);
       }
-      if (dq.p) {
-        gemm(false, false, a.Tq, a.hd, a.Tk, a.scale, dS, a.Tk, head(k, b, h, a.hd), k.ld, 1.0f,
-             head(dq, b, h, a.hd), dq.ld);
-      }
-      if (dk.p) {
-        gemm(true, false, a.Tk, a.hd, a.Tq, a.scale, dS, a.Tk, head(q, b, h, a.hd), q.ld, 1.0f,
-             head(dk, b, h, a.hd), dk.ld);
+      for (int64_t j = 0; j < nblk; ++j) {
+        block(j, r, k0, n);
+        if (dQ) {
+          gemm(false, false, a.Tq - r, a.hd, n, a.scale, dS + r * a.Tk + k0, a.Tk, K + k0 * k.ld,
+               k.ld, 1.0f, dQ + r * dq.ld, dq.ld);
+        }
+        if (dK) {
+          gemm(true, false, n, a.hd, a.Tq - r, a.scale, dS + r * a.Tk + k0, a.Tk, Q + r * q.ld,
+               q.ld, 1.0f, dK + k0 * dk.ld, dk.ld);
+        }
       }
     }
   });
