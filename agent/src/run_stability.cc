@@ -1,7 +1,6 @@
 #include "vlmhrl/agent/run_stability.h"
 
 #include <algorithm>
-#include <cstddef>
 
 namespace vlmhrl::agent {
 
