@@ -527,8 +527,9 @@ std::vector<fs::path> write_matrix_report(const ReportOptions& o) {
      << "% of the best return before it in the same run, once that best reached "
      << fmt("%.1f", kFallFloor)
      << "; consecutive fallen evaluations are one fall. Summed over the seeds; the lowest "
-        "return is the worst seed's after its best first reached that floor, over the seeds "
-        "that reached it (their number in brackets). The paper's setting is `hrl-abstract-runbn`; "
+        "return is the worst seed's over the evaluations after the one where its best first "
+        "reached that floor, over the seeds with such evaluations (their number in brackets). The "
+        "paper's setting is `hrl-abstract-runbn`; "
         "`-advnorm` and `-reward1` are the remedies run "
         "beside it.\n\n| level | config | seeds | evaluations | falls | evaluations fallen | "
         "lowest return after the floor |\n|---|---|---|---|---|---|---|\n";
@@ -541,7 +542,8 @@ std::vector<fs::path> write_matrix_report(const ReportOptions& o) {
         evaluations += st.evaluations;
         falls += st.falls;
         fallen += st.fallen_evaluations;
-        if (st.reached_floor) worst = std::min(worst, st.worst_after_floor), ++reached;
+        if (st.evaluations_after_floor > 0)
+          worst = std::min(worst, st.worst_after_floor), ++reached;
       }
       md << "| " << level << " | " << config << " | " << runs.size() << " | " << evaluations
          << " | " << falls << " | " << fallen << " | "

@@ -11,17 +11,14 @@ RunStability run_stability(const Polyline& ret) {
   bool fallen = false;
   for (double y : ret.y) {
     if (s.reached_floor) {
-      s.worst_after_floor = std::min(s.worst_after_floor, y);
+      s.worst_after_floor = s.evaluations_after_floor++ == 0 ? y : std::min(s.worst_after_floor, y);
       const bool below = y < kFallFraction * best;
       if (below) ++s.fallen_evaluations;
       if (below && !fallen) ++s.falls;
       fallen = below;
     }
     best = std::max(best, y);
-    if (!s.reached_floor && best >= kFallFloor) {
-      s.reached_floor = true;
-      s.worst_after_floor = y;
-    }
+    if (!s.reached_floor && best >= kFallFloor) s.reached_floor = true;
   }
   return s;
 }

@@ -80,10 +80,10 @@ TEST(MatrixReport, AveragesOverTheRunsThatReachAPointAndSaysWhatIsMeasurable) {
   const std::string md = read(o.out_md);
   EXPECT_NE(md.find("0.350 ± 0.050 (2)"), std::string::npos);
   EXPECT_NE(md.find("**1. VLM-HRL beats"), std::string::npos);
-  // The stability table: seed 1's five evaluations and seed 2's three, no falls; the lowest
-  // return after the 0.2 floor is seed 1's 0.2 at 250k.
+  // The stability table: seed 1's five evaluations and seed 2's three, no falls. Seed 1 reaches
+  // the 0.2 floor at 250k, so its lowest after is 0.4 at 500k; seed 2 reaches it at its last.
   EXPECT_NE(
-      md.find("| DiscoverHiddenBallBlueBoxR2 | hrl-abstract-runbn | 2 | 8 | 0 | 0 | 0.200 (2) |"),
+      md.find("| DiscoverHiddenBallBlueBoxR2 | hrl-abstract-runbn | 2 | 8 | 0 | 0 | 0.400 (1) |"),
       std::string::npos);
   EXPECT_NE(md.find("Not measurable here yet: 1 of the 3 levels has"), std::string::npos);
   EXPECT_NE(md.find("no level has both abstract and full runs"), std::string::npos);

@@ -22,6 +22,7 @@ TEST(RunStability, CountsEachFallOnceAndItsEvaluations) {
   EXPECT_EQ(s.falls, 2);
   EXPECT_EQ(s.fallen_evaluations, 3);
   EXPECT_TRUE(s.reached_floor);
+  EXPECT_EQ(s.evaluations_after_floor, 6);
   EXPECT_DOUBLE_EQ(s.worst_after_floor, 0.0);
 }
 
@@ -30,6 +31,16 @@ TEST(RunStability, HalfOfTheBestIsNotAFall) {
   EXPECT_EQ(s.falls, 0);
   EXPECT_EQ(s.fallen_evaluations, 0);
   EXPECT_DOUBLE_EQ(s.worst_after_floor, 0.4);
+}
+
+TEST(RunStability, TheEvaluationThatReachesTheFloorIsNotItsLowest) {
+  // An untrained policy already at 0.585 reaches the floor at frame 0; the lowest after it is
+  // the trained policy's 0.87, not the starting point.
+  const RunStability s = run_stability(curve({0.585, 0.87, 0.9, 0.91}));
+  EXPECT_EQ(s.evaluations_after_floor, 3);
+  EXPECT_DOUBLE_EQ(s.worst_after_floor, 0.87);
+  // Reached at the last evaluation: nothing after it to report.
+  EXPECT_EQ(run_stability(curve({0.0, 0.1, 0.3})).evaluations_after_floor, 0);
 }
 
 TEST(RunStability, ARunThatNeverReachesTheFloorHasNothingToFallFrom) {

@@ -12,11 +12,12 @@ inline constexpr double kFallFraction = 0.5;
 inline constexpr double kFallFloor = 0.2;
 
 struct RunStability {
-  int evaluations = 0;             // points of the curve
-  int falls = 0;                   // separate falls: runs of consecutive fallen evaluations
-  int fallen_evaluations = 0;      // evaluations below the mark
-  bool reached_floor = false;      // the best return reached kFallFloor
-  double worst_after_floor = 0.0;  // the lowest return from then on (0 if never reached)
+  int evaluations = 0;              // points of the curve
+  int falls = 0;                    // separate falls: runs of consecutive fallen evaluations
+  int fallen_evaluations = 0;       // evaluations below the mark
+  bool reached_floor = false;       // the best return reached kFallFloor
+  int evaluations_after_floor = 0;  // evaluations after the one where the best reached it
+  double worst_after_floor = 0.0;   // the lowest of those (0 if there are none)
 };
 
 // `ret` is greedy return against frames, in frame order.
