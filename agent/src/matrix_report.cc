@@ -529,13 +529,12 @@ std::vector<fs::path> write_matrix_report(const ReportOptions& o) {
      << "; consecutive fallen evaluations are one fall. Summed over the seeds; the lowest "
         "return is the worst seed's over the evaluations after the one where its best first "
         "reached that floor, over the seeds with such evaluations (their number in brackets). The "
-        "paper's setting is `hrl-abstract-runbn`; "
-        "`-advnorm` and `-reward1` are the remedies run "
+        "paper's setting is `hrl-abstract-runbn`; `-advnorm` and `-reward1` are the remedies run "
         "beside it.\n\n| level | config | seeds | evaluations | falls | evaluations fallen | "
         "lowest return after the floor |\n|---|---|---|---|---|---|---|\n";
   for (const auto& [level, by] : results) {
     for (const auto& [config, runs] : by) {
-      int evaluations = 0, falls = 0, fallen = 0, reached = 0;
+      int evaluations = 0, falls = 0, fallen = 0, counted = 0;
       double worst = 1e300;
       for (const MatrixRun& r : runs) {
         const RunStability st = run_stability(r.ret);
@@ -543,11 +542,11 @@ std::vector<fs::path> write_matrix_report(const ReportOptions& o) {
         falls += st.falls;
         fallen += st.fallen_evaluations;
         if (st.evaluations_after_floor > 0)
-          worst = std::min(worst, st.worst_after_floor), ++reached;
+          worst = std::min(worst, st.worst_after_floor), ++counted;
       }
       md << "| " << level << " | " << config << " | " << runs.size() << " | " << evaluations
          << " | " << falls << " | " << fallen << " | "
-         << (reached > 0 ? fmt("%.3f", worst) + " (" + std::to_string(reached) + ")" : "-")
+         << (counted > 0 ? fmt("%.3f", worst) + " (" + std::to_string(counted) + ")" : "-")
          << " |\n";
     }
   }

@@ -11,7 +11,8 @@ RunStability run_stability(const Polyline& ret) {
   bool fallen = false;
   for (double y : ret.y) {
     if (s.reached_floor) {
-      s.worst_after_floor = s.evaluations_after_floor++ == 0 ? y : std::min(s.worst_after_floor, y);
+      s.worst_after_floor = s.evaluations_after_floor == 0 ? y : std::min(s.worst_after_floor, y);
+      ++s.evaluations_after_floor;
       const bool below = y < kFallFraction * best;
       if (below) ++s.fallen_evaluations;
       if (below && !fallen) ++s.falls;
